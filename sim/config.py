@@ -1,0 +1,340 @@
+"""Plant configuration: every physical parameter is a field, validated at construction.
+
+Units are in the field names (`_m`, `_mps`, `_deg`, `_s`, `_kg`, `_n`). Sources and reasoning for
+each default are in docs/plant.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+G0_MPS2 = 9.80665
+
+
+class ConfigError(ValueError):
+    """A configuration field holds a nonsense value; the message names the field."""
+
+
+def _require(cond: bool, name: str, msg: str) -> None:
+    if not cond:
+        raise ConfigError(f"{name}: {msg}")
+
+
+def _finite(obj: Any, prefix: str) -> None:
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if isinstance(v, bool):
+            continue
+        vals = v if isinstance(v, tuple) else (v,)
+        for x in vals:
+            if isinstance(x, (int, float)) and not math.isfinite(x):
+                raise ConfigError(f"{prefix}{f.name}: must be finite, got {x!r}")
+
+
+@dataclass(frozen=True)
+class InitialStateConfig:
+    """Paper Table I, initial value ± range. Position/velocity are of the vehicle base."""
+
+    x_m: tuple[float, float] = (50.0, 500.0)
+    y_m: tuple[float, float] = (2000.0, 10.0)
+    z_m: tuple[float, float] = (0.0, 500.0)
+    vx_mps: tuple[float, float] = (-10.0, 50.0)
+    vy_mps: tuple[float, float] = (-300.0, 50.0)
+    vz_mps: tuple[float, float] = (0.0, 50.0)
+    pitch_deg: tuple[float, float] = (90.0, 0.5)
+    yaw_deg: tuple[float, float] = (0.0, 0.5)
+    roll_deg: tuple[float, float] = (0.0, 0.5)
+    pitch_rate_dps: tuple[float, float] = (0.0, 0.1)
+    yaw_rate_dps: tuple[float, float] = (0.0, 0.1)
+    roll_rate_dps: tuple[float, float] = (0.0, 0.1)
+    mass_kg: tuple[float, float] = (50000.0, 500.0)
+
+    def __post_init__(self) -> None:
+        _finite(self, "initial.")
+        for f in dataclasses.fields(self):
+            c, hw = getattr(self, f.name)
+            _require(hw >= 0, f"initial.{f.name}", f"half range must be >= 0, got {hw}")
+        _require(self.y_m[0] - self.y_m[1] > 0, "initial.y_m", "initial altitude must be above ground")
+        _require(self.vy_mps[0] + self.vy_mps[1] < 0, "initial.vy_mps", "must be descending (vy < 0)")
+        _require(abs(self.yaw_deg[0]) + self.yaw_deg[1] < 89.0, "initial.yaw_deg", "must stay away from ±90°")
+        _require(self.mass_kg[0] - self.mass_kg[1] > 0, "initial.mass_kg", "mass must be positive")
+
+
+@dataclass(frozen=True)
+class TerminalConfig:
+    """Paper Table I terminal constraints. Two-sided: |s - target| <= range."""
+
+    x_m: float = 5.0
+    z_m: float = 5.0
+    vx_mps: float = 1.0
+    vz_mps: float = 1.0
+    vy_min_mps: float = -1.0
+    vy_max_mps: float = 0.0
+    pitch_deg: float = 3.0
+    yaw_deg: float = 3.0
+    pitch_rate_dps: float = 1.5
+    yaw_rate_dps: float = 1.5
+    mass_floor_kg: float = 40000.0
+
+    def __post_init__(self) -> None:
+        _finite(self, "terminal.")
+        for name in ("x_m", "z_m", "vx_mps", "vz_mps", "pitch_deg", "yaw_deg", "pitch_rate_dps", "yaw_rate_dps"):
+            _require(getattr(self, name) > 0, f"terminal.{name}", "tolerance must be > 0")
+        _require(self.vy_min_mps < self.vy_max_mps <= 0.0, "terminal.vy_min_mps",
+                 "need vy_min_mps < vy_max_mps <= 0")
+        _require(self.mass_floor_kg > 0, "terminal.mass_floor_kg", "must be > 0")
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """Rigid body and mass properties. Body x is the long axis, origin of lengths at the base."""
+
+    dry_mass_kg: float = 40000.0          # mass at which propellant is exhausted (Table I floor)
+    length_m: float = 40.0
+    diameter_m: float = 3.35
+    cg_dry_m: float = 16.0                # CoM of the dry stage above the base
+    cg_propellant_m: float = 8.0          # CoM of remaining propellant above the base
+    inertia_roll_dry_kgm2: float = 1.0e5
+    inertia_roll_per_kg_prop: float = 2.0  # kg·m² added per kg of propellant (≈ r²/2 of the tanks)
+    inertia_perp_dry_kgm2: float = 5.6e6
+    inertia_perp_per_kg_prop: float = 90.0  # kg·m² per kg of propellant, about the moving CoM
+
+    def __post_init__(self) -> None:
+        _finite(self, "vehicle.")
+        for f in dataclasses.fields(self):
+            _require(getattr(self, f.name) > 0, f"vehicle.{f.name}", f"must be > 0, got {getattr(self, f.name)}")
+        _require(self.cg_dry_m < self.length_m, "vehicle.cg_dry_m", "must lie inside the vehicle")
+        _require(self.cg_propellant_m < self.length_m, "vehicle.cg_propellant_m", "must lie inside the vehicle")
+
+
+@dataclass(frozen=True)
+class EngineConfig:
+    """Three gimballed engines: a centre engine on the axis, two outer engines at ±outer_offset_m on body y."""
+
+    max_thrust_per_engine_n: float = 830e3
+    throttle_floor: float = 0.4
+    isp_s: float = 285.0
+    thrust_lag_s: float = 0.15            # first-order lag of each engine's thrust on its command
+    shutdown_decay_s: float = 0.25        # thrust decay time constant of the outer engines at the switch
+    switch_vy_mps: float = -60.0          # v_sw: outer engines shut down when vy rises to this
+    outer_offset_m: float = 1.2
+
+    def __post_init__(self) -> None:
+        _finite(self, "engine.")
+        _require(self.max_thrust_per_engine_n > 0, "engine.max_thrust_per_engine_n", "must be > 0")
+        _require(0.0 <= self.throttle_floor <= 1.0, "engine.throttle_floor",
+                 f"must lie in [0, 1], got {self.throttle_floor}")
+        _require(self.isp_s > 0, "engine.isp_s", "must be > 0")
+        _require(self.thrust_lag_s > 0, "engine.thrust_lag_s", "must be > 0")
+        _require(self.shutdown_decay_s > 0, "engine.shutdown_decay_s", "must be > 0")
+        _require(self.switch_vy_mps < 0, "engine.switch_vy_mps", "must be < 0")
+        _require(self.outer_offset_m > 0, "engine.outer_offset_m", "must be > 0")
+
+
+@dataclass(frozen=True)
+class ActuatorConfig:
+    """Equivalent gimbal channels (pitch, yaw, roll): first-order servo with rate and position limits."""
+
+    max_deflection_deg: float = 6.0
+    max_rate_dps: float = 30.0
+    lag_s: float = 0.05
+
+    def __post_init__(self) -> None:
+        _finite(self, "actuator.")
+        _require(0 < self.max_deflection_deg < 30, "actuator.max_deflection_deg", "must lie in (0, 30)")
+        _require(self.max_rate_dps > 0, "actuator.max_rate_dps", "must be > 0")
+        _require(self.lag_s > 0, "actuator.lag_s", "must be > 0")
+
+
+@dataclass(frozen=True)
+class AeroConfig:
+    """Axial/normal coefficients against Mach on the air-relative velocity (tail-first flight)."""
+
+    mach_table: tuple[float, ...] = (0.0, 0.4, 0.6, 0.8, 0.9, 1.0, 1.1, 1.3)
+    axial_coeff_table: tuple[float, ...] = (0.70, 0.72, 0.76, 0.84, 0.95, 1.10, 1.12, 1.05)
+    normal_slope_table: tuple[float, ...] = (2.0, 2.0, 2.05, 2.15, 2.3, 2.5, 2.45, 2.3)  # C_N_alpha, 1/rad
+    crossflow_drag_coeff: float = 1.2     # Jorgensen's C_dc for the sin²α term on the planform area
+    cp_above_base_m: float = 22.0         # centre of pressure above the base (above the CoM: stable tail-first)
+    enabled: bool = True
+
+    def __post_init__(self) -> None:
+        _finite(self, "aero.")
+        n = len(self.mach_table)
+        _require(n >= 2, "aero.mach_table", "needs at least two points")
+        _require(all(b > a for a, b in zip(self.mach_table, self.mach_table[1:])), "aero.mach_table",
+                 "must be strictly increasing")
+        _require(len(self.axial_coeff_table) == n, "aero.axial_coeff_table", "length must match mach_table")
+        _require(len(self.normal_slope_table) == n, "aero.normal_slope_table", "length must match mach_table")
+        _require(all(c >= 0 for c in self.axial_coeff_table), "aero.axial_coeff_table", "must be >= 0")
+        _require(all(c >= 0 for c in self.normal_slope_table), "aero.normal_slope_table", "must be >= 0")
+        _require(self.crossflow_drag_coeff >= 0, "aero.crossflow_drag_coeff", "must be >= 0")
+        _require(self.cp_above_base_m > 0, "aero.cp_above_base_m", "must be > 0")
+
+
+@dataclass(frozen=True)
+class WindConfig:
+    """Mean wind U(speed_min, speed_max), heading uniform; unobserved by the controller."""
+
+    speed_min_mps: float = 0.0
+    speed_max_mps: float = 15.0
+    enabled: bool = True
+    shear: bool = False                   # MIL-F-8785C log law (optional, off by default)
+    shear_ref_height_m: float = 6.096     # 20 ft
+    shear_roughness_m: float = 0.04572    # 0.15 ft
+    turbulence: bool = False              # Dryden, low altitude (optional, off by default)
+    turbulence_sigma_ratio: float = 0.1   # sigma_w = 0.1 * W20
+
+    def __post_init__(self) -> None:
+        _finite(self, "wind.")
+        _require(self.speed_min_mps >= 0, "wind.speed_min_mps", "must be >= 0")
+        _require(self.speed_max_mps >= self.speed_min_mps, "wind.speed_max_mps",
+                 f"range reversed: speed_max_mps={self.speed_max_mps} < speed_min_mps={self.speed_min_mps}")
+        _require(self.shear_ref_height_m > self.shear_roughness_m > 0, "wind.shear_roughness_m",
+                 "need 0 < roughness < reference height")
+        _require(self.turbulence_sigma_ratio >= 0, "wind.turbulence_sigma_ratio", "must be >= 0")
+
+
+@dataclass(frozen=True)
+class DispersionConfig:
+    """Optional per-episode parameter dispersions (relative 1-sigma, Gaussian clipped at 3 sigma)."""
+
+    thrust_rel: float = 0.0
+    isp_rel: float = 0.0
+    drag_rel: float = 0.0
+    cp_offset_m: float = 0.0
+    sensor_noise: bool = False
+    position_noise_m: float = 0.1
+    velocity_noise_mps: float = 0.02
+    angle_noise_deg: float = 0.02
+    rate_noise_dps: float = 0.01
+    computation_delay: bool = False       # one-control-period delay between action and actuator
+
+    def __post_init__(self) -> None:
+        _finite(self, "dispersion.")
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not isinstance(v, bool):
+                _require(v >= 0, f"dispersion.{f.name}", f"must be >= 0, got {v}")
+
+
+@dataclass(frozen=True)
+class TimingConfig:
+    control_period_s: float = 0.1
+    max_substep_s: float = 0.01
+    time_limit_s: float = 60.0
+
+    def __post_init__(self) -> None:
+        _finite(self, "timing.")
+        _require(self.control_period_s > 0, "timing.control_period_s", "must be > 0")
+        _require(0 < self.max_substep_s <= 0.01, "timing.max_substep_s", "must lie in (0, 0.01] s")
+        _require(self.time_limit_s > self.control_period_s, "timing.time_limit_s", "must exceed one control period")
+
+    @property
+    def substeps(self) -> int:
+        return max(1, math.ceil(self.control_period_s / self.max_substep_s - 1e-9))
+
+    @property
+    def substep_s(self) -> float:
+        return self.control_period_s / self.substeps
+
+
+@dataclass(frozen=True)
+class TerminationConfig:
+    """Kinematic early termination y <= y_min(vy) (paper eq. for y_min); a training-time option."""
+
+    early_termination: bool = False
+    a_max1_mps2: float = 40.0             # replaced by the measured values (sim.measure) in docs/tests
+    a_max2_mps2: float = 8.0
+
+    def __post_init__(self) -> None:
+        _finite(self, "termination.")
+        _require(self.a_max1_mps2 > 0, "termination.a_max1_mps2", "must be > 0")
+        _require(self.a_max2_mps2 > 0, "termination.a_max2_mps2", "must be > 0")
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Terminal reward max(b - log(1 + p * max e), 0) on landings; zero elsewhere."""
+
+    p: float = 0.1
+    b: float = 3.5
+
+    def __post_init__(self) -> None:
+        _finite(self, "reward.")
+        _require(self.p > 0, "reward.p", "must be > 0")
+        _require(self.b > 0, "reward.b", "must be > 0")
+
+
+_SECTIONS = {
+    "initial": InitialStateConfig,
+    "terminal": TerminalConfig,
+    "vehicle": VehicleConfig,
+    "engine": EngineConfig,
+    "actuator": ActuatorConfig,
+    "aero": AeroConfig,
+    "wind": WindConfig,
+    "dispersion": DispersionConfig,
+    "timing": TimingConfig,
+    "termination": TerminationConfig,
+    "reward": RewardConfig,
+}
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    initial: InitialStateConfig = field(default_factory=InitialStateConfig)
+    terminal: TerminalConfig = field(default_factory=TerminalConfig)
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    engine: EngineConfig = field(default_factory=EngineConfig)
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+    aero: AeroConfig = field(default_factory=AeroConfig)
+    wind: WindConfig = field(default_factory=WindConfig)
+    dispersion: DispersionConfig = field(default_factory=DispersionConfig)
+    timing: TimingConfig = field(default_factory=TimingConfig)
+    termination: TerminationConfig = field(default_factory=TerminationConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+    def __post_init__(self) -> None:
+        for name, cls in _SECTIONS.items():
+            if not isinstance(getattr(self, name), cls):
+                raise ConfigError(f"{name}: expected {cls.__name__}, got {type(getattr(self, name)).__name__}")
+        _require(self.terminal.mass_floor_kg < self.initial.mass_kg[0] - self.initial.mass_kg[1],
+                 "terminal.mass_floor_kg", "must be below the lightest initial mass")
+        _require(self.vehicle.dry_mass_kg == self.terminal.mass_floor_kg, "vehicle.dry_mass_kg",
+                 "must equal terminal.mass_floor_kg (fuel exhaustion is the mass floor)")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "PlantConfig":
+        if not isinstance(data, dict):
+            raise ConfigError(f"plant config: expected a mapping, got {type(data).__name__}")
+        unknown = set(data) - set(_SECTIONS)
+        if unknown:
+            raise ConfigError(f"plant config: unknown section(s) {sorted(unknown)}")
+        kwargs = {}
+        for name, sub in _SECTIONS.items():
+            if name not in data:
+                continue
+            section = data[name]
+            if not isinstance(section, dict):
+                raise ConfigError(f"{name}: expected a mapping")
+            names = {f.name for f in dataclasses.fields(sub)}
+            bad = set(section) - names
+            if bad:
+                raise ConfigError(f"{name}: unknown field(s) {sorted(bad)}")
+            kwargs[name] = sub(**{k: tuple(v) if isinstance(v, list) else v for k, v in section.items()})
+        return cls(**kwargs)
+
+    def replace(self, **sections: Any) -> "PlantConfig":
+        """Return a copy with sub-fields replaced, e.g. replace(wind={"enabled": False})."""
+        kwargs = {}
+        for name, changes in sections.items():
+            if name not in _SECTIONS:
+                raise ConfigError(f"plant config: unknown section {name!r}")
+            kwargs[name] = dataclasses.replace(getattr(self, name), **changes)
+        return dataclasses.replace(self, **kwargs)
