@@ -1,0 +1,193 @@
+"""Render a Graph (read from ONNX) into NAME.h and NAME.c through the Jinja2 templates in export/templates/."""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from dataclasses import dataclass
+from typing import Any
+
+import jinja2
+import numpy as np
+
+from export import tanh_approx as ta
+from export.graph import Binary, Clip, Dense, Graph, Unary
+
+EXPORTER_VERSION = "0.1.0"
+FORMAT_VERSION = 1
+TILE = 16          # outputs per register tile: 4 NEON q-registers of accumulators on the A53
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """What the controller step function needs from the policy file's metadata."""
+
+    incremental: bool
+    k: float
+    reset_action: tuple[float, ...]
+    handover: str
+    obs_dim: int = 13
+    cmd_dim: int = 4
+    cmd_names: tuple[str, ...] = ("pitch_gimbal", "yaw_gimbal", "roll_gimbal", "throttle")
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """Documentation for the header. Only stable content: no timestamps, no machine paths."""
+
+    description: str
+    lines: tuple[str, ...] = ()
+    input_names: tuple[str, ...] = ()
+    output_desc: tuple[str, ...] = ()
+    call_period: str = "not specified by the ONNX file"
+    command: str = "rajs-export c --onnx MODEL.onnx -o DIR"
+
+
+_PREFIX_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,40}$")
+
+OBS_UNITS = {
+    "x_m": "x, north, m", "y_m": "y, up (altitude), m", "z_m": "z, east, m",
+    "vx_mps": "vx, m/s", "vy_mps": "vy (up), m/s", "vz_mps": "vz, m/s",
+    "pitch_deg": "pitch phi about z, deg (vertical = 90)", "yaw_deg": "yaw psi, deg", "roll_deg": "roll gamma, deg",
+    "pitch_rate_dps": "pitch rate, deg/s", "yaw_rate_dps": "yaw rate, deg/s", "roll_rate_dps": "roll rate, deg/s",
+    "axial_load_mps2": "axial load (specific force along the body axis), m/s^2",
+}
+
+
+def check_prefix(prefix: str) -> str:
+    if not _PREFIX_RE.match(prefix):
+        raise ValueError(f"--prefix {prefix!r}: must be a C identifier of at most 41 characters")
+    return prefix
+
+
+def _floats(arr: np.ndarray, per_line: int = 8) -> str:
+    vals = [ta.c_literal(v) for v in np.asarray(arr, dtype=np.float32).reshape(-1).tolist()]
+    lines = [", ".join(vals[i:i + per_line]) for i in range(0, len(vals), per_line)]
+    return ",\n".join("    " + ln for ln in lines)
+
+
+def tile_layout(weight: np.ndarray, tile: int = TILE) -> np.ndarray:
+    """(out, in) -> flat: full tiles [t][i][k], then the remainder tile [i][k], so each tile streams contiguously."""
+    n_out, n_in = weight.shape
+    full = n_out // tile
+    parts = [weight[: full * tile].reshape(full, tile, n_in).transpose(0, 2, 1).reshape(-1)]
+    if n_out % tile:
+        parts.append(weight[full * tile:].T.reshape(-1))
+    return np.ascontiguousarray(np.concatenate(parts), dtype=np.float32)
+
+
+def weights_digest(graph: Graph) -> str:
+    h = hashlib.sha256()
+    for op in graph.ops:
+        h.update(type(op).__name__.encode() + repr(getattr(op, "op", "")).encode())
+        for name in ("weight", "bias", "const"):
+            v = getattr(op, name, None)
+            if v is not None:
+                h.update(np.ascontiguousarray(v, dtype=np.float32).tobytes())
+        for name in ("lo", "hi", "alpha", "const_first"):
+            if hasattr(op, name):
+                h.update(repr(getattr(op, name)).encode())
+    return h.hexdigest()
+
+
+def _elementwise(P: str, op: object, idx: int, n: int, tensors: list[dict[str, Any]]) -> dict[str, Any]:
+    if isinstance(op, Binary):
+        sym = {"Add": "+", "Sub": "-", "Mul": "*", "Div": "/"}[op.op]
+        if op.const.size == 1 and n != 1:
+            c = ta.c_literal(float(op.const[0]))
+        else:
+            name = f"{P}_c{idx}"
+            tensors.append({"name": name, "size": op.const.size, "body": _floats(op.const),
+                            "comment": f"op {idx} ({op.name}): {op.op} operand"})
+            c = f"{name}[j]"
+        stmt = f"x[j] = {c} {sym} x[j];" if op.const_first else f"x[j] = x[j] {sym} {c};"
+        return {"kind": "elem", "n": n, "stmt": stmt, "comment": f"op {idx}: {op.op} ({op.name})"}
+    if isinstance(op, Unary):
+        stmt = {
+            "Tanh": f"x[j] = {P}_tanh(x[j]);",
+            "Relu": "x[j] = x[j] > 0.0f ? x[j] : 0.0f;",
+            "LeakyRelu": f"x[j] = x[j] < 0.0f ? {ta.c_literal(op.alpha)} * x[j] : x[j];",
+            "Sigmoid": f"x[j] = 0.5f * {P}_tanh(0.5f * x[j]) + 0.5f;",
+        }[op.op]
+        return {"kind": "elem", "n": n, "stmt": stmt, "comment": f"op {idx}: {op.op} ({op.name})"}
+    if isinstance(op, Clip):
+        parts = []
+        if op.lo is not None:
+            lo = ta.c_literal(op.lo)
+            parts.append(f"x[j] = x[j] < {lo} ? {lo} : x[j];")
+        if op.hi is not None:
+            hi = ta.c_literal(op.hi)
+            parts.append(f"x[j] = x[j] > {hi} ? {hi} : x[j];")
+        return {"kind": "elem", "n": n, "stmt": " ".join(parts) or "(void)x[j];",
+                "comment": f"op {idx}: Clip [{op.lo}, {op.hi}] ({op.name})"}
+    raise TypeError(op)
+
+
+def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = None,
+           step: StepInfo | None = None) -> dict[str, str]:
+    """Returns {"NAME.h": text, "NAME.c": text}. Deterministic: same graph and info, same bytes."""
+    P = check_prefix(prefix)
+    model = model or ModelInfo(description=f"ONNX graph sha256 {graph.sha256}")
+    if step is not None and (step.obs_dim + (step.cmd_dim if step.incremental else 0) != graph.in_dim
+                             or graph.out_dim != step.cmd_dim):
+        raise ValueError(f"step function: graph is {graph.in_dim} -> {graph.out_dim}, the policy metadata "
+                         f"needs {step.obs_dim + (step.cmd_dim if step.incremental else 0)} -> {step.cmd_dim}")
+    tensors: list[dict[str, Any]] = []
+    ops: list[dict[str, Any]] = []
+    widths: set[int] = set()
+    n = graph.in_dim
+    dims = [graph.in_dim]
+    for idx, op in enumerate(graph.ops):
+        if isinstance(op, Dense):
+            wname, bname = f"{P}_w{idx}", f"{P}_b{idx}"
+            tensors.append({"name": wname, "size": op.weight.size, "body": _floats(tile_layout(op.weight)),
+                            "comment": f"op {idx} ({op.name}): dense {op.n_in} -> {op.n_out} weights, tiled by {TILE}"})
+            bias = op.bias if op.bias is not None else np.zeros(op.n_out, np.float32)
+            tensors.append({"name": bname, "size": op.n_out, "body": _floats(bias),
+                            "comment": f"op {idx}: bias" + ("" if op.bias is not None else " (none: +0.0f)")})
+            calls = []
+            full, rem = divmod(op.n_out, TILE)
+            if full:
+                calls.append({"width": TILE, "w_off": 0, "off": 0, "tiles": full})
+                widths.add(TILE)
+            if rem:
+                calls.append({"width": rem, "w_off": full * TILE * op.n_in, "off": full * TILE, "tiles": 1})
+                widths.add(rem)
+            ops.append({"kind": "dense", "w": wname, "b": bname, "n_in": op.n_in, "calls": calls,
+                        "comment": f"op {idx}: dense {op.n_in} -> {op.n_out} ({op.name})"})
+            n = op.n_out
+            dims.append(n)
+        else:
+            ops.append(_elementwise(P, op, idx, n, tensors))
+    uses_tanh = any(isinstance(o, Unary) and o.op in ("Tanh", "Sigmoid") for o in graph.ops)
+    net_desc = " -> ".join(str(d) for d in dims) + ", ops: " + ", ".join(
+        (o.op if hasattr(o, "op") else type(o).__name__) for o in graph.ops)
+    in_names = model.input_names or tuple(f"input {i}" for i in range(graph.in_dim))
+    input_lines = [f"[{i:2d}] {OBS_UNITS.get(nm, nm)}" for i, nm in enumerate(in_names)]
+    output_lines = list(model.output_desc) or [f"[{j}] output {j}" for j in range(graph.out_dim)]
+    ctx: dict[str, Any] = {
+        "P": P, "P_U": P.upper(), "exporter_version": EXPORTER_VERSION, "format_version": FORMAT_VERSION,
+        "tile": TILE, "model_desc": model.description, "model_lines": model.lines, "net_desc": net_desc,
+        "command": model.command, "in_dim": graph.in_dim, "out_dim": graph.out_dim,
+        "input_lines": input_lines, "output_lines": output_lines, "call_period": model.call_period,
+        "tanh_abs": f"{ta.MAX_ABS_ERROR:.1e}", "tanh_ulp": f"{ta.MAX_ULP_ERROR:.1f}",
+        "max_width": graph.max_width, "tensors": tensors, "ops": ops, "kernel_widths": sorted(widths, reverse=True),
+        "uses_tanh": uses_tanh, "tiny": ta.c_literal(ta.TINY), "clamp": ta.c_literal(ta.CLAMP),
+        "alpha": [ta.c_literal(a) for a in ta.ALPHA], "beta": [ta.c_literal(b) for b in ta.BETA],
+        "step": None,
+    }
+    if step is not None:
+        ctx["step"] = {
+            "mode": "incremental" if step.incremental else "absolute", "incremental": step.incremental,
+            "k": f"{float(np.float32(step.k)):.9g}", "k_lit": ta.c_literal(step.k),
+            "obs_dim": step.obs_dim, "cmd_dim": step.cmd_dim, "cmd_names": ", ".join(step.cmd_names),
+            "reset_action": [ta.c_literal(v) for v in step.reset_action],
+            "reset_action_str": ", ".join(ta.c_literal(v) for v in step.reset_action),
+            "handover": step.handover,
+            "handover_desc": ("applied = the guide's last command, clipped to [-1, 1]."
+                              if step.handover == "guide_command" else "applied = the reset value."),
+        }
+    env = jinja2.Environment(loader=jinja2.PackageLoader("export", "templates"), undefined=jinja2.StrictUndefined,
+                             keep_trailing_newline=True, autoescape=False)
+    return {f"{P}.h": env.get_template("policy.h.j2").render(ctx),
+            f"{P}.c": env.get_template("policy.c.j2").render(ctx)}

@@ -1,0 +1,303 @@
+"""The policy file: the seam between train/ (which writes it) and export/ (which reads it).
+
+A policy file is `torch.save` of a plain dict holding only a JSON string and float32 tensors, so
+`torch.load(weights_only=True)` reads it without unpickling code. The format is documented in
+docs/policy-format.md. Create a seeded untrained policy with
+
+    python -m train.policy --hidden 256 256 --seed 0 -o policies/untrained.pt
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import torch
+from torch import nn
+
+FORMAT = "rajs-policy"
+VERSION = 1
+PLANT_OBS_DIM = 13
+ACT_DIM = 4
+ACTIVATIONS = ("tanh", "relu", "leaky_relu", "sigmoid")
+LEAKY_RELU_ALPHA = 0.01
+OBS_NAMES = (
+    "x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps", "pitch_deg", "yaw_deg", "roll_deg",
+    "pitch_rate_dps", "yaw_rate_dps", "roll_rate_dps", "axial_load_mps2",
+)
+ACT_NAMES = ("pitch_gimbal", "yaw_gimbal", "roll_gimbal", "throttle")
+
+
+class PolicyFileError(ValueError):
+    """A policy file is missing, corrupt, truncated or inconsistent; the message names file and problem."""
+
+
+@dataclass(frozen=True)
+class ActionMode:
+    """absolute: the network outputs the command. incremental: it outputs Δa, a' = clip(a + k·Δa, −1, 1)."""
+
+    mode: str = "incremental"
+    k: float = 0.4
+    reset_action: tuple[float, ...] = (0.0, 0.0, 0.0, 0.5)   # applied action at reset
+    handover: str = "guide_command"   # at a guide-to-policy handover: "guide_command" or "reset_action"
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("absolute", "incremental"):
+            raise ValueError(f"action_mode.mode: must be 'absolute' or 'incremental', got {self.mode!r}")
+        if not (math.isfinite(self.k) and 0.0 < self.k <= 2.0):
+            raise ValueError(f"action_mode.k: must lie in (0, 2], got {self.k!r}")
+        if len(self.reset_action) != ACT_DIM or not all(
+                math.isfinite(v) and -1.0 <= v <= 1.0 for v in self.reset_action):
+            raise ValueError(f"action_mode.reset_action: need {ACT_DIM} values in [-1, 1], got {self.reset_action!r}")
+        if self.handover not in ("guide_command", "reset_action"):
+            raise ValueError(f"action_mode.handover: must be 'guide_command' or 'reset_action', got {self.handover!r}")
+
+    @property
+    def incremental(self) -> bool:
+        return self.mode == "incremental"
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    """Network shape and everything needed to run it, except the tensors."""
+
+    hidden: tuple[int, ...] = (256, 256)
+    activation: str = "tanh"
+    obs_clip: float = 10.0
+    action_clip: float = 1.0
+    action_mode: ActionMode = field(default_factory=ActionMode)
+    plant_config: dict[str, Any] = field(default_factory=dict)
+    name: str = "untrained"
+    seed: int | None = None
+
+    def __post_init__(self) -> None:
+        if not self.hidden or not all(isinstance(h, int) and 1 <= h <= 4096 for h in self.hidden):
+            raise ValueError(f"hidden: need one or more layer sizes in [1, 4096], got {self.hidden!r}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation: must be one of {ACTIVATIONS}, got {self.activation!r}")
+        if not (math.isfinite(self.obs_clip) and self.obs_clip > 0):
+            raise ValueError(f"obs_clip: must be finite and > 0, got {self.obs_clip!r}")
+        if not (math.isfinite(self.action_clip) and self.action_clip > 0):
+            raise ValueError(f"action_clip: must be finite and > 0, got {self.action_clip!r}")
+        if not isinstance(self.plant_config, dict):
+            raise ValueError("plant_config: must be a mapping (PlantConfig.to_dict())")
+
+    @property
+    def obs_dim(self) -> int:
+        return PLANT_OBS_DIM + (ACT_DIM if self.action_mode.incremental else 0)
+
+    @property
+    def layer_sizes(self) -> tuple[int, ...]:
+        return (self.obs_dim, *self.hidden, ACT_DIM)
+
+    def to_json(self) -> dict[str, Any]:
+        am = self.action_mode
+        return {
+            "format": FORMAT, "version": VERSION, "name": self.name, "seed": self.seed,
+            "obs_dim": self.obs_dim, "act_dim": ACT_DIM, "hidden": list(self.hidden),
+            "activation": self.activation, "obs_clip": self.obs_clip, "action_clip": self.action_clip,
+            "action_mode": {"mode": am.mode, "k": am.k, "reset_action": list(am.reset_action),
+                            "handover": am.handover},
+            "obs_names": list(OBS_NAMES) + ([f"applied_{n}" for n in ACT_NAMES] if am.incremental else []),
+            "act_names": list(ACT_NAMES),
+            "plant_config": self.plant_config,
+        }
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any]) -> "PolicySpec":
+        am = d["action_mode"]
+        spec = cls(hidden=tuple(int(h) for h in d["hidden"]), activation=d["activation"],
+                   obs_clip=float(d["obs_clip"]), action_clip=float(d["action_clip"]),
+                   action_mode=ActionMode(mode=am["mode"], k=float(am["k"]),
+                                          reset_action=tuple(float(v) for v in am["reset_action"]),
+                                          handover=am["handover"]),
+                   plant_config=d["plant_config"], name=str(d.get("name", "")), seed=d.get("seed"))
+        if d["obs_dim"] != spec.obs_dim or d["act_dim"] != ACT_DIM:
+            raise ValueError(f"obs_dim/act_dim {d['obs_dim']}/{d['act_dim']} disagree with the action mode "
+                             f"(expected {spec.obs_dim}/{ACT_DIM})")
+        return spec
+
+
+@dataclass(frozen=True)
+class Policy:
+    spec: PolicySpec
+    weights: tuple[torch.Tensor, ...]   # (out, in) per layer, float32
+    biases: tuple[torch.Tensor, ...]    # (out,) per layer
+    obs_mean: torch.Tensor              # (obs_dim,)
+    obs_std: torch.Tensor               # (obs_dim,), > 0
+
+    def __post_init__(self) -> None:
+        sizes = self.spec.layer_sizes
+        if len(self.weights) != len(sizes) - 1 or len(self.biases) != len(sizes) - 1:
+            raise ValueError(f"expected {len(sizes) - 1} layers for sizes {sizes}, got {len(self.weights)}")
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            _check_tensor(f"layers.{i}.weight", w, (sizes[i + 1], sizes[i]))
+            _check_tensor(f"layers.{i}.bias", b, (sizes[i + 1],))
+        _check_tensor("obs_mean", self.obs_mean, (self.spec.obs_dim,))
+        _check_tensor("obs_std", self.obs_std, (self.spec.obs_dim,))
+        if not bool((self.obs_std > 0).all()):
+            raise ValueError("obs_std: every entry must be > 0")
+
+    def module(self) -> "PolicyModule":
+        return PolicyModule(self)
+
+
+def _check_tensor(name: str, t: Any, shape: tuple[int, ...]) -> None:
+    if not isinstance(t, torch.Tensor):
+        raise ValueError(f"{name}: expected a tensor, got {type(t).__name__}")
+    if t.dtype != torch.float32:
+        raise ValueError(f"{name}: expected float32, got {t.dtype}")
+    if tuple(t.shape) != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {tuple(t.shape)}")
+    if not bool(torch.isfinite(t).all()):
+        raise ValueError(f"{name}: holds NaN or Inf")
+
+
+class PolicyModule(nn.Module):
+    """obs -> (obs − mean)/std -> clip -> MLP -> action mean -> clip. Deterministic (the mean action)."""
+
+    def __init__(self, policy: Policy) -> None:
+        super().__init__()
+        spec = policy.spec
+        self.register_buffer("obs_mean", policy.obs_mean.clone())
+        self.register_buffer("obs_std", policy.obs_std.clone())
+        self.obs_clip = float(spec.obs_clip)
+        self.action_clip = float(spec.action_clip)
+        self.activation = spec.activation
+        self.layers = nn.ModuleList()
+        for w, b in zip(policy.weights, policy.biases):
+            lin = nn.Linear(w.shape[1], w.shape[0])
+            with torch.no_grad():
+                lin.weight.copy_(w)
+                lin.bias.copy_(b)
+            self.layers.append(lin)
+
+    def _act(self, x: torch.Tensor) -> torch.Tensor:
+        if self.activation == "tanh":
+            return torch.tanh(x)
+        if self.activation == "relu":
+            return torch.relu(x)
+        if self.activation == "sigmoid":
+            return torch.sigmoid(x)
+        return nn.functional.leaky_relu(x, LEAKY_RELU_ALPHA)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        x = (obs - self.obs_mean) / self.obs_std
+        x = torch.clamp(x, -self.obs_clip, self.obs_clip)
+        for i, lin in enumerate(self.layers):
+            x = lin(x)
+            if i < len(self.layers) - 1:
+                x = self._act(x)
+        return torch.clamp(x, -self.action_clip, self.action_clip)
+
+
+def _default_normalizer(obs_dim: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """A plausible, non-trivial normalizer (rough scales of a 2 km landing) until the trainer fits one."""
+    mean = [50.0, 1000.0, 0.0, 10.0, -150.0, 0.0, 90.0, 0.0, 0.0, 0.0, 0.0, 0.0, 15.0]
+    std = [300.0, 600.0, 300.0, 30.0, 100.0, 30.0, 1.5, 1.5, 1.5, 0.5, 0.5, 0.5, 10.0]
+    if obs_dim > PLANT_OBS_DIM:
+        mean += [0.0, 0.0, 0.0, 0.5]
+        std += [0.5, 0.5, 0.5, 0.3]
+    return torch.tensor(mean, dtype=torch.float32), torch.tensor(std, dtype=torch.float32)
+
+
+def untrained(spec: PolicySpec, seed: int) -> Policy:
+    """Seeded PyTorch-default-style init (uniform ±1/sqrt(fan_in)); same seed, same bits."""
+    gen = torch.Generator().manual_seed(seed)
+    sizes = spec.layer_sizes
+    ws, bs = [], []
+    for n_in, n_out in zip(sizes[:-1], sizes[1:]):
+        bound = 1.0 / math.sqrt(n_in)
+        ws.append((torch.rand((n_out, n_in), generator=gen, dtype=torch.float64) * 2 - 1).mul(bound).float())
+        bs.append((torch.rand((n_out,), generator=gen, dtype=torch.float64) * 2 - 1).mul(bound).float())
+    mean, std = _default_normalizer(spec.obs_dim)
+    return Policy(spec=spec, weights=tuple(ws), biases=tuple(bs), obs_mean=mean, obs_std=std)
+
+
+def save(policy: Policy, path: str | os.PathLike[str]) -> None:
+    """Write atomically (temp file + os.replace) so a crash never leaves a half-written policy."""
+    path = Path(path)
+    tensors = {"obs_mean": policy.obs_mean, "obs_std": policy.obs_std}
+    for i, (w, b) in enumerate(zip(policy.weights, policy.biases)):
+        tensors[f"layers.{i}.weight"] = w.contiguous()
+        tensors[f"layers.{i}.bias"] = b.contiguous()
+    blob = {"format": FORMAT, "metadata": json.dumps(policy.spec.to_json(), sort_keys=True), "tensors": tensors}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    os.close(fd)
+    try:
+        torch.save(blob, tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def load(path: str | os.PathLike[str], plant_config: dict[str, Any] | None = None) -> Policy:
+    """Load and validate; refuse anything wrong with a PolicyFileError naming the file and the problem.
+
+    plant_config: if given (PlantConfig.to_dict()), the policy must have been made for exactly that plant.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise PolicyFileError(f"{path}: no such policy file")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises many types for truncated/corrupt zips and refused pickles
+        raise PolicyFileError(f"{path}: not a readable policy file (corrupt or truncated?): "
+                              f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}") from None
+    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
+        raise PolicyFileError(f"{path}: not a {FORMAT} file (missing format marker)")
+    try:
+        meta = json.loads(blob["metadata"])
+        if meta.get("version") != VERSION:
+            raise ValueError(f"unsupported version {meta.get('version')!r} (this reader knows {VERSION})")
+        spec = PolicySpec.from_json(meta)
+        t = blob["tensors"]
+        n = len(spec.layer_sizes) - 1
+        expected = {"obs_mean", "obs_std"} | {f"layers.{i}.{p}" for i in range(n) for p in ("weight", "bias")}
+        if set(t) != expected:
+            raise ValueError(f"tensor names {sorted(t)} do not match the metadata's {n} layers")
+        policy = Policy(spec=spec, weights=tuple(t[f"layers.{i}.weight"] for i in range(n)),
+                        biases=tuple(t[f"layers.{i}.bias"] for i in range(n)),
+                        obs_mean=t["obs_mean"], obs_std=t["obs_std"])
+    except PolicyFileError:
+        raise
+    except (KeyError, TypeError, ValueError, json.JSONDecodeError) as e:
+        raise PolicyFileError(f"{path}: invalid policy: {type(e).__name__}: {e}") from None
+    if plant_config is not None and policy.spec.plant_config != json.loads(json.dumps(plant_config)):
+        raise PolicyFileError(f"{path}: made for a different plant configuration than the one given")
+    return policy
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m train.policy", description="Create a seeded untrained policy file.")
+    p.add_argument("--hidden", type=int, nargs="+", default=[256, 256])
+    p.add_argument("--activation", choices=ACTIVATIONS, default="tanh")
+    p.add_argument("--action-mode", choices=("incremental", "absolute"), default="incremental")
+    p.add_argument("--k", type=float, default=0.4)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-o", "--output", required=True)
+    a = p.parse_args(argv)
+    try:
+        from sim.config import PlantConfig
+        spec = PolicySpec(hidden=tuple(a.hidden), activation=a.activation,
+                          action_mode=ActionMode(mode=a.action_mode, k=a.k),
+                          plant_config=PlantConfig().to_dict(), seed=a.seed)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    save(untrained(spec, a.seed), a.output)
+    print(f"wrote {a.output}: sizes {spec.layer_sizes}, {spec.activation}, {spec.action_mode.mode}, seed {a.seed}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
