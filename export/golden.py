@@ -41,9 +41,9 @@ def tanh(x: torch.Tensor) -> torch.Tensor:
 
 
 def _dense(op: Dense, x: torch.Tensor) -> torch.Tensor:
-    w = torch.from_numpy(op.weight)
+    w = torch.tensor(op.weight)
     if op.bias is not None:
-        acc = torch.from_numpy(op.bias).expand(x.shape[0], op.n_out).clone()
+        acc = torch.tensor(op.bias).expand(x.shape[0], op.n_out).clone()
     else:
         acc = torch.zeros((x.shape[0], op.n_out), dtype=torch.float32)
     for i in range(op.n_in):
@@ -56,7 +56,7 @@ def _apply(op: object, x: torch.Tensor) -> torch.Tensor:
     if isinstance(op, Dense):
         return _dense(op, x)
     if isinstance(op, Binary):
-        c = torch.from_numpy(op.const)
+        c = torch.tensor(op.const)
         a, b = (c, x) if op.const_first else (x, c)
         return {"Add": torch.add, "Sub": torch.sub, "Mul": torch.mul, "Div": torch.div}[op.op](a, b)
     if isinstance(op, Unary):
