@@ -337,7 +337,5 @@ def read_model(model: onnx.ModelProto, sha256: str | None = None) -> Graph:
     if tuple(out_decl) != tuple(shape):
         raise GraphError(f"output {g.output[0].name!r}: declared shape {out_decl} but the graph computes {shape}")
     out_dim = _vector_shape(tuple(shape), f"output {g.output[0].name!r}")
-    if not any(isinstance(o, Dense) for o in ops) and not ops:
-        raise GraphError("graph computes nothing")
     return Graph(tuple(ops), in_dim, out_dim, int(opset), f"{model.producer_name} {model.producer_version}".strip(),
                  sha256)

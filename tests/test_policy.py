@@ -1,0 +1,115 @@
+"""The policy file format (train/policy.py): round trip, determinism, validation, the committed default."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+import pytest
+import torch
+
+from train import policy as P
+from tests.export_helpers import DEFAULT_POLICY
+
+
+def _spec(**kw: object) -> P.PolicySpec:
+    return P.PolicySpec(hidden=(8, 6), plant_config={"timing": {"control_period_s": 0.1}}, **kw)  # type: ignore[arg-type]
+
+
+def test_round_trip_and_weights_only(tmp_path: Path) -> None:
+    pol = P.untrained(_spec(), seed=3)
+    f = tmp_path / "p.pt"
+    P.save(pol, f)
+    blob = torch.load(f, weights_only=True)          # plain tensors + JSON, no pickled objects
+    assert json.loads(blob["metadata"])["hidden"] == [8, 6]
+    back = P.load(f)
+    assert back.spec == pol.spec
+    for a, b in zip(back.weights + back.biases, pol.weights + pol.biases):
+        assert torch.equal(a, b)
+
+
+def test_same_seed_same_bits_other_seed_differs() -> None:
+    a, b, c = (P.untrained(_spec(), s) for s in (1, 1, 2))
+    assert all(torch.equal(x, y) for x, y in zip(a.weights, b.weights))
+    assert not torch.equal(a.weights[0], c.weights[0])
+
+
+def test_committed_default_policy() -> None:
+    pol = P.load(DEFAULT_POLICY)
+    s = pol.spec
+    assert s.layer_sizes == (17, 256, 256, 4) and s.activation == "tanh"
+    assert s.action_mode.mode == "incremental" and s.action_mode.k == pytest.approx(0.4)
+    assert not torch.allclose(pol.obs_mean, torch.zeros_like(pol.obs_mean))      # non-trivial normalizer
+    assert not torch.allclose(pol.obs_std, torch.ones_like(pol.obs_std))
+    from sim.config import PlantConfig
+    PlantConfig.from_dict(s.plant_config)          # records a valid plant configuration
+    P.load(DEFAULT_POLICY, plant_config=s.plant_config)
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(P.PolicyFileError, match="nope.pt: no such policy file"):
+        P.load(tmp_path / "nope.pt")
+
+
+def test_truncated_and_corrupt(tmp_path: Path) -> None:
+    data = DEFAULT_POLICY.read_bytes()
+    (tmp_path / "trunc.pt").write_bytes(data[: len(data) // 2])
+    with pytest.raises(P.PolicyFileError, match="trunc.pt: not a readable policy file"):
+        P.load(tmp_path / "trunc.pt")
+    (tmp_path / "junk.pt").write_bytes(b"\x00garbage" * 100)
+    with pytest.raises(P.PolicyFileError, match="junk.pt"):
+        P.load(tmp_path / "junk.pt")
+
+
+def test_arbitrary_pickle_refused(tmp_path: Path) -> None:
+    f = tmp_path / "pickle.pt"
+    torch.save({"format": P.FORMAT, "x": _spec()}, f)          # a pickled dataclass
+    with pytest.raises(P.PolicyFileError, match="pickle.pt"):
+        P.load(f)
+
+
+def test_inconsistent_tensors_named(tmp_path: Path) -> None:
+    pol = P.untrained(_spec(), 0)
+    f = tmp_path / "bad.pt"
+    P.save(pol, f)
+    blob = torch.load(f, weights_only=True)
+    blob["tensors"]["layers.1.weight"] = torch.zeros(6, 9)
+    torch.save(blob, f)
+    with pytest.raises(P.PolicyFileError, match=r"bad.pt: .*layers.1.weight: expected shape \(6, 8\)"):
+        P.load(f)
+    blob["tensors"]["layers.1.weight"] = torch.full((6, 8), float("nan"))
+    torch.save(blob, f)
+    with pytest.raises(P.PolicyFileError, match="NaN"):
+        P.load(f)
+    meta = json.loads(blob["metadata"])
+    meta["version"] = 99
+    blob["metadata"] = json.dumps(meta)
+    torch.save(blob, f)
+    with pytest.raises(P.PolicyFileError, match="unsupported version"):
+        P.load(f)
+
+
+def test_plant_mismatch_refused(tmp_path: Path) -> None:
+    f = tmp_path / "p.pt"
+    P.save(P.untrained(_spec(), 0), f)
+    with pytest.raises(P.PolicyFileError, match="different plant configuration"):
+        P.load(f, plant_config={"timing": {"control_period_s": 0.2}})
+
+
+def test_spec_validation() -> None:
+    with pytest.raises(ValueError, match="activation"):
+        _spec(activation="gelu")
+    with pytest.raises(ValueError, match="action_mode.k"):
+        P.ActionMode(k=0.0)
+    with pytest.raises(ValueError, match="reset_action"):
+        P.ActionMode(reset_action=(0.0, 0.0, 2.0, 0.0))
+
+
+def test_cli_creates_seeded_policy(tmp_path: Path) -> None:
+    out = tmp_path / "sub" / "u.pt"
+    assert P.main(["--hidden", "32", "16", "--seed", "5", "--activation", "relu", "-o", str(out)]) == 0
+    pol = P.load(out)
+    assert pol.spec.layer_sizes == (17, 32, 16, 4) and pol.spec.seed == 5
+    assert P.main(["--hidden", "0", "-o", str(tmp_path / "x.pt")]) == 2
+    assert not (tmp_path / "x.pt").exists()
