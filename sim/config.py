@@ -114,7 +114,7 @@ class VehicleConfig:
 class EngineConfig:
     """Three gimballed engines: a centre engine on the axis, two outer engines at ±outer_offset_m on body y."""
 
-    max_thrust_per_engine_n: float = 830e3
+    max_thrust_per_engine_n: float = 800e3
     throttle_floor: float = 0.4
     isp_s: float = 285.0
     thrust_lag_s: float = 0.15            # first-order lag of each engine's thrust on its command
@@ -138,8 +138,8 @@ class EngineConfig:
 class ActuatorConfig:
     """Equivalent gimbal channels (pitch, yaw, roll): first-order servo with rate and position limits."""
 
-    max_deflection_deg: float = 6.0
-    max_rate_dps: float = 30.0
+    max_deflection_deg: float = 8.0
+    max_rate_dps: float = 40.0
     lag_s: float = 0.05
 
     def __post_init__(self) -> None:
@@ -156,7 +156,7 @@ class AeroConfig:
     mach_table: tuple[float, ...] = (0.0, 0.4, 0.6, 0.8, 0.9, 1.0, 1.1, 1.3)
     axial_coeff_table: tuple[float, ...] = (0.70, 0.72, 0.76, 0.84, 0.95, 1.10, 1.12, 1.05)
     normal_slope_table: tuple[float, ...] = (2.0, 2.0, 2.05, 2.15, 2.3, 2.5, 2.45, 2.3)  # C_N_alpha, 1/rad
-    crossflow_drag_coeff: float = 1.2     # Jorgensen's C_dc for the sin²α term on the planform area
+    crossflow_drag_coeff: float = 0.35    # η·C_dc of Jorgensen's sin²α term on the planform area (supercritical crossflow)
     cp_above_base_m: float = 22.0         # centre of pressure above the base (above the CoM: stable tail-first)
     enabled: bool = True
 

@@ -1,0 +1,487 @@
+"""Batched 6-DOF rocket landing plant: N environments stepped at once in numpy (the training path).
+
+State per environment (rows of a (14, N) array, so each variable is contiguous):
+  0-2 CoM position (m, world), 3-5 CoM velocity (m/s), 6-9 attitude quaternion (w, x, y, z, body to
+  world), 10-12 body rates p, q, r (rad/s, about body x, y, z), 13 mass (kg).
+Hidden states beside it: three gimbal-channel deflections (rad), centre and outer engine thrust as a
+fraction of full thrust, the latched stage flag, wind and turbulence. None is observed.
+
+Integration: the policy's command is held for a control period; each substep first advances the servo
+and engine lags exactly (first-order, rate-limited), then the rigid body with Heun's method (RK2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import seeding
+from .atmosphere import isa
+from .baseline import BaselineController
+from .config import G0_MPS2, PlantConfig
+from .frames import (body_rates_to_euler_rates, dcm_to_euler, euler_rates_to_body_rates, euler_to_quat,
+                     quat_to_dcm)
+from .terminal import ACTION_DIM, OBS_DIM, Reason, normalized_errors, physical_errors, success, \
+    terminal_reward, y_min_m
+
+# Random streams: one per sampled quantity, so adding one never shifts the others.
+_STREAMS = {"x": 1, "y": 2, "z": 3, "vx": 4, "vy": 5, "vz": 6, "pitch": 7, "yaw": 8, "roll": 9,
+            "pitch_rate": 10, "yaw_rate": 11, "roll_rate": 12, "mass": 13, "wind_speed": 14,
+            "wind_heading": 15, "thrust": 16, "isp": 17, "drag": 18, "cp": 19, "turb": 20, "noise": 40}
+N_STATE = 14
+_DEG = math.pi / 180.0
+
+
+@dataclass
+class _Params:
+    """Per-environment constants sampled at reset (dispersions and wind)."""
+
+    thrust_scale: np.ndarray
+    isp_scale: np.ndarray
+    drag_scale: np.ndarray
+    cp_offset_m: np.ndarray
+    wind_x_mps: np.ndarray
+    wind_z_mps: np.ndarray
+
+
+class RocketCore:
+    """Steps N rocket landings at once. Finished environments stay frozen until they are reset."""
+
+    def __init__(self, config: PlantConfig | None = None, num_envs: int = 1):
+        if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs: must be a positive integer, got {num_envs!r}")
+        self.config = config if config is not None else PlantConfig()
+        if not isinstance(self.config, PlantConfig):
+            raise TypeError(f"config: expected PlantConfig, got {type(self.config).__name__}")
+        self.num_envs = n = int(num_envs)
+        c = self.config
+        self.dt = c.timing.substep_s
+        self.substeps = c.timing.substeps
+        self._ref_area = math.pi * c.vehicle.diameter_m**2 / 4.0
+        # Jorgensen's crossflow term uses the planform area L·D against the base reference area.
+        self._crossflow = c.aero.crossflow_drag_coeff * c.vehicle.length_m * c.vehicle.diameter_m / self._ref_area
+        self._mach = np.asarray(c.aero.mach_table)
+        self._ca = np.asarray(c.aero.axial_coeff_table)
+        self._cna = np.asarray(c.aero.normal_slope_table)
+        self._delta_max = c.actuator.max_deflection_deg * _DEG
+        self._servo_alpha = -math.expm1(-self.dt / c.actuator.lag_s)
+        self._servo_step = c.actuator.max_rate_dps * _DEG * self.dt
+        self._engine_alpha = -math.expm1(-self.dt / c.engine.thrust_lag_s)
+        self._decay_alpha = -math.expm1(-self.dt / c.engine.shutdown_decay_s)
+
+        self.Y = np.zeros((N_STATE, n))
+        self.Y[6] = 1.0
+        self.Y[13] = c.initial.mass_kg[0]
+        self.delta = np.zeros((3, n))
+        self.thrust_centre = np.zeros(n)
+        self.thrust_outer = np.zeros(n)
+        self.stage2 = np.zeros(n, dtype=bool)
+        self.turb = np.zeros((3, n))
+        self.axial_load = np.zeros(n)
+        self.time_s = np.zeros(n)
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.seeds = np.zeros(n, dtype=np.int64)
+        self.episode_ids = np.zeros(n, dtype=np.int64)
+        self.reason = np.zeros(n, dtype=np.int8)
+        self.done = np.ones(n, dtype=bool)          # nothing to step until reset
+        self.applied = np.zeros((n, ACTION_DIM))
+        self._applied_prev = np.zeros((n, ACTION_DIM))
+        self._pending = np.zeros((n, ACTION_DIM))
+        self.f2_sum = np.zeros(n)
+        self.terminal_obs = np.full((n, OBS_DIM), np.nan)
+        self.terminal_mass_kg = np.full(n, np.nan)
+        self._Y_term = np.zeros((N_STATE, n))
+        self._obs = np.zeros((n, OBS_DIM))
+        self.p = _Params(*(np.zeros(n) for _ in range(6)))
+        self.p.thrust_scale[:] = self.p.isp_scale[:] = self.p.drag_scale[:] = 1.0
+        self.baseline = BaselineController(self.config, n)
+
+    # ----------------------------------------------------------------------------------------- reset
+    def reset(self, seed: int, episode_ids: np.ndarray | None = None,
+              env_indices: np.ndarray | None = None) -> np.ndarray:
+        """Start episodes (seed, episode_ids[k]) in environments env_indices[k] (default: all, ids 0..N-1).
+
+        Returns the full (N, 13) observation array.
+        """
+        n = self.num_envs
+        idx = np.arange(n) if env_indices is None else np.asarray(env_indices, dtype=np.int64)
+        ids = np.arange(idx.size) if episode_ids is None else np.asarray(episode_ids, dtype=np.int64)
+        if ids.shape != idx.shape:
+            raise ValueError(f"episode_ids: shape {ids.shape} does not match env_indices {idx.shape}")
+        if idx.size and (idx.min() < 0 or idx.max() >= n):
+            raise ValueError(f"env_indices: must lie in [0, {n})")
+        seed = int(seed)
+        c, ini = self.config, self.config.initial
+
+        def draw(name: str, rng: tuple[float, float]) -> np.ndarray:
+            return seeding.centred(seed, ids, _STREAMS[name], *rng)
+
+        base = np.stack([draw("x", ini.x_m), draw("y", ini.y_m), draw("z", ini.z_m)])
+        vbase = np.stack([draw("vx", ini.vx_mps), draw("vy", ini.vy_mps), draw("vz", ini.vz_mps)])
+        pitch, yaw, roll = (draw(k, getattr(ini, f)) * _DEG for k, f in
+                            (("pitch", "pitch_deg"), ("yaw", "yaw_deg"), ("roll", "roll_deg")))
+        rates = [draw(k, getattr(ini, f)) * _DEG for k, f in
+                 (("pitch_rate", "pitch_rate_dps"), ("yaw_rate", "yaw_rate_dps"), ("roll_rate", "roll_rate_dps"))]
+        mass = draw("mass", ini.mass_kg)
+        q = euler_to_quat(pitch, yaw, roll)
+        w_b = euler_rates_to_body_rates(*rates, yaw, roll)
+        r = quat_to_dcm(q)
+        x_cg = self._cg_height(mass)
+        # CoM = base + x_cg·(body axis); v_cm = v_base − ω × (−x_cg·e_x), written in world axes.
+        cm = base + x_cg * np.stack([r[0], r[3], r[6]])
+        rel_b = np.stack([np.zeros_like(x_cg), -x_cg * w_b[2], x_cg * w_b[1]])   # ω_b × (−x_cg e_x)
+        rel_w = np.stack([r[0] * rel_b[0] + r[1] * rel_b[1] + r[2] * rel_b[2],
+                          r[3] * rel_b[0] + r[4] * rel_b[1] + r[5] * rel_b[2],
+                          r[6] * rel_b[0] + r[7] * rel_b[1] + r[8] * rel_b[2]])
+        self.Y[0:3, idx] = cm
+        self.Y[3:6, idx] = vbase - rel_w
+        self.Y[6:10, idx] = q
+        self.Y[10:13, idx] = w_b
+        self.Y[13, idx] = mass
+
+        w = c.wind
+        if w.enabled:
+            speed = w.speed_min_mps + (w.speed_max_mps - w.speed_min_mps) * seeding.uniform01(seed, ids, _STREAMS["wind_speed"])
+        else:
+            speed = np.zeros(idx.size)
+        heading = 2 * math.pi * seeding.uniform01(seed, ids, _STREAMS["wind_heading"])
+        self.p.wind_x_mps[idx] = speed * np.cos(heading)
+        self.p.wind_z_mps[idx] = speed * np.sin(heading)
+        d = c.dispersion
+
+        def gauss(name: str) -> np.ndarray:
+            return np.clip(seeding.normal(seed, ids, _STREAMS[name]), -3.0, 3.0)
+
+        self.p.thrust_scale[idx] = 1.0 + d.thrust_rel * gauss("thrust")
+        self.p.isp_scale[idx] = 1.0 + d.isp_rel * gauss("isp")
+        self.p.drag_scale[idx] = np.maximum(1.0 + d.drag_rel * gauss("drag"), 0.0)
+        self.p.cp_offset_m[idx] = d.cp_offset_m * gauss("cp")
+
+        # Engines start lit at the throttle floor: the landing burn is being commanded when control begins.
+        floor = c.engine.throttle_floor
+        self.delta[:, idx] = 0.0
+        self.thrust_centre[idx] = floor
+        self.thrust_outer[idx] = floor
+        self.stage2[idx] = False
+        self.turb[:, idx] = 0.0
+        self.time_s[idx] = 0.0
+        self.steps[idx] = 0
+        self.seeds[idx] = seed
+        self.episode_ids[idx] = ids
+        self.reason[idx] = Reason.RUNNING
+        self.done[idx] = False
+        initial_action = np.array([0.0, 0.0, 0.0, -1.0])
+        self.applied[idx] = initial_action
+        self._applied_prev[idx] = initial_action
+        self._pending[idx] = initial_action
+        self.f2_sum[idx] = 0.0
+        self.terminal_obs[idx] = np.nan
+        self.terminal_mass_kg[idx] = np.nan
+        self.baseline.reset(idx)
+        self.axial_load[idx] = self._axial_load_now(idx)
+        self._obs[idx] = self._observe(self.Y[:, idx], self.axial_load[idx])
+        return self.observation()
+
+    # ------------------------------------------------------------------------------------------ step
+    def step(self, action: np.ndarray, use_baseline: np.ndarray | None = None):
+        """Advance every running environment one control period.
+
+        action: (N, 4) commands in [−1, 1] (clipped); use_baseline: optional (N,) mask of environments
+        that fly the built-in baseline controller this step instead of `action` (may change every step).
+        Returns obs (N, 13), reward (N,), terminated (N,), truncated (N,), info.
+        """
+        n = self.num_envs
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (n, ACTION_DIM):
+            raise ValueError(f"action: expected shape ({n}, {ACTION_DIM}), got {a.shape}")
+        bad = ~np.isfinite(a).all(axis=1)
+        if use_baseline is not None:
+            mask = np.asarray(use_baseline, dtype=bool)
+            if mask.shape != (n,):
+                raise ValueError(f"use_baseline: expected shape ({n},), got {mask.shape}")
+            bad &= ~mask
+        if bad.any():
+            raise ValueError(f"action: NaN or Inf for environment indices {np.flatnonzero(bad).tolist()}")
+        if use_baseline is not None:
+            wind = np.stack([self.p.wind_x_mps, self.p.wind_z_mps], axis=1)
+            guide = self.baseline.act(self._obs, applied=self.applied, wind=wind)
+            a = np.where(mask[:, None], guide, a)
+        a = np.clip(a, -1.0, 1.0)
+        c = self.config
+        if c.dispersion.computation_delay:
+            a, self._pending = self._pending, a.copy()
+        active = ~self.done
+        # F2 per control period: |a_t + a_{t−2} − 2 a_{t−1}|, averaged over the four channels.
+        second = np.abs(a + self._applied_prev - 2.0 * self.applied).mean(axis=1)
+        self.f2_sum += np.where(active & (self.steps >= 1), second, 0.0)
+        self._applied_prev = np.where(active[:, None], self.applied, self._applied_prev)
+        self.applied = np.where(active[:, None], a, self.applied)
+
+        delta_cmd = self.applied[:, :3].T * self._delta_max
+        floor = c.engine.throttle_floor
+        throttle_cmd = floor + (1.0 - floor) * 0.5 * (self.applied[:, 3] + 1.0)
+        if c.wind.turbulence:
+            self._advance_turbulence()
+        newly = np.zeros(n, dtype=bool)
+        dt = self.dt
+        for _ in range(self.substeps):
+            step = np.clip((delta_cmd - self.delta) * self._servo_alpha, -self._servo_step, self._servo_step)
+            self.delta = np.clip(self.delta + step, -self._delta_max, self._delta_max)
+            self.thrust_centre += (throttle_cmd - self.thrust_centre) * self._engine_alpha
+            outer_target = np.where(self.stage2, 0.0, throttle_cmd)
+            outer_alpha = np.where(self.stage2, self._decay_alpha, self._engine_alpha)
+            self.thrust_outer += (outer_target - self.thrust_outer) * outer_alpha
+            ctx = self._substep_context()
+            y_prev, nx_prev = self.Y, self.axial_load
+            k1, _ = self._derivatives(y_prev, ctx)
+            y_pred = y_prev + dt * k1
+            k2, nx = self._derivatives(y_pred, ctx)
+            y_new = y_prev + (0.5 * dt) * (k1 + k2)
+            y_new[6:10] /= np.sqrt((y_new[6:10] ** 2).sum(axis=0))
+            self.Y, self.axial_load = y_new, nx
+            base_y, base_vy = self._base_vertical(y_new)
+            self.stage2 |= base_vy >= c.engine.switch_vy_mps
+            running = active & ~newly
+            landed = running & (base_y <= 0.0)
+            fuel = running & ~landed & (y_new[13] <= c.terminal.mass_floor_kg)
+            rev = running & ~landed & ~fuel & (base_vy > 0.0)
+            ended = landed | fuel | rev
+            if c.termination.early_termination:
+                ymin = y_min_m(base_vy, c.engine.switch_vy_mps, c.termination.a_max1_mps2, c.termination.a_max2_mps2)
+                early = running & ~ended & (base_y <= ymin)
+                ended |= early
+            else:
+                early = None
+            if ended.any():
+                self._record_ends(y_prev, nx_prev, landed, fuel, rev, early)
+                newly |= ended
+        self.time_s += np.where(active, c.timing.control_period_s, 0.0)
+        self.steps += active
+        truncated = active & ~newly & (self.time_s >= c.timing.time_limit_s - 1e-9)
+        if truncated.any():
+            tidx = np.flatnonzero(truncated)
+            self.reason[tidx] = Reason.TIME_LIMIT
+            self._Y_term[:, tidx] = self.Y[:, tidx]
+            self.terminal_obs[tidx] = self._observe(self.Y[:, tidx], self.axial_load[tidx])
+            self.terminal_mass_kg[tidx] = self.Y[13, tidx]
+        self.done |= newly | truncated
+        if self.done.any():
+            self.Y[:, self.done] = self._Y_term[:, self.done]   # freeze finished episodes at their end state
+        self._obs = self._observe(self.Y, self.axial_load)
+        finished = np.flatnonzero(self.done)
+        self._obs[finished] = self.terminal_obs[finished]
+
+        landed_now = newly & (self.reason == Reason.LANDED)
+        reward = np.zeros(n)
+        if newly.any():
+            nidx = np.flatnonzero(newly)
+            reward[nidx] = terminal_reward(self.terminal_obs[nidx], landed_now[nidx], c)
+        info = {"reason": self.reason.copy(), "applied_action": self.applied.copy(),
+                "newly_done": newly | truncated}
+        return self.observation(), reward, newly, truncated, info
+
+    def observation(self) -> np.ndarray:
+        """The (N, 13) observation, with sensor noise when enabled (end states are reported clean)."""
+        obs = self._obs.copy()
+        d = self.config.dispersion
+        if d.sensor_noise:
+            sig = np.array([d.position_noise_m] * 3 + [d.velocity_noise_mps] * 3 + [d.angle_noise_deg] * 3
+                           + [d.rate_noise_dps] * 3 + [0.0])
+            noise = np.stack([seeding.normal(self.seeds, self.episode_ids, _STREAMS["noise"] + k, self.steps) for k in range(OBS_DIM)], axis=1)
+            obs += np.where(self.done[:, None], 0.0, noise * sig)
+        return obs
+
+    # ------------------------------------------------------------------------------ episode results
+    def episode_results(self, env_indices: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """End-of-episode quantities of finished environments (reason, success, errors, F2)."""
+        idx = np.flatnonzero(self.done) if env_indices is None else np.asarray(env_indices)
+        obs = self.terminal_obs[idx]
+        landed = self.reason[idx] == Reason.LANDED
+        term = self.config.terminal
+        safe = np.nan_to_num(obs)
+        return {
+            "reason": self.reason[idx].copy(),
+            "landed": landed,
+            "success": success(safe, landed, term),
+            "normalized_error": normalized_errors(safe, term),
+            "physical_error": physical_errors(safe),
+            "f2": self.f2_sum[idx] / np.maximum(self.steps[idx] - 1, 1),
+            "terminal_obs": obs,
+            "terminal_mass_kg": self.terminal_mass_kg[idx].copy(),
+            "time_s": self.time_s[idx].copy(),
+        }
+
+    @property
+    def wind_mps(self) -> np.ndarray:
+        """(N, 2) true mean wind (x, z), for analysis and the privileged baseline only."""
+        return np.stack([self.p.wind_x_mps, self.p.wind_z_mps], axis=1)
+
+    # ----------------------------------------------------------------------------------- internals
+    def _cg_height(self, mass: np.ndarray) -> np.ndarray:
+        v = self.config.vehicle
+        prop = mass - v.dry_mass_kg
+        return (v.cg_dry_m * v.dry_mass_kg + v.cg_propellant_m * prop) / mass
+
+    def _substep_context(self) -> dict:
+        c = self.config
+        tmax = c.engine.max_thrust_per_engine_n * self.p.thrust_scale
+        t_centre = self.thrust_centre * tmax
+        t_outer = self.thrust_outer * tmax
+        t_total = t_centre + 2.0 * t_outer
+        sp, cp = np.sin(self.delta[0]), np.cos(self.delta[0])
+        sy, cy = np.sin(self.delta[1]), np.cos(self.delta[1])
+        return {
+            "fx": t_total * cp * cy, "fy": -t_total * sp, "fz": t_total * cp * sy,
+            "roll_torque": 2.0 * c.engine.outer_offset_m * t_outer * np.sin(self.delta[2]),
+            "mdot": t_total / (c.engine.isp_s * self.p.isp_scale * G0_MPS2),
+        }
+
+    def _wind_at(self, altitude_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        w = self.config.wind
+        wx, wz = self.p.wind_x_mps, self.p.wind_z_mps
+        if w.shear:
+            h = np.clip(altitude_m, w.shear_roughness_m * 1.01, 304.8)   # log law valid to 1000 ft
+            f = np.log(h / w.shear_roughness_m) / math.log(w.shear_ref_height_m / w.shear_roughness_m)
+            wx, wz = wx * f, wz * f
+        if w.turbulence:
+            return wx + self.turb[0], self.turb[1], wz + self.turb[2]
+        return wx, np.zeros_like(wx), wz
+
+    def _derivatives(self, Y: np.ndarray, ctx: dict) -> tuple[np.ndarray, np.ndarray]:
+        """dY/dt and the axial specific force (m/s²) for the (14, N) state."""
+        c = self.config
+        v = c.vehicle
+        m = Y[13]
+        prop = m - v.dry_mass_kg
+        x_cg = (v.cg_dry_m * v.dry_mass_kg + v.cg_propellant_m * prop) / m
+        i_roll = v.inertia_roll_dry_kgm2 + v.inertia_roll_per_kg_prop * prop
+        i_perp = v.inertia_perp_dry_kgm2 + v.inertia_perp_per_kg_prop * prop
+        q = Y[6:10]
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_dcm(q)
+        fx, fy, fz = ctx["fx"], ctx["fy"], ctx["fz"]
+        tq_y = x_cg * fz
+        tq_z = -x_cg * fy
+        if c.aero.enabled:
+            wx, wy, wz = self._wind_at(Y[1])
+            vrx, vry, vrz = Y[3] - wx, Y[4] - wy, Y[5] - wz
+            u = r00 * vrx + r10 * vry + r20 * vrz          # air-relative velocity in body axes
+            vb = r01 * vrx + r11 * vry + r21 * vrz
+            wb = r02 * vrx + r12 * vry + r22 * vrz
+            speed = np.sqrt(u * u + vb * vb + wb * wb) + 1e-9
+            rho, sound = isa(Y[1])
+            mach = speed / sound
+            qs = (0.5 * self._ref_area) * rho * speed * speed * self.p.drag_scale
+            ca = np.interp(mach, self._mach, self._ca)
+            cna = np.interp(mach, self._mach, self._cna)
+            inv_v = 1.0 / speed
+            # Axial force opposes the axial airflow; normal force C_N = C_Nα sinα cosα + C_cross sin²α
+            # (Jorgensen), along the crossflow, so F_lat = −qS (v_lat/V)(C_Nα cosα + C_cross sinα).
+            lat = np.sqrt(vb * vb + wb * wb)
+            k_lat = -qs * inv_v * (cna * np.abs(u) * inv_v + self._crossflow * lat * inv_v)
+            fax = -qs * ca * u * inv_v
+            fay, faz = k_lat * vb, k_lat * wb
+            arm = c.aero.cp_above_base_m + self.p.cp_offset_m - x_cg
+            fx = fx + fax
+            fy = fy + fay
+            fz = fz + faz
+            tq_y = tq_y - arm * faz
+            tq_z = tq_z + arm * fay
+        inv_m = 1.0 / m
+        ax = (r00 * fx + r01 * fy + r02 * fz) * inv_m
+        ay = (r10 * fx + r11 * fy + r12 * fz) * inv_m - G0_MPS2
+        az = (r20 * fx + r21 * fy + r22 * fz) * inv_m
+        w, qx, qy, qz = q
+        p, qq, rr = Y[10], Y[11], Y[12]
+        d = np.empty_like(Y)
+        d[0:3] = Y[3:6]
+        d[3], d[4], d[5] = ax, ay, az
+        d[6] = -0.5 * (qx * p + qy * qq + qz * rr)
+        d[7] = 0.5 * (w * p + qy * rr - qz * qq)
+        d[8] = 0.5 * (w * qq + qz * p - qx * rr)
+        d[9] = 0.5 * (w * rr + qx * qq - qy * p)
+        # Euler's equations for an axisymmetric body: I ω̇ = τ − ω × Iω.
+        d[10] = ctx["roll_torque"] / i_roll
+        d[11] = (tq_y - (i_roll - i_perp) * rr * p) / i_perp
+        d[12] = (tq_z - (i_perp - i_roll) * p * qq) / i_perp
+        d[13] = -ctx["mdot"]
+        return d, fx * inv_m
+
+    def _base_vertical(self, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Altitude (m) and vertical velocity (m/s) of the base."""
+        w, x, y, z = Y[6:10]
+        x_cg = self._cg_height(Y[13])
+        r10 = 2 * (x * y + w * z)
+        r11 = 1 - 2 * (x * x + z * z)
+        r12 = 2 * (y * z - w * x)
+        base_y = Y[1] - x_cg * r10
+        base_vy = Y[4] + x_cg * (r12 * Y[11] - r11 * Y[12])
+        return base_y, base_vy
+
+    def _observe(self, Y: np.ndarray, axial_load: np.ndarray) -> np.ndarray:
+        """(n, 13) observations of base kinematics, Euler angles (deg), Euler rates (deg/s), axial load."""
+        r = quat_to_dcm(Y[6:10])
+        x_cg = self._cg_height(Y[13])
+        p, q, rr = Y[10], Y[11], Y[12]
+        rel1, rel2 = -x_cg * rr, x_cg * q                # ω_b × (−x_cg e_x) = (0, rel1, rel2)
+        out = np.empty((Y.shape[1], OBS_DIM))
+        out[:, 0] = Y[0] - x_cg * r[0]
+        out[:, 1] = Y[1] - x_cg * r[3]
+        out[:, 2] = Y[2] - x_cg * r[6]
+        out[:, 3] = Y[3] + r[1] * rel1 + r[2] * rel2
+        out[:, 4] = Y[4] + r[4] * rel1 + r[5] * rel2
+        out[:, 5] = Y[5] + r[7] * rel1 + r[8] * rel2
+        pitch, yaw, roll = dcm_to_euler(r)
+        rates = body_rates_to_euler_rates(p, q, rr, yaw, roll)
+        out[:, 6], out[:, 7], out[:, 8] = pitch / _DEG, yaw / _DEG, roll / _DEG
+        out[:, 9], out[:, 10], out[:, 11] = (x / _DEG for x in rates)
+        out[:, 12] = axial_load
+        return out
+
+    def _axial_load_now(self, idx: np.ndarray) -> np.ndarray:
+        saved = self.Y
+        ctx = self._substep_context()
+        _, nx = self._derivatives(saved, ctx)
+        return nx[idx]
+
+    def _record_ends(self, y_prev: np.ndarray, nx_prev: np.ndarray, landed: np.ndarray, fuel: np.ndarray,
+                     rev: np.ndarray, early: np.ndarray | None) -> None:
+        """Store the end state; a landing is interpolated to the ground crossing, not the overshoot."""
+        ended = landed | fuel | rev | (early if early is not None else False)
+        idx = np.flatnonzero(ended)
+        y0, y1 = y_prev[:, idx], self.Y[:, idx]
+        frac = np.ones(idx.size)
+        li = landed[idx]
+        if li.any():
+            h0, _ = self._base_vertical(y0[:, li])
+            h1, _ = self._base_vertical(y1[:, li])
+            frac[li] = np.clip(h0 / np.maximum(h0 - h1, 1e-12), 0.0, 1.0)
+        yt = y0 + frac * (y1 - y0)
+        yt[6:10] /= np.sqrt((yt[6:10] ** 2).sum(axis=0))
+        nxt = nx_prev[idx] + frac * (self.axial_load[idx] - nx_prev[idx])
+        obs = self._observe(yt, nxt)
+        obs[li, 1] = 0.0     # the interpolated crossing is the ground by construction
+        self._Y_term[:, idx] = yt
+        self.terminal_obs[idx] = obs
+        self.terminal_mass_kg[idx] = yt[13]
+        reason = np.where(landed[idx], Reason.LANDED, np.where(fuel[idx], Reason.FUEL_EXHAUSTION,
+                          np.where(rev[idx], Reason.SPEED_REVERSAL, Reason.EARLY_TERMINATION)))
+        self.reason[idx] = reason
+
+    def _advance_turbulence(self) -> None:
+        """Dryden low-altitude turbulence (MIL-F-8785C) as first-order Gauss-Markov per axis, updated
+        once per control period; airspeed clamped at 10 m/s where frozen turbulence breaks down."""
+        c = self.config
+        h_ft = np.clip(self._obs[:, 1], 3.0, 1000.0) / 0.3048
+        w20 = np.hypot(self.p.wind_x_mps, self.p.wind_z_mps)
+        sig_w = c.wind.turbulence_sigma_ratio * w20
+        sig_uv = sig_w / (0.177 + 0.000823 * h_ft) ** 0.4
+        l_w = h_ft * 0.3048
+        l_uv = h_ft / (0.177 + 0.000823 * h_ft) ** 1.2 * 0.3048
+        speed = np.maximum(np.linalg.norm(self.Y[3:6], axis=0), 10.0)
+        t = c.timing.control_period_s
+        for k, (sig, ell) in enumerate(((sig_uv, l_uv), (sig_w, l_w), (sig_uv, l_uv))):
+            phi = np.exp(-speed * t / ell)
+            noise = seeding.normal(self.seeds, self.episode_ids, _STREAMS["turb"] + k, self.steps)
+            self.turb[k] = phi * self.turb[k] + sig * np.sqrt(1.0 - phi * phi) * noise
