@@ -1,0 +1,159 @@
+"""The bit-exact contract on the default policy: host builds through cffi, aarch64 builds under
+qemu-aarch64 -cpu cortex-a53, GNU dialects (FMA contraction allowed by default) at -O0..-O3, gcc and clang;
+warning-free strict builds, freestanding, no FMA instructions, -ffast-math refused; NaN/Inf at run time;
+accuracy against the plain torch module and onnxruntime."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from export import cbuild, cgen, golden, graph as G, onnx_export, vectors
+from train import policy as P
+from tests.export_helpers import DEFAULT_POLICY, assert_bits_equal, baseline_observations, host_lib, require_tools
+
+PREFIX = "rajs_policy"
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    tmp = tmp_path_factory.mktemp("bitexact")
+    pol = P.load(DEFAULT_POLICY)
+    model = onnx_export.to_onnx(pol, dynamo=True)
+    g = G.read_model(model)
+    am = pol.spec.action_mode
+    step = cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover)
+    src = tmp / "src"
+    src.mkdir()
+    for k, v in cgen.render(g, PREFIX, step=step).items():
+        (src / k).write_text(v)
+    mean, std = pol.obs_mean.numpy(), pol.obs_std.numpy()
+    x = vectors.inputs(g.in_dim, 100_000, seed=99, mean=mean, std=std)
+    # Observations from baseline-controller flights, each with a random applied command appended.
+    obs = baseline_observations()
+    rng = np.random.default_rng(5)
+    flights = np.concatenate([obs, rng.uniform(-1, 1, (len(obs), 4)).astype(np.float32)], axis=1)
+    x = np.concatenate([flights[:20_000], x])
+    gy, grc = golden.forward(g, x)
+    return {"tmp": tmp, "policy": pol, "model": model, "graph": g, "src": src, "x": x, "gy": gy, "grc": grc,
+            "n_flight": min(20_000, len(flights))}
+
+
+def test_host_cffi_100k_bit_exact(setup: dict) -> None:
+    lib = cbuild.HostLib(cbuild.build_shared(setup["src"], PREFIX, setup["tmp"] / "h" / "lib.so",
+                                             cbuild.host_gcc("-O2", *cbuild.STRICT)), PREFIX, 17, 4)
+    y, rc = lib.forward_batch(setup["x"])
+    assert len(y) >= 100_000 and setup["n_flight"] > 1000
+    assert (rc == setup["grc"]).all()
+    assert_bits_equal(y, setup["gy"], "host gcc -O2 -std=c99 via cffi")
+    sub = np.flatnonzero(np.abs(setup["x"]).min(axis=1) < 1e-37)
+    assert sub.size > 100                            # subnormal / zero inputs were exercised
+
+
+HOST_BUILDS = [cbuild.host_gcc("-std=gnu11", "-O0"), cbuild.host_gcc("-std=gnu11", "-O3"),
+               cbuild.host_gcc("-std=gnu11", "-O3", "-march=x86-64-v3"),   # FMA available: must not be used
+               cbuild.host_clang("-std=gnu11", "-O2"), cbuild.host_clang("-std=gnu11", "-O3", "-march=x86-64-v3")]
+
+
+@pytest.mark.parametrize("cc", HOST_BUILDS, ids=lambda c: c.name)
+def test_host_gnu_dialect_builds(cc: cbuild.Compiler, setup: dict) -> None:
+    require_tools(cc.cmd[0])
+    so = cbuild.build_shared(setup["src"], PREFIX, setup["tmp"] / cc.name.replace(" ", "_") / "lib.so", cc)
+    y, rc = cbuild.HostLib(so, PREFIX, 17, 4).forward_batch(setup["x"][:30_000])
+    assert (rc == setup["grc"][:30_000]).all()
+    assert_bits_equal(y, setup["gy"][:30_000], cc.name)
+
+
+A53_BUILDS = [cbuild.a53_gcc("-std=c99", "-O0"), cbuild.a53_gcc("-std=c99", "-O2"),
+              cbuild.a53_gcc("-std=gnu11", "-O3"), cbuild.a53_clang("-std=gnu11", "-O3")]
+
+
+@pytest.mark.parametrize("cc", A53_BUILDS, ids=lambda c: c.name)
+def test_aarch64_qemu_bit_exact(cc: cbuild.Compiler, setup: dict) -> None:
+    require_tools(cc.cmd[0], "qemu-aarch64")
+    exe = cbuild.build_vecrun(setup["src"], PREFIX, setup["tmp"] / cc.name.replace(" ", "_") / "vecrun", cc)
+    n = 10_000
+    idx = np.concatenate([np.arange(4000), 20_000 + np.arange(n - 4000)])   # flights, then the mixed set
+    y, rc = cbuild.run_vecrun(exe, setup["x"][idx], 4, aarch64=True)
+    assert (rc == setup["grc"][idx]).all()
+    assert_bits_equal(y, setup["gy"][idx], f"{cc.name} under qemu -cpu cortex-a53")
+
+
+@pytest.mark.parametrize("cc", [cbuild.a53_gcc("-std=gnu11", "-O3"), cbuild.a53_clang("-std=gnu11", "-O3"),
+                                cbuild.host_gcc("-std=gnu11", "-O3", "-march=x86-64-v3")], ids=lambda c: c.name)
+def test_no_fma_instructions(cc: cbuild.Compiler, setup: dict) -> None:
+    require_tools(cc.cmd[0])
+    asm = setup["tmp"] / (cc.name.replace(" ", "_") + ".s")
+    cbuild.run([*cc.cmd, *cc.flags, "-S", str(setup["src"] / f"{PREFIX}.c"), "-o", str(asm)])
+    text = asm.read_text()
+    for ins in ("fmadd", "fmsub", "fnmadd", "fnmsub", "fmla", "fmls", "vfmadd", "vfnmadd", "vfmsub"):
+        assert f"\t{ins}" not in text, f"{cc.name}: found {ins} in the generated assembly"
+    assert ("fmul" in text or "mulps" in text or "mulss" in text)
+
+
+STRICT_BUILDS = [cbuild.host_gcc("-O2"), cbuild.host_clang("-O2"), cbuild.a53_gcc("-O2"), cbuild.a53_clang("-O2"),
+                 cbuild.host_gcc("-O2", "-ffreestanding"), cbuild.a53_gcc("-O2", "-ffreestanding"),
+                 cbuild.host_clang("-O2", "-ffreestanding")]
+
+
+@pytest.mark.parametrize("cc", STRICT_BUILDS, ids=lambda c: c.name)
+def test_strict_warning_free_and_no_undefined_symbols(cc: cbuild.Compiler, setup: dict) -> None:
+    require_tools(cc.cmd[0], "nm")
+    obj = setup["tmp"] / (cc.name.replace(" ", "_") + ".o")
+    p = cbuild.compile_object(cc, setup["src"] / f"{PREFIX}.c", obj, cbuild.STRICT)
+    assert p.stderr == "", p.stderr
+    undefined = subprocess.run(["nm", "-u", str(obj)], capture_output=True, text=True, check=True).stdout
+    assert undefined.strip() == "", f"{cc.name}: undefined symbols {undefined}"
+    defined = subprocess.run(["nm", str(obj)], capture_output=True, text=True, check=True).stdout
+    assert not any(ln.split()[1] in "BbDdCc" for ln in defined.splitlines() if len(ln.split()) == 3), \
+        f"{cc.name}: writable globals present:\n{defined}"
+
+
+@pytest.mark.parametrize("cc", [cbuild.host_gcc("-O2"), cbuild.host_clang("-O2")], ids=lambda c: c.name)
+def test_fast_math_refused(cc: cbuild.Compiler, setup: dict) -> None:
+    p = subprocess.run([*cc.cmd, "-ffast-math", "-c", str(setup["src"] / f"{PREFIX}.c"), "-o", "/dev/null"],
+                       capture_output=True, text=True)
+    assert p.returncode != 0 and "fast-math" in p.stderr
+
+
+def test_nan_inf_at_run_time(setup: dict, tmp_path: Path) -> None:
+    g = setup["graph"]
+    pol = setup["policy"]
+    am = pol.spec.action_mode
+    lib = host_lib(g, tmp_path, step=cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover))
+    base = pol.obs_mean.numpy().copy()
+    for bad in (np.nan, np.inf, -np.inf):
+        for j in (0, 16):
+            x = base.copy()
+            x[j] = bad
+            y, rc = lib.forward(x)
+            assert rc == 1 and (y == 0).all()          # documented safe value: zeros
+    s = lib.new_states(1)
+    lib.reset(s, np.ones(1, bool))
+    obs = base[None, :13].copy()
+    cmd0, rc0 = lib.step(s, obs, np.ones(1, bool))
+    assert rc0[0] == 0
+    obs[0, 4] = np.nan
+    cmd1, rc1 = lib.step(s, obs, np.ones(1, bool))
+    assert rc1[0] == 1 and np.array_equal(cmd1, cmd0)   # holds the last applied command (delta a = 0)
+
+
+def test_accuracy_against_torch_and_onnxruntime(setup: dict) -> None:
+    pol, x = setup["policy"], setup["x"]
+    ok = setup["grc"] == 0
+    with torch.no_grad():
+        ref = pol.module().eval()(torch.from_numpy(x)).numpy()
+    y = setup["gy"]
+    err = np.abs(y[ok] - ref[ok])
+    ulp = onnx_export.ulp_error(y[ok], ref[ok])
+    print("vs torch: max abs per output", err.max(axis=0), "max ULP per output", ulp.max(axis=0))
+    assert err.max() <= 1e-5
+    xs = x[ok][:3000]
+    ort = onnx_export.ort_run(setup["model"], xs)
+    e2 = np.abs(y[ok][:3000] - ort)
+    print("vs onnxruntime: max abs per output", e2.max(axis=0), "max ULP", onnx_export.ulp_error(y[ok][:3000], ort).max(axis=0))
+    assert e2.max() <= 1e-5
