@@ -1,0 +1,132 @@
+"""rajs-export commands: byte-for-byte re-export of the committed code, budget check, bad input, CMake/ctest."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import onnx
+import pytest
+
+from export import budget, cli
+from tests.export_helpers import DEFAULT_POLICY, GENERATED, REPO, mlp_model, require_tools
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
+    out = tmp_path_factory.mktemp("export") / "gen"
+    rc = cli.main(["c", "--policy", str(DEFAULT_POLICY), "-o", str(out)])
+    return out, rc
+
+
+def test_reexport_reproduces_committed_code_byte_for_byte(exported: tuple[Path, int]) -> None:
+    out, rc = exported
+    assert rc == 0
+    for name in ("rajs_policy.h", "rajs_policy.c", "rajs_policy_testvec.h"):
+        assert (out / name).read_bytes() == (GENERATED / name).read_bytes(), (
+            f"{name} differs from embedded_c/generated: re-run `rajs-export c --policy policies/untrained.pt "
+            f"-o embedded_c/generated` and commit")
+
+
+def test_header_documents_interface_without_paths(exported: tuple[Path, int]) -> None:
+    h = (exported[0] / "rajs_policy.h").read_text()
+    for needle in ("RAJS_POLICY_IN_DIM 17", "RAJS_POLICY_OUT_DIM 4", "Call period: 0.1 s", "y, up (altitude), m",
+                   "rajs-export 0.1.0", "policy file sha256", "rajs_policy_step", "RAJS_POLICY_ERR_NONFINITE_INPUT"):
+        assert needle in h, needle
+    assert str(REPO) not in h and "/tmp" not in h
+
+
+def test_manifest(exported: tuple[Path, int], capsys: pytest.CaptureFixture[str]) -> None:
+    m = json.loads((exported[0] / "rajs_policy_manifest.json").read_text())
+    assert m["sizes"]["macs"] == 17 * 256 + 256 * 256 + 256 * 4 and m["test_vectors"] == 1000
+    assert m["source"]["graph"]["opset"] >= 17 and len(m["source"]["policy"]["sha256"]) == 64
+    if not budget.tools_missing():
+        e = m["estimate_a53"]
+        assert 0 < e["ms_low"] <= e["ms_high"] <= 10.0
+        assert m["footprint_a53"]["rodata"] >= 4 * 70_000 and m["footprint_a53"]["bss"] == 0
+
+
+def test_onnx_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "p.onnx"
+    assert cli.main(["onnx", "--policy", str(DEFAULT_POLICY), "-o", str(f)]) == 0
+    assert "max abs difference" in capsys.readouterr().out
+    onnx.checker.check_model(onnx.load(f))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.onnx"]
+    assert cli.main(["c", "--onnx", str(f), "-o", str(tmp_path / "c"), "--prefix", "lander", "--vectors", "20"]) == 0
+    assert (tmp_path / "c" / "lander.h").is_file() and "LANDER_IN_DIM 17" in (tmp_path / "c" / "lander.h").read_text()
+
+
+def _nothing_written(d: Path) -> bool:
+    return not d.exists() or not any(p.suffix in (".c", ".h", ".json") for p in d.iterdir())
+
+
+def test_unsupported_op_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    m = mlp_model([4, 8, 2])
+    m.graph.node[1].op_type = "Softsign"
+    f = tmp_path / "bad.onnx"
+    onnx.save(m, f)
+    assert cli.main(["c", "--onnx", str(f), "-o", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err
+    assert "bad.onnx" in err and "'act0' (Softsign)" in err
+    assert _nothing_written(tmp_path / "out")
+
+
+@pytest.mark.parametrize("content", [None, b"\x00corrupt", "truncated"])
+def test_bad_policy_file(content: object, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "pol.pt"
+    if content == "truncated":
+        f.write_bytes(DEFAULT_POLICY.read_bytes()[:5000])
+    elif content is not None:
+        f.write_bytes(content)  # type: ignore[arg-type]
+    assert cli.main(["c", "--policy", str(f), "-o", str(tmp_path / "out")]) == 1
+    assert "pol.pt" in capsys.readouterr().err
+    assert _nothing_written(tmp_path / "out")
+
+
+def test_budget_refusal_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    require_tools("aarch64-linux-gnu-gcc", "llvm-mca", "qemu-aarch64")
+    f = tmp_path / "m.onnx"
+    onnx.save(mlp_model([17, 64, 4]), f)
+    assert cli.main(["c", "--onnx", str(f), "-o", str(tmp_path / "out"), "--budget-ms", "0.0001"]) == 1
+    assert "exceeds --budget-ms" in capsys.readouterr().err
+    assert _nothing_written(tmp_path / "out")
+
+
+def test_budget_skipped_plainly_without_tools(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setattr(budget.shutil, "which", lambda name: None)
+    f = tmp_path / "m.onnx"
+    onnx.save(mlp_model([5, 8, 2]), f)
+    assert cli.main(["c", "--onnx", str(f), "-o", str(tmp_path / "out"), "--vectors", "10"]) == 0
+    assert "budget check SKIPPED" in capsys.readouterr().out
+    assert (tmp_path / "out" / "rajs_policy.c").is_file()
+
+
+def test_cmake_cross_build_and_ctest_under_qemu(tmp_path: Path) -> None:
+    require_tools("cmake", "ctest", "aarch64-linux-gnu-gcc", "qemu-aarch64")
+    src = REPO / "embedded_c"
+    b = tmp_path / "build"
+    subprocess.run(["cmake", "-S", str(src), "-B", str(b), f"-DCMAKE_TOOLCHAIN_FILE={src}/cmake/aarch64-linux-gnu.cmake"],
+                   check=True, capture_output=True)
+    p = subprocess.run(["cmake", "--build", str(b), "-j", "2"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "warning" not in (p.stdout + p.stderr).lower()
+    p = subprocess.run(["ctest", "--output-on-failure"], cwd=b, capture_output=True, text=True)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "1000 vectors, 0 mismatching outputs" in p.stdout or "Passed" in p.stdout
+    # The self-test must be able to fail: corrupt one expected word and it must exit non-zero.
+    gen = tmp_path / "gen"
+    shutil.copytree(src / "generated", gen)
+    tv = gen / "rajs_policy_testvec.h"
+    text = tv.read_text()
+    i = text.index("rajs_policy_tv_out")
+    j = text.index("0x", i)
+    tv.write_text(text[:j] + ("0x00000001u" if text[j:j + 11] != "0x00000001u" else "0x00000002u") + text[j + 11:])
+    b2 = tmp_path / "build2"
+    subprocess.run(["cmake", "-S", str(src), "-B", str(b2), f"-DCMAKE_TOOLCHAIN_FILE={src}/cmake/aarch64-linux-gnu.cmake",
+                    f"-DRAJS_GENERATED_DIR={gen}"], check=True, capture_output=True)
+    subprocess.run(["cmake", "--build", str(b2), "-j", "2", "--target", "rajs_selftest"], check=True, capture_output=True)
+    p = subprocess.run(["ctest", "-R", "selftest"], cwd=b2, capture_output=True, text=True)
+    assert p.returncode != 0
