@@ -246,8 +246,8 @@ class TerminationConfig:
     """Kinematic early termination y <= y_min(vy) (paper eq. for y_min); a training-time option."""
 
     early_termination: bool = False
-    a_max1_mps2: float = 40.0             # replaced by the measured values (sim.measure) in docs/tests
-    a_max2_mps2: float = 8.0
+    a_max1_mps2: float = 44.5             # measured peak (sim.measure.measure_a_max: 44.3), rounded up
+    a_max2_mps2: float = 8.5              # measured peak 8.44, rounded up: y_min stays a true bound
 
     def __post_init__(self) -> None:
         _finite(self, "termination.")
