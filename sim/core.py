@@ -70,6 +70,9 @@ class RocketCore:
         self._servo_step = c.actuator.max_rate_dps * _DEG * self.dt
         self._engine_alpha = -math.expm1(-self.dt / c.engine.thrust_lag_s)
         self._decay_alpha = -math.expm1(-self.dt / c.engine.shutdown_decay_s)
+        # Mean over a substep of a first-order response's remaining fraction e^(−t/τ).
+        self._engine_mean = self._engine_alpha * c.engine.thrust_lag_s / self.dt
+        self._decay_mean = self._decay_alpha * c.engine.shutdown_decay_s / self.dt
 
         self.Y = np.zeros((N_STATE, n))
         self.Y[6] = 1.0
@@ -227,13 +230,20 @@ class RocketCore:
         newly = np.zeros(n, dtype=bool)
         dt = self.dt
         for _ in range(self.substeps):
+            # Lags advance exactly over the substep; the forces use their substep averages, so the
+            # thrust impulse and mass flow are integrated to second order like the rigid body.
             step = np.clip((delta_cmd - self.delta) * self._servo_alpha, -self._servo_step, self._servo_step)
-            self.delta = np.clip(self.delta + step, -self._delta_max, self._delta_max)
+            delta_new = np.clip(self.delta + step, -self._delta_max, self._delta_max)
+            delta_avg = 0.5 * (self.delta + delta_new)
+            self.delta = delta_new
+            thr_c_avg = throttle_cmd + (self.thrust_centre - throttle_cmd) * self._engine_mean
             self.thrust_centre += (throttle_cmd - self.thrust_centre) * self._engine_alpha
             outer_target = np.where(self.stage2, 0.0, throttle_cmd)
             outer_alpha = np.where(self.stage2, self._decay_alpha, self._engine_alpha)
+            outer_mean = np.where(self.stage2, self._decay_mean, self._engine_mean)
+            thr_o_avg = outer_target + (self.thrust_outer - outer_target) * outer_mean
             self.thrust_outer += (outer_target - self.thrust_outer) * outer_alpha
-            ctx = self._substep_context()
+            ctx = self._substep_context(delta_avg, thr_c_avg, thr_o_avg)
             y_prev, nx_prev = self.Y, self.axial_load
             k1, _ = self._derivatives(y_prev, ctx)
             y_pred = y_prev + dt * k1
@@ -242,7 +252,15 @@ class RocketCore:
             y_new[6:10] /= np.sqrt((y_new[6:10] ** 2).sum(axis=0))
             self.Y, self.axial_load = y_new, nx
             base_y, base_vy = self._base_vertical(y_new)
-            self.stage2 |= base_vy >= c.engine.switch_vy_mps
+            switching = ~self.stage2 & (base_vy >= c.engine.switch_vy_mps)
+            if switching.any():
+                # The switch happened inside this substep: decay the outer engines over the part of it
+                # since the crossing, so the switch time does not snap to the substep grid.
+                _, vy0 = self._base_vertical(y_prev[:, switching])
+                v1 = base_vy[switching]
+                frac = np.clip((c.engine.switch_vy_mps - vy0) / np.maximum(v1 - vy0, 1e-12), 0.0, 1.0)
+                self.thrust_outer[switching] *= np.exp(-(1.0 - frac) * dt / c.engine.shutdown_decay_s)
+                self.stage2 |= switching
             running = active & ~newly
             landed = running & (base_y <= 0.0)
             fuel = running & ~landed & (y_new[13] <= c.terminal.mass_floor_kg)
@@ -324,17 +342,18 @@ class RocketCore:
         prop = mass - v.dry_mass_kg
         return (v.cg_dry_m * v.dry_mass_kg + v.cg_propellant_m * prop) / mass
 
-    def _substep_context(self) -> dict:
+    def _substep_context(self, delta: np.ndarray, thrust_centre: np.ndarray, thrust_outer: np.ndarray) -> dict:
+        """Thrust forces (body axes, N), roll torque (N·m) and mass flow (kg/s) held over a substep."""
         c = self.config
         tmax = c.engine.max_thrust_per_engine_n * self.p.thrust_scale
-        t_centre = self.thrust_centre * tmax
-        t_outer = self.thrust_outer * tmax
+        t_centre = thrust_centre * tmax
+        t_outer = thrust_outer * tmax
         t_total = t_centre + 2.0 * t_outer
-        sp, cp = np.sin(self.delta[0]), np.cos(self.delta[0])
-        sy, cy = np.sin(self.delta[1]), np.cos(self.delta[1])
+        sp, cp = np.sin(delta[0]), np.cos(delta[0])
+        sy, cy = np.sin(delta[1]), np.cos(delta[1])
         return {
             "fx": t_total * cp * cy, "fy": -t_total * sp, "fz": t_total * cp * sy,
-            "roll_torque": 2.0 * c.engine.outer_offset_m * t_outer * np.sin(self.delta[2]),
+            "roll_torque": 2.0 * c.engine.outer_offset_m * t_outer * np.sin(delta[2]),
             "mdot": t_total / (c.engine.isp_s * self.p.isp_scale * G0_MPS2),
         }
 
@@ -440,9 +459,8 @@ class RocketCore:
         return out
 
     def _axial_load_now(self, idx: np.ndarray) -> np.ndarray:
-        saved = self.Y
-        ctx = self._substep_context()
-        _, nx = self._derivatives(saved, ctx)
+        ctx = self._substep_context(self.delta, self.thrust_centre, self.thrust_outer)
+        _, nx = self._derivatives(self.Y, ctx)
         return nx[idx]
 
     def _record_ends(self, y_prev: np.ndarray, nx_prev: np.ndarray, landed: np.ndarray, fuel: np.ndarray,
