@@ -1,0 +1,67 @@
+"""Episode (seed, i) is the same whatever the batch size, chunking or interface."""
+
+import gymnasium as gym
+import numpy as np
+
+import sim  # noqa: F401  (registers RocketLanding-v0)
+from sim.config import PlantConfig
+from sim.core import RocketCore
+from sim.evaluate import baseline_factory, run_episodes
+
+
+def _fly(n: int, ids: np.ndarray, seed: int = 11) -> tuple[np.ndarray, np.ndarray]:
+    core = RocketCore(PlantConfig(), n)
+    obs0 = core.reset(seed, ids)
+    while not core.done.all():
+        core.step(np.zeros((n, 4)), use_baseline=np.ones(n, bool))
+    return obs0, core.terminal_obs.copy()
+
+
+def test_initial_state_depends_only_on_seed_and_episode_id():
+    big0, big_end = _fly(9, np.arange(9))
+    small0, small_end = _fly(3, np.array([6, 7, 8]))
+    np.testing.assert_array_equal(small0, big0[6:])
+    np.testing.assert_allclose(small_end, big_end[6:], rtol=1e-12, atol=1e-9)
+    other0, _ = _fly(3, np.array([6, 7, 8]), seed=12)
+    assert not np.allclose(other0, small0)
+
+
+def test_same_seed_same_result_and_chunking_does_not_matter():
+    a = run_episodes(PlantConfig(), baseline_factory, 10, seed=3, batch_size=10)
+    b = run_episodes(PlantConfig(), baseline_factory, 10, seed=3, batch_size=4)
+    c = run_episodes(PlantConfig(), baseline_factory, 10, seed=3, batch_size=10)
+    np.testing.assert_array_equal(a["terminal_obs"], c["terminal_obs"])
+    np.testing.assert_allclose(a["terminal_obs"], b["terminal_obs"], rtol=1e-12, atol=1e-9)
+
+
+def test_gymnasium_env_flies_the_batched_core_episode():
+    _, ends = _fly(3, np.arange(3), seed=21)
+    env = gym.make("RocketLanding-v0").unwrapped
+    env.use_baseline = True
+    for k in range(3):
+        obs, info = env.reset(seed=21) if k == 0 else env.reset()
+        assert info["episode_id"] == k
+        done = False
+        while not done:
+            obs, reward, term, trunc, info = env.step(np.zeros(4))
+            done = term or trunc
+        np.testing.assert_allclose(obs, ends[k], rtol=1e-12, atol=1e-9)
+
+
+def test_vector_env_matches_the_core_and_autoresets():
+    _, ends = _fly(4, np.arange(4), seed=5)
+    venv = gym.make_vec("RocketLanding-v0", num_envs=4, vectorization_mode="vector_entry_point")
+    assert isinstance(venv.unwrapped, sim.env.RocketLandingVectorEnv)
+    obs, info = venv.reset(seed=5)
+    venv.unwrapped.use_baseline[:] = True
+    seen = {}
+    for _ in range(400):
+        obs, reward, term, trunc, infos = venv.step(np.zeros((4, 4)))
+        if "final_obs" in infos:
+            for i in np.flatnonzero(infos["_final_obs"]):
+                seen.setdefault(int(infos["episode_id"][i]), infos["final_obs"][i])
+        if all(k in seen for k in range(4)):
+            break
+    for k in range(4):
+        np.testing.assert_allclose(seen[k], ends[k], rtol=1e-12, atol=1e-9)
+    assert set(venv.unwrapped.core.episode_ids) >= {4}   # autoreset started the next episodes

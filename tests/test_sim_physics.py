@@ -1,0 +1,130 @@
+"""Physics against closed forms."""
+
+import numpy as np
+import pytest
+
+from sim.config import G0_MPS2, PlantConfig
+from sim.core import RocketCore
+from sim.frames import quat_to_dcm
+from sim.measure import measure_a_max
+from tests.sim_helpers import engines_off, fixed_initial, hold, vacuum
+
+
+def test_free_fall_matches_closed_form():
+    cfg = engines_off(fixed_initial(vacuum(), y_m=2000.0, vy_mps=-100.0, x_m=10.0, vx_mps=3.0,
+                                    pitch_rate_dps=0.0))
+    core = RocketCore(cfg, 1)
+    obs0 = core.reset(seed=0)
+    for _ in range(50):
+        obs, *_ = core.step(hold([0, 0, 0, -1]))
+    t = 5.0
+    assert obs[0, 1] == pytest.approx(obs0[0, 1] + obs0[0, 4] * t - 0.5 * G0_MPS2 * t * t, abs=1e-6)
+    assert obs[0, 4] == pytest.approx(obs0[0, 4] - G0_MPS2 * t, abs=1e-9)
+    assert obs[0, 0] == pytest.approx(obs0[0, 0] + obs0[0, 3] * t, abs=1e-6)
+    assert core.Y[13, 0] == pytest.approx(cfg.initial.mass_kg[0], abs=1e-9)   # no thrust, no mass flow
+
+
+def test_full_thrust_vertical_deceleration_is_the_rocket_equation():
+    # Vertical, no aero, a near-instant engine: v(t) = v0 + c·ln(m0/m(t)) − g·t with c = Isp·g0.
+    cfg = fixed_initial(vacuum(), vy_mps=-300.0).replace(engine={"thrust_lag_s": 1e-4})
+    core = RocketCore(cfg, 1)
+    obs0 = core.reset(seed=0)
+    e = cfg.engine
+    c = e.isp_s * G0_MPS2
+    mdot = 3 * e.max_thrust_per_engine_n / c
+    m0 = cfg.initial.mass_kg[0]
+    for k in range(1, 41):
+        obs, *_ = core.step(hold([0, 0, 0, 1]))
+        assert not core.stage2[0]
+        t = 0.1 * k
+        # The first substep starts from the throttle floor (lag 1e-4 s): its impulse deficit is tiny.
+        expected = obs0[0, 4] + c * np.log(m0 / (m0 - mdot * t)) - G0_MPS2 * t
+        assert obs[0, 4] == pytest.approx(expected, abs=0.02)
+        assert core.Y[13, 0] == pytest.approx(m0 - mdot * t, abs=mdot * 0.01)
+
+
+def test_measured_a_max_matches_thrust_over_mass():
+    # In vacuum the peak deceleration of stage 1 is the thrust over the lightest stage-1 mass, less g.
+    a1, a2 = measure_a_max(vacuum())
+    e = PlantConfig().engine
+    assert 38.0 < a1 < 48.0 and 7.0 < a2 < 10.0     # the paper's 40 and 8 m/s² class
+    full, _ = measure_a_max()
+    assert full >= a1 - 1e-6                         # drag only adds deceleration
+    # Consistency: a1 = 3·T/m − g for an m between the floor and the initial mass.
+    m = 3 * e.max_thrust_per_engine_n / (a1 + G0_MPS2)
+    assert PlantConfig().terminal.mass_floor_kg < m < PlantConfig().initial.mass_kg[0]
+
+
+def test_default_early_termination_bound_is_not_below_the_measured_a_max():
+    a1, a2 = measure_a_max()
+    term = PlantConfig().termination
+    assert term.a_max1_mps2 >= a1 and term.a_max2_mps2 >= a2
+
+
+def _momentum_drift(substep_s: float) -> tuple[float, float]:
+    cfg = engines_off(fixed_initial(vacuum(), pitch_rate_dps=3.0, yaw_rate_dps=-2.0, roll_rate_dps=40.0,
+                                    yaw_deg=10.0)).replace(timing={"max_substep_s": substep_s})
+    core = RocketCore(cfg, 1)
+    core.reset(seed=0)
+    v = cfg.vehicle
+    prop = cfg.initial.mass_kg[0] - v.dry_mass_kg
+    inertia = np.array([v.inertia_roll_dry_kgm2 + v.inertia_roll_per_kg_prop * prop,
+                        v.inertia_perp_dry_kgm2 + v.inertia_perp_per_kg_prop * prop,
+                        v.inertia_perp_dry_kgm2 + v.inertia_perp_per_kg_prop * prop])
+
+    def momentum() -> np.ndarray:
+        r = np.array([x[0] for x in quat_to_dcm(core.Y[6:10])]).reshape(3, 3)
+        return r @ (inertia * core.Y[10:13, 0])
+
+    l0 = momentum()
+    w0 = core.Y[10:13, 0].copy()
+    for _ in range(100):
+        core.step(hold([0, 0, 0, -1]))
+    precession = float(np.abs(core.Y[10:13, 0] - w0).max())
+    assert np.linalg.norm(core.Y[6:10, 0]) == pytest.approx(1.0, abs=1e-12)
+    return float(np.linalg.norm(momentum() - l0) / np.linalg.norm(l0)), precession
+
+
+def test_torque_free_rotation_conserves_angular_momentum():
+    drift, precession = _momentum_drift(0.01)
+    assert precession > 1e-3          # the body rates precess (gyroscopic coupling is exercised) ...
+    assert drift < 1e-4               # ... while the world-frame angular momentum stays put
+    finer, _ = _momentum_drift(0.005)
+    assert finer < drift / 3          # and the residual is integration error of a second-order method
+
+
+def test_mass_lost_equals_integral_of_mass_flow():
+    cfg = PlantConfig()
+    core = RocketCore(cfg, 3)
+    core.reset(seed=4)
+    m0 = core.Y[13].copy()
+    flow = np.zeros(3)
+    original = core._substep_context
+
+    def spy(*args):
+        ctx = original(*args)
+        flow[:] += np.where(core.done, 0.0, ctx["mdot"]) * core.dt
+        return ctx
+
+    core._substep_context = spy
+    for _ in range(120):   # through the stage switch and its outer-engine decay
+        core.step(np.zeros((3, 4)), use_baseline=np.ones(3, bool))
+        if core.done.any():
+            break
+    assert core.stage2.all()
+    np.testing.assert_allclose(m0 - core.Y[13], flow, rtol=1e-10)
+
+
+def test_halving_the_substep_changes_terminal_states_by_under_a_tenth_of_the_tolerances():
+    from sim.evaluate import baseline_factory, run_episodes
+    from sim.terminal import CONSTRAINED, targets_and_ranges
+
+    cfg = PlantConfig()
+    fine = cfg.replace(timing={"max_substep_s": 0.005})
+    a = run_episodes(cfg, baseline_factory, 32, seed=5)
+    b = run_episodes(fine, baseline_factory, 32, seed=5)
+    assert (a["reason"] == b["reason"]).all()
+    _, ranges = targets_and_ranges(cfg.terminal)
+    idx = [i for _, i in CONSTRAINED]
+    diff = np.abs(a["terminal_obs"][:, idx] - b["terminal_obs"][:, idx]) / ranges
+    assert diff.max() < 0.1, diff.max(axis=0)
