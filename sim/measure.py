@@ -51,3 +51,46 @@ def with_measured_a_max(config: PlantConfig) -> PlantConfig:
     """The config with its early-termination bound set from this plant's measured a_max values."""
     a1, a2 = measure_a_max(config)
     return config.replace(termination={"a_max1_mps2": a1, "a_max2_mps2": a2})
+
+
+def minimum_burn(config: PlantConfig | None = None, **initial: float) -> dict[str, float]:
+    """Propellant (kg) and burn time (s) of the least-propellant vertical landing, open loop.
+
+    Bang-bang: the engines idle at the throttle floor (they are lit at reset), then go to full
+    thrust at the latest ignition time from which the base still stops at the ground; bisection on
+    that time, flown with a 10 ms control period. `initial` overrides Table I centre values
+    (e.g. vy_mps=-350.0) for worst cases.
+    """
+    cfg = nominal_initial(config if config is not None else PlantConfig())
+    centred = {k: (v, 0.0) for k, v in initial.items()}
+    cfg = cfg.replace(wind={"enabled": False}, termination={"early_termination": False},
+                      timing={"control_period_s": 0.01}, **({"initial": centred} if centred else {}))
+    from .terminal import Reason
+
+    def fly(t_ignite: float) -> tuple[int, float, float, float]:
+        core = RocketCore(cfg, 1)
+        obs = core.reset(seed=0)
+        m0 = core.Y[13, 0]
+        idle, full = np.array([[0.0, 0.0, 0.0, -1.0]]), np.array([[0.0, 0.0, 0.0, 1.0]])
+        t_on = None
+        while not core.done[0]:
+            on = core.time_s[0] >= t_ignite
+            if on and t_on is None:
+                t_on = core.time_s[0]
+            obs, *_ = core.step(full if on else idle)
+        burn = core.time_s[0] - (t_on if t_on is not None else core.time_s[0])
+        return int(core.reason[0]), float(m0 - core.terminal_mass_kg[0]), burn, float(core.terminal_obs[0, 4])
+
+    lo, hi = 0.0, 30.0             # lo: stops above the ground (reversal); hi: too late
+    if fly(lo)[0] != Reason.SPEED_REVERSAL:
+        raise RuntimeError("even an immediate full-thrust burn does not stop the vehicle")
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if fly(mid)[0] == Reason.SPEED_REVERSAL:
+            lo = mid
+        else:
+            hi = mid
+    reason, propellant, burn, vy = fly(lo)
+    carried = cfg.initial.mass_kg[0] - cfg.terminal.mass_floor_kg
+    return {"ignition_s": lo, "propellant_kg": propellant, "burn_s": burn, "carried_kg": carried,
+            "margin_kg": carried - propellant}
