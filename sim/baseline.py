@@ -45,8 +45,8 @@ class BaselineGains:
     tilt_narrow_m: float = 100.0      # altitude over which the tilt limit narrows to tilt_min
     tilt_rate_dps: float = 10.0       # slew limit of the commanded tilt
     att_kp: float = 1.2               # 1/s, attitude error to rate command
-    att_krate: float = 4.0            # 1/s, rate error to angular acceleration
-    authority_use: float = 0.7        # fraction of the gimbal authority the attitude loop may demand
+    att_krate: float = 8.0            # 1/s, rate error to angular acceleration
+    authority_use: float = 0.95       # fraction of the gimbal authority the attitude loop may demand
     roll_wn_radps: float = 2.0
     roll_zeta: float = 0.8
 
