@@ -209,7 +209,7 @@ class RocketCore:
             raise ValueError(f"action: NaN or Inf for environment indices {np.flatnonzero(bad).tolist()}")
         if use_baseline is not None:
             wind = np.stack([self.p.wind_x_mps, self.p.wind_z_mps], axis=1)
-            guide = self.baseline.act(self._obs, applied=self.applied, wind=wind)
+            guide = self.baseline.act(self.observation(), applied=self.applied, wind=wind)  # sees the sensors
             a = np.where(mask[:, None], guide, a)
         a = np.clip(a, -1.0, 1.0)
         c = self.config
