@@ -194,9 +194,7 @@ class BaselineController:
         yaw_des = -self.tilt_z
 
         # --- attitude: PD on Euler angles, limited to the gimbal authority, rotated by roll
-        prop = m_hat - v.dry_mass_kg
-        i_perp = v.inertia_perp_dry_kgm2 + v.inertia_perp_per_kg_prop * prop
-        x_cg = (v.cg_dry_m * v.dry_mass_kg + v.cg_propellant_m * prop) / m_hat
+        i_perp, x_cg = v.inertia_perp_kgm2(m_hat), v.cg_height_m(m_hat)
         thrust = np.maximum(m_hat * n_axial, 1.0)          # drag counted as thrust: a conservative gain
         dmax = act_cfg.max_deflection_deg * _DEG
         acc_max = g.authority_use * x_cg * thrust * math.sin(dmax) / i_perp
@@ -221,7 +219,7 @@ class BaselineController:
             d_yaw = d_yaw - torque_ff[0] / (x_cg * thrust)
         rwn, rz = g.roll_wn_radps, g.roll_zeta
         acc_roll = -rwn * rwn * roll - 2 * rz * rwn * roll_rate
-        i_roll = v.inertia_roll_dry_kgm2 + v.inertia_roll_per_kg_prop * prop
+        i_roll = v.inertia_roll_kgm2(m_hat)
         t_outer = np.maximum(thrust / 3.0, 1.0)
         d_roll = np.where(stage2, 0.0, i_roll * acc_roll / (2 * e.outer_offset_m * t_outer))
 
@@ -248,9 +246,7 @@ class BaselineController:
         # Near-vertical body: the crossflow is the horizontal air-relative velocity.
         k = -qs / speed * (cna * np.abs(vry) / speed + self._crossflow * np.hypot(vrx, vrz) / speed)
         fx, fz = k * vrx, k * vrz
-        v = c.vehicle
-        x_cg = (v.cg_dry_m * v.dry_mass_kg + v.cg_propellant_m * (m_hat - v.dry_mass_kg)) / m_hat
-        arm = c.aero.cp_above_base_m - x_cg
+        arm = c.aero.cp_above_base_m - c.vehicle.cg_height_m(m_hat)
         # Vertical body: body y ≈ −world x, body z ≈ world z; τ = (0, −arm·Fz_b, arm·Fy_b).
         torque = (-arm * fz, arm * -fx)
         return fx / m_hat, fz / m_hat, torque

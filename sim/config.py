@@ -109,6 +109,18 @@ class VehicleConfig:
         _require(self.cg_dry_m < self.length_m, "vehicle.cg_dry_m", "must lie inside the vehicle")
         _require(self.cg_propellant_m < self.length_m, "vehicle.cg_propellant_m", "must lie inside the vehicle")
 
+    # Mass properties move linearly with the propellant left (works on numpy arrays of mass, kg).
+    def cg_height_m(self, mass_kg):
+        """CoM height above the base (m)."""
+        return (self.cg_dry_m * self.dry_mass_kg + self.cg_propellant_m * (mass_kg - self.dry_mass_kg)) / mass_kg
+
+    def inertia_roll_kgm2(self, mass_kg):
+        return self.inertia_roll_dry_kgm2 + self.inertia_roll_per_kg_prop * (mass_kg - self.dry_mass_kg)
+
+    def inertia_perp_kgm2(self, mass_kg):
+        """Moment of inertia about a lateral axis through the CoM."""
+        return self.inertia_perp_dry_kgm2 + self.inertia_perp_per_kg_prop * (mass_kg - self.dry_mass_kg)
+
 
 @dataclass(frozen=True)
 class EngineConfig:

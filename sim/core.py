@@ -338,9 +338,7 @@ class RocketCore:
 
     # ----------------------------------------------------------------------------------- internals
     def _cg_height(self, mass: np.ndarray) -> np.ndarray:
-        v = self.config.vehicle
-        prop = mass - v.dry_mass_kg
-        return (v.cg_dry_m * v.dry_mass_kg + v.cg_propellant_m * prop) / mass
+        return self.config.vehicle.cg_height_m(mass)
 
     def _substep_context(self, delta: np.ndarray, thrust_centre: np.ndarray, thrust_outer: np.ndarray) -> dict:
         """Thrust forces (body axes, N), roll torque (N·m) and mass flow (kg/s) held over a substep."""
@@ -373,10 +371,7 @@ class RocketCore:
         c = self.config
         v = c.vehicle
         m = Y[13]
-        prop = m - v.dry_mass_kg
-        x_cg = (v.cg_dry_m * v.dry_mass_kg + v.cg_propellant_m * prop) / m
-        i_roll = v.inertia_roll_dry_kgm2 + v.inertia_roll_per_kg_prop * prop
-        i_perp = v.inertia_perp_dry_kgm2 + v.inertia_perp_per_kg_prop * prop
+        x_cg, i_roll, i_perp = v.cg_height_m(m), v.inertia_roll_kgm2(m), v.inertia_perp_kgm2(m)
         q = Y[6:10]
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_dcm(q)
         fx, fy, fz = ctx["fx"], ctx["fy"], ctx["fz"]

@@ -66,11 +66,8 @@ def _momentum_drift(substep_s: float) -> tuple[float, float]:
                                     yaw_deg=10.0)).replace(timing={"max_substep_s": substep_s})
     core = RocketCore(cfg, 1)
     core.reset(seed=0)
-    v = cfg.vehicle
-    prop = cfg.initial.mass_kg[0] - v.dry_mass_kg
-    inertia = np.array([v.inertia_roll_dry_kgm2 + v.inertia_roll_per_kg_prop * prop,
-                        v.inertia_perp_dry_kgm2 + v.inertia_perp_per_kg_prop * prop,
-                        v.inertia_perp_dry_kgm2 + v.inertia_perp_per_kg_prop * prop])
+    v, m = cfg.vehicle, cfg.initial.mass_kg[0]
+    inertia = np.array([v.inertia_roll_kgm2(m), v.inertia_perp_kgm2(m), v.inertia_perp_kgm2(m)])
 
     def momentum() -> np.ndarray:
         r = np.array([x[0] for x in quat_to_dcm(core.Y[6:10])]).reshape(3, 3)
