@@ -211,12 +211,13 @@ class WindConfig:
 
 @dataclass(frozen=True)
 class DispersionConfig:
-    """Optional per-episode parameter dispersions (relative 1-sigma, Gaussian clipped at 3 sigma)."""
+    """Optional per-episode parameter dispersions (1-sigma, Gaussian clipped at 3 sigma; *_rel relative)."""
 
     thrust_rel: float = 0.0
     isp_rel: float = 0.0
     drag_rel: float = 0.0
     cp_offset_m: float = 0.0
+    initial_mass_kg: float = 0.0          # 1-sigma offset added to Table I's uniform initial mass
     sensor_noise: bool = False
     position_noise_m: float = 0.1
     velocity_noise_mps: float = 0.02

@@ -29,7 +29,8 @@ from .terminal import ACTION_DIM, OBS_DIM, Reason, normalized_errors, physical_e
 # Random streams: one per sampled quantity, so adding one never shifts the others.
 _STREAMS = {"x": 1, "y": 2, "z": 3, "vx": 4, "vy": 5, "vz": 6, "pitch": 7, "yaw": 8, "roll": 9,
             "pitch_rate": 10, "yaw_rate": 11, "roll_rate": 12, "mass": 13, "wind_speed": 14,
-            "wind_heading": 15, "thrust": 16, "isp": 17, "drag": 18, "cp": 19, "turb": 20, "noise": 40}
+            "wind_heading": 15, "thrust": 16, "isp": 17, "drag": 18, "cp": 19, "mass_dispersion": 21,
+            "turb": 30, "noise": 40}
 N_STATE = 14
 _DEG = math.pi / 180.0
 
@@ -128,6 +129,9 @@ class RocketCore:
         rates = [draw(k, getattr(ini, f)) * _DEG for k, f in
                  (("pitch_rate", "pitch_rate_dps"), ("yaw_rate", "yaw_rate_dps"), ("roll_rate", "roll_rate_dps"))]
         mass = draw("mass", ini.mass_kg)
+        if c.dispersion.initial_mass_kg > 0:
+            offset = np.clip(seeding.normal(seed, ids, _STREAMS["mass_dispersion"]), -3.0, 3.0)
+            mass = np.maximum(mass + c.dispersion.initial_mass_kg * offset, c.terminal.mass_floor_kg + 1.0)
         q = euler_to_quat(pitch, yaw, roll)
         w_b = euler_rates_to_body_rates(*rates, yaw, roll)
         r = quat_to_dcm(q)

@@ -34,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sensor-noise", action="store_true", help="Gaussian sensor noise")
     p.add_argument("--delay", action="store_true", help="one-control-period computation delay")
     p.add_argument("--dispersions", action="store_true",
-                   help="thrust 2%%, Isp 1%%, drag 10%%, CP 0.5 m (1 sigma) parameter dispersions")
+                   help="thrust 2%%, Isp 1%%, drag 10%%, CP 0.5 m, initial mass 200 kg (1 sigma) dispersions")
     p.add_argument("--early-termination", action="store_true", help="kinematic early termination y <= y_min(vy)")
     p.add_argument("--control-period", type=float, help="control period, s (default 0.1)")
     p.add_argument("--no-progress", action="store_true")
@@ -58,7 +58,7 @@ def config_from_args(args: argparse.Namespace) -> PlantConfig:
     if args.delay:
         disp["computation_delay"] = True
     if args.dispersions:
-        disp.update(thrust_rel=0.02, isp_rel=0.01, drag_rel=0.1, cp_offset_m=0.5)
+        disp.update(thrust_rel=0.02, isp_rel=0.01, drag_rel=0.1, cp_offset_m=0.5, initial_mass_kg=200.0)
     changes: dict = {}
     if wind:
         changes["wind"] = wind

@@ -10,6 +10,7 @@ OPTIONS = {
     "turbulence": {"wind": {"turbulence": True}},
     "shear": {"wind": {"shear": True}},
     "dispersions": {"dispersion": {"thrust_rel": 0.02, "isp_rel": 0.01, "drag_rel": 0.1, "cp_offset_m": 0.5}},
+    "initial_mass": {"dispersion": {"initial_mass_kg": 300.0}},
     "sensor_noise": {"dispersion": {"sensor_noise": True}},
     "delay": {"dispersion": {"computation_delay": True}},
     "control_period": {"timing": {"control_period_s": 0.05}},
