@@ -84,6 +84,7 @@ class RocketCore:
         self.stage2 = np.zeros(n, dtype=bool)
         self.turb = np.zeros((3, n))
         self.axial_load = np.zeros(n)
+        self.mdot = np.zeros(n)                     # propellant flow of the last substep, kg/s
         self.time_s = np.zeros(n)
         self.steps = np.zeros(n, dtype=np.int64)
         self.seeds = np.zeros(n, dtype=np.int64)
@@ -187,8 +188,10 @@ class RocketCore:
         self.terminal_obs[idx] = np.nan
         self.terminal_mass_kg[idx] = np.nan
         self.baseline.reset(idx)
-        self.axial_load[idx] = self._axial_load_now(idx)
-        self._obs[idx] = self._observe(self.Y[:, idx], self.axial_load[idx])
+        self.axial_load[idx], self.mdot[idx] = self._axial_load_now(idx)
+        # The CoM also moves in the body as propellant burns: v_cm = v_base + ... + ẋ_cg·(body axis).
+        self.Y[3:6, idx] += self._cg_rate(mass, self.mdot[idx]) * np.stack([r[0], r[3], r[6]])
+        self._obs[idx] = self._observe(self.Y[:, idx], self.axial_load[idx], self.mdot[idx])
         return self.observation()
 
     # ------------------------------------------------------------------------------------------ step
@@ -203,26 +206,25 @@ class RocketCore:
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (n, ACTION_DIM):
             raise ValueError(f"action: expected shape ({n}, {ACTION_DIM}), got {a.shape}")
-        bad = ~np.isfinite(a).all(axis=1)
-        if use_baseline is not None:
-            mask = np.asarray(use_baseline, dtype=bool)
-            if mask.shape != (n,):
-                raise ValueError(f"use_baseline: expected shape ({n},), got {mask.shape}")
-            bad &= ~mask
+        mask = np.zeros(n, dtype=bool) if use_baseline is None else np.asarray(use_baseline, dtype=bool)
+        if mask.shape != (n,):
+            raise ValueError(f"use_baseline: expected shape ({n},), got {mask.shape}")
+        bad = ~np.isfinite(a).all(axis=1) & ~mask
         if bad.any():
             raise ValueError(f"action: NaN or Inf for environment indices {np.flatnonzero(bad).tolist()}")
-        if use_baseline is not None:
-            wind = np.stack([self.p.wind_x_mps, self.p.wind_z_mps], axis=1)
-            guide = self.baseline.act(self.observation(), applied=self.applied, wind=wind)  # sees the sensors
-            a = np.where(mask[:, None], guide, a)
+        # The baseline observes every step (its integrators and mass estimate stay current), so a
+        # handover to it at any step is bumpless whatever flew before.
+        guide = self.baseline.act(self.observation(), applied=self.applied, wind=self.wind_mps)
+        a = np.where(mask[:, None], guide, a)
         a = np.clip(a, -1.0, 1.0)
         c = self.config
         if c.dispersion.computation_delay:
             a, self._pending = self._pending, a.copy()
         active = ~self.done
-        # F2 per control period: |a_t + a_{t−2} − 2 a_{t−1}|, averaged over the four channels.
+        # F2 per control period: |a_t + a_{t−2} − 2 a_{t−1}|, averaged over the four channels, for
+        # t >= 2 of the episode's own commands (the paper's (1/(T−2))·Σ_{t=2}^{T−1}).
         second = np.abs(a + self._applied_prev - 2.0 * self.applied).mean(axis=1)
-        self.f2_sum += np.where(active & (self.steps >= 1), second, 0.0)
+        self.f2_sum += np.where(active & (self.steps >= 2), second, 0.0)
         self._applied_prev = np.where(active[:, None], self.applied, self._applied_prev)
         self.applied = np.where(active[:, None], a, self.applied)
 
@@ -248,19 +250,22 @@ class RocketCore:
             thr_o_avg = outer_target + (self.thrust_outer - outer_target) * outer_mean
             self.thrust_outer += (outer_target - self.thrust_outer) * outer_alpha
             ctx = self._substep_context(delta_avg, thr_c_avg, thr_o_avg)
-            y_prev, nx_prev = self.Y, self.axial_load
+            y_prev, nx_prev, mdot_prev = self.Y, self.axial_load, self.mdot
+            self.mdot = ctx["mdot"]
             k1, _ = self._derivatives(y_prev, ctx)
             y_pred = y_prev + dt * k1
-            k2, nx = self._derivatives(y_pred, ctx)
+            k2, f_aero = self._derivatives(y_pred, ctx)
             y_new = y_prev + (0.5 * dt) * (k1 + k2)
             y_new[6:10] /= np.sqrt((y_new[6:10] ** 2).sum(axis=0))
-            self.Y, self.axial_load = y_new, nx
-            base_y, base_vy = self._base_vertical(y_new)
+            # The sensor reads the end-of-substep thrust (not the substep average the forces use).
+            self.Y = y_new
+            self.axial_load = (self._axial_thrust(self.delta, self.thrust_centre, self.thrust_outer) + f_aero) / y_new[13]
+            base_y, base_vy = self._base_vertical(y_new, self.mdot)
             switching = ~self.stage2 & (base_vy >= c.engine.switch_vy_mps)
             if switching.any():
                 # The switch happened inside this substep: decay the outer engines over the part of it
                 # since the crossing, so the switch time does not snap to the substep grid.
-                _, vy0 = self._base_vertical(y_prev[:, switching])
+                _, vy0 = self._base_vertical(y_prev[:, switching], mdot_prev[switching])
                 v1 = base_vy[switching]
                 frac = np.clip((c.engine.switch_vy_mps - vy0) / np.maximum(v1 - vy0, 1e-12), 0.0, 1.0)
                 self.thrust_outer[switching] *= np.exp(-(1.0 - frac) * dt / c.engine.shutdown_decay_s)
@@ -277,7 +282,7 @@ class RocketCore:
             else:
                 early = None
             if ended.any():
-                self._record_ends(y_prev, nx_prev, landed, fuel, rev, early)
+                self._record_ends(y_prev, nx_prev, mdot_prev, landed, fuel, rev, early)
                 newly |= ended
         self.time_s += np.where(active, c.timing.control_period_s, 0.0)
         self.steps += active
@@ -286,12 +291,12 @@ class RocketCore:
             tidx = np.flatnonzero(truncated)
             self.reason[tidx] = Reason.TIME_LIMIT
             self._Y_term[:, tidx] = self.Y[:, tidx]
-            self.terminal_obs[tidx] = self._observe(self.Y[:, tidx], self.axial_load[tidx])
+            self.terminal_obs[tidx] = self._observe(self.Y[:, tidx], self.axial_load[tidx], self.mdot[tidx])
             self.terminal_mass_kg[tidx] = self.Y[13, tidx]
         self.done |= newly | truncated
         if self.done.any():
             self.Y[:, self.done] = self._Y_term[:, self.done]   # freeze finished episodes at their end state
-        self._obs = self._observe(self.Y, self.axial_load)
+        self._obs = self._observe(self.Y, self.axial_load, self.mdot)
         finished = np.flatnonzero(self.done)
         self._obs[finished] = self.terminal_obs[finished]
 
@@ -329,7 +334,7 @@ class RocketCore:
             "success": success(safe, landed, term),
             "normalized_error": normalized_errors(safe, term),
             "physical_error": physical_errors(safe),
-            "f2": self.f2_sum[idx] / np.maximum(self.steps[idx] - 1, 1),
+            "f2": self.f2_sum[idx] / np.maximum(self.steps[idx] - 2, 1),
             "terminal_obs": obs,
             "terminal_mass_kg": self.terminal_mass_kg[idx].copy(),
             "time_s": self.time_s[idx].copy(),
@@ -359,6 +364,11 @@ class RocketCore:
             "mdot": t_total / (c.engine.isp_s * self.p.isp_scale * G0_MPS2),
         }
 
+    def _axial_thrust(self, delta: np.ndarray, thrust_centre: np.ndarray, thrust_outer: np.ndarray) -> np.ndarray:
+        """Thrust component along the body axis (N)."""
+        tmax = self.config.engine.max_thrust_per_engine_n * self.p.thrust_scale
+        return (thrust_centre + 2.0 * thrust_outer) * tmax * np.cos(delta[0]) * np.cos(delta[1])
+
     def _wind_at(self, altitude_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         w = self.config.wind
         wx, wz = self.p.wind_x_mps, self.p.wind_z_mps
@@ -371,7 +381,7 @@ class RocketCore:
         return wx, np.zeros_like(wx), wz
 
     def _derivatives(self, Y: np.ndarray, ctx: dict) -> tuple[np.ndarray, np.ndarray]:
-        """dY/dt and the axial specific force (m/s²) for the (14, N) state."""
+        """dY/dt and the axial aerodynamic force (N) for the (14, N) state."""
         c = self.config
         v = c.vehicle
         m = Y[13]
@@ -424,9 +434,14 @@ class RocketCore:
         d[11] = (tq_y - (i_roll - i_perp) * rr * p) / i_perp
         d[12] = (tq_z - (i_perp - i_roll) * p * qq) / i_perp
         d[13] = -ctx["mdot"]
-        return d, fx * inv_m
+        return d, fx - ctx["fx"]      # the axial aerodynamic force (N), for the axial-load sensor
 
-    def _base_vertical(self, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _cg_rate(self, mass: np.ndarray, mdot: np.ndarray) -> np.ndarray:
+        """dx_cg/dt (m/s): the CoM climbs in the body as the low-lying propellant burns."""
+        v = self.config.vehicle
+        return (v.cg_propellant_m - self._cg_height(mass)) / mass * -mdot
+
+    def _base_vertical(self, Y: np.ndarray, mdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Altitude (m) and vertical velocity (m/s) of the base."""
         w, x, y, z = Y[6:10]
         x_cg = self._cg_height(Y[13])
@@ -434,22 +449,24 @@ class RocketCore:
         r11 = 1 - 2 * (x * x + z * z)
         r12 = 2 * (y * z - w * x)
         base_y = Y[1] - x_cg * r10
-        base_vy = Y[4] + x_cg * (r12 * Y[11] - r11 * Y[12])
+        base_vy = Y[4] + x_cg * (r12 * Y[11] - r11 * Y[12]) - self._cg_rate(Y[13], mdot) * r10
         return base_y, base_vy
 
-    def _observe(self, Y: np.ndarray, axial_load: np.ndarray) -> np.ndarray:
+    def _observe(self, Y: np.ndarray, axial_load: np.ndarray, mdot: np.ndarray) -> np.ndarray:
         """(n, 13) observations of base kinematics, Euler angles (deg), Euler rates (deg/s), axial load."""
         r = quat_to_dcm(Y[6:10])
         x_cg = self._cg_height(Y[13])
+        cg_rate = self._cg_rate(Y[13], mdot)
         p, q, rr = Y[10], Y[11], Y[12]
         rel1, rel2 = -x_cg * rr, x_cg * q                # ω_b × (−x_cg e_x) = (0, rel1, rel2)
         out = np.empty((Y.shape[1], OBS_DIM))
         out[:, 0] = Y[0] - x_cg * r[0]
         out[:, 1] = Y[1] - x_cg * r[3]
         out[:, 2] = Y[2] - x_cg * r[6]
-        out[:, 3] = Y[3] + r[1] * rel1 + r[2] * rel2
-        out[:, 4] = Y[4] + r[4] * rel1 + r[5] * rel2
-        out[:, 5] = Y[5] + r[7] * rel1 + r[8] * rel2
+        # v_base = v_cm + ω × (−x_cg e_x) − ẋ_cg e_x, in world axes
+        out[:, 3] = Y[3] + r[1] * rel1 + r[2] * rel2 - cg_rate * r[0]
+        out[:, 4] = Y[4] + r[4] * rel1 + r[5] * rel2 - cg_rate * r[3]
+        out[:, 5] = Y[5] + r[7] * rel1 + r[8] * rel2 - cg_rate * r[6]
         pitch, yaw, roll = dcm_to_euler(r)
         rates = body_rates_to_euler_rates(p, q, rr, yaw, roll)
         out[:, 6], out[:, 7], out[:, 8] = pitch / _DEG, yaw / _DEG, roll / _DEG
@@ -457,27 +474,32 @@ class RocketCore:
         out[:, 12] = axial_load
         return out
 
-    def _axial_load_now(self, idx: np.ndarray) -> np.ndarray:
+    def _axial_load_now(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Axial load (m/s²) and propellant flow (kg/s) of the current state, for environments idx."""
         ctx = self._substep_context(self.delta, self.thrust_centre, self.thrust_outer)
-        _, nx = self._derivatives(self.Y, ctx)
-        return nx[idx]
+        _, f_aero = self._derivatives(self.Y, ctx)
+        return ((ctx["fx"] + f_aero) / self.Y[13])[idx], ctx["mdot"][idx]
 
-    def _record_ends(self, y_prev: np.ndarray, nx_prev: np.ndarray, landed: np.ndarray, fuel: np.ndarray,
-                     rev: np.ndarray, early: np.ndarray | None) -> None:
-        """Store the end state; a landing is interpolated to the ground crossing, not the overshoot."""
+    def _record_ends(self, y_prev: np.ndarray, nx_prev: np.ndarray, mdot_prev: np.ndarray, landed: np.ndarray,
+                     fuel: np.ndarray, rev: np.ndarray, early: np.ndarray | None) -> None:
+        """Store the end state, interpolated inside the substep to the ground crossing (landing) or to
+        the mass floor (fuel exhaustion), not the overshoot."""
         ended = landed | fuel | rev | (early if early is not None else False)
         idx = np.flatnonzero(ended)
         y0, y1 = y_prev[:, idx], self.Y[:, idx]
         frac = np.ones(idx.size)
-        li = landed[idx]
+        li, fi = landed[idx], fuel[idx]
         if li.any():
-            h0, _ = self._base_vertical(y0[:, li])
-            h1, _ = self._base_vertical(y1[:, li])
+            h0, _ = self._base_vertical(y0[:, li], mdot_prev[idx][li])
+            h1, _ = self._base_vertical(y1[:, li], self.mdot[idx][li])
             frac[li] = np.clip(h0 / np.maximum(h0 - h1, 1e-12), 0.0, 1.0)
+        if fi.any():
+            m0, m1 = y0[13, fi], y1[13, fi]
+            frac[fi] = np.clip((m0 - self.config.terminal.mass_floor_kg) / np.maximum(m0 - m1, 1e-12), 0.0, 1.0)
         yt = y0 + frac * (y1 - y0)
         yt[6:10] /= np.sqrt((yt[6:10] ** 2).sum(axis=0))
         nxt = nx_prev[idx] + frac * (self.axial_load[idx] - nx_prev[idx])
-        obs = self._observe(yt, nxt)
+        obs = self._observe(yt, nxt, self.mdot[idx])
         obs[li, 1] = 0.0     # the interpolated crossing is the ground by construction
         self._Y_term[:, idx] = yt
         self.terminal_obs[idx] = obs

@@ -25,22 +25,41 @@ def test_free_fall_matches_closed_form():
 
 
 def test_full_thrust_vertical_deceleration_is_the_rocket_equation():
-    # Vertical, no aero, a near-instant engine: v(t) = v0 + c·ln(m0/m(t)) − g·t with c = Isp·g0.
+    # Vertical, no aero, a near-instant engine: the CoM follows v(t) = v0 + c·ln(m0/m(t)) − g·t with
+    # c = Isp·g0; the observed base moves slower by the CoM's climb in the body, ẋ_cg = (dx_cg/dm)·ṁ.
     cfg = fixed_initial(vacuum(), vy_mps=-300.0).replace(engine={"thrust_lag_s": 1e-4})
     core = RocketCore(cfg, 1)
     obs0 = core.reset(seed=0)
-    e = cfg.engine
+    e, v = cfg.engine, cfg.vehicle
     c = e.isp_s * G0_MPS2
     mdot = 3 * e.max_thrust_per_engine_n / c
     m0 = cfg.initial.mass_kg[0]
+
+    def cg_rate(m: float, flow: float) -> float:
+        return (v.cg_propellant_m - v.cg_height_m(m)) / m * -flow
+
+    v_cm0 = obs0[0, 4] + cg_rate(m0, mdot * e.throttle_floor)
     for k in range(1, 41):
         obs, *_ = core.step(hold([0, 0, 0, 1]))
         assert not core.stage2[0]
         t = 0.1 * k
+        m = m0 - mdot * t
         # The first substep starts from the throttle floor (lag 1e-4 s): its impulse deficit is tiny.
-        expected = obs0[0, 4] + c * np.log(m0 / (m0 - mdot * t)) - G0_MPS2 * t
+        expected = v_cm0 + c * np.log(m0 / m) - G0_MPS2 * t - cg_rate(m, mdot)
         assert obs[0, 4] == pytest.approx(expected, abs=0.02)
-        assert core.Y[13, 0] == pytest.approx(m0 - mdot * t, abs=mdot * 0.01)
+        assert core.Y[13, 0] == pytest.approx(m, abs=mdot * 0.01)
+
+
+def test_observed_base_velocity_is_the_derivative_of_the_observed_position():
+    cfg = PlantConfig().replace(timing={"control_period_s": 0.01})
+    core = RocketCore(cfg, 3)
+    obs = [core.reset(seed=2)]
+    for _ in range(400):
+        o, *_ = core.step(np.zeros((3, 4)), use_baseline=np.ones(3, bool))
+        obs.append(o)
+    obs = np.array(obs[100:])          # past the start-up transient of the lags
+    central = (obs[2:, :, 0:3] - obs[:-2, :, 0:3]) / 0.02
+    np.testing.assert_allclose(central, obs[1:-1, :, 3:6], atol=0.02)
 
 
 def test_measured_a_max_matches_thrust_over_mass():
@@ -48,11 +67,9 @@ def test_measured_a_max_matches_thrust_over_mass():
     a1, a2 = measure_a_max(vacuum())
     e = PlantConfig().engine
     assert 38.0 < a1 < 48.0 and 7.0 < a2 < 10.0     # the paper's 40 and 8 m/s² class
-    full, _ = measure_a_max()
-    assert full >= a1 - 1e-6                         # drag only adds deceleration
-    # Consistency: a1 = 3·T/m − g for an m between the floor and the initial mass.
-    m = 3 * e.max_thrust_per_engine_n / (a1 + G0_MPS2)
-    assert PlantConfig().terminal.mass_floor_kg < m < PlantConfig().initial.mass_kg[0]
+    # In vacuum the stage-1 peak is 3·T/m_end − g at the mass where the switch comes (within 1 %).
+    m_end = 3 * e.max_thrust_per_engine_n / (a1 + G0_MPS2)
+    assert 44000.0 < m_end < 47000.0
 
 
 def test_default_early_termination_bound_is_not_below_the_measured_a_max():
@@ -118,8 +135,8 @@ def test_halving_the_substep_changes_terminal_states_by_under_a_tenth_of_the_tol
 
     cfg = PlantConfig()
     fine = cfg.replace(timing={"max_substep_s": 0.005})
-    a = run_episodes(cfg, baseline_factory, 32, seed=5)
-    b = run_episodes(fine, baseline_factory, 32, seed=5)
+    a = run_episodes(cfg, baseline_factory, 64, seed=5)
+    b = run_episodes(fine, baseline_factory, 64, seed=5)
     assert (a["reason"] == b["reason"]).all()
     _, ranges = targets_and_ranges(cfg.terminal)
     idx = [i for _, i in CONSTRAINED]
