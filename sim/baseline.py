@@ -1,12 +1,15 @@
 """Baseline controller: reference trajectories plus PID loops, batched, on the 13 observations only.
 
-Vertical: a two-segment descent profile vy_ref(y) (planned decelerations a1 with three engines, a2
-with one, reaching v_sw where the stage switch happens) tracked through the commanded axial load; an
+Vertical: a three-segment descent profile vy_ref(y) (planned decelerations a1 with three engines
+down to v_sw, where the stage switch happens, a2 with one down to a terminal gate, then an
+exponential approach to the touchdown speed) tracked through the commanded axial load; an
 integral loop on the measured axial load sets the throttle, so no mass knowledge is needed.
-Lateral: PID on position toward the pad gives a desired lateral acceleration, turned into a tilt of
-the thrust axis (pitch about z moves x, yaw moves z), limited and narrowed near the ground.
-Attitude: PD on the Euler angles, mapped to body-axis gimbal channels through the roll angle and
-scaled by the control authority estimated from the axial load. Roll: PD while the outer engines burn.
+Lateral: a velocity reference −position/τ (τ a fraction of the planned time to go) tracked by a PI
+velocity loop gives a desired lateral acceleration, turned into a tilt of the thrust axis (pitch
+about z moves x, yaw moves z), limited by the aerodynamic normal force and narrowed near the ground.
+Attitude: cascade angle → rate → angular acceleration, capped at the gimbal authority estimated from
+the axial load, mapped to body-axis gimbal channels through the roll angle. Roll: PD while the outer
+engines burn.
 
 The wind is unobserved; `wind_feedforward=True` gives the privileged variant that is told the true
 mean wind and cancels the nominal aerodynamic lateral force and moment it predicts.
@@ -87,6 +90,11 @@ class BaselineController:
         self._ref_area = math.pi * v.diameter_m**2 / 4
         self._crossflow = config.aero.crossflow_drag_coeff * v.length_m * v.diameter_m / self._ref_area
         self.reset()
+
+    @property
+    def privileged(self) -> bool:
+        """True for the feed-forward variant, which is told the true wind."""
+        return self.wind_feedforward
 
     def reset(self, env_indices: np.ndarray | None = None) -> None:
         idx = slice(None) if env_indices is None else env_indices

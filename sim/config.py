@@ -23,15 +23,33 @@ def _require(cond: bool, name: str, msg: str) -> None:
         raise ConfigError(f"{name}: {msg}")
 
 
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
 def _finite(obj: Any, prefix: str) -> None:
+    """Type-check every field against its annotation, then require finite numbers."""
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
-        if isinstance(v, bool):
+        name = f"{prefix}{f.name}"
+        kind = str(f.type)
+        if kind == "bool":
+            if not isinstance(v, bool):
+                raise ConfigError(f"{name}: expected true/false, got {v!r}")
             continue
-        vals = v if isinstance(v, tuple) else (v,)
+        if kind.startswith("tuple"):
+            if not isinstance(v, tuple) or not all(_is_number(x) for x in v):
+                raise ConfigError(f"{name}: expected a tuple of numbers, got {v!r}")
+            if kind == "tuple[float, float]" and len(v) != 2:
+                raise ConfigError(f"{name}: expected (centre, half range), got {v!r}")
+            vals = v
+        else:
+            if not _is_number(v):
+                raise ConfigError(f"{name}: expected a number, got {v!r}")
+            vals = (v,)
         for x in vals:
-            if isinstance(x, (int, float)) and not math.isfinite(x):
-                raise ConfigError(f"{prefix}{f.name}: must be finite, got {x!r}")
+            if not math.isfinite(x):
+                raise ConfigError(f"{name}: must be finite, got {x!r}")
 
 
 @dataclass(frozen=True)
@@ -178,6 +196,7 @@ class AeroConfig:
         _require(n >= 2, "aero.mach_table", "needs at least two points")
         _require(all(b > a for a, b in zip(self.mach_table, self.mach_table[1:])), "aero.mach_table",
                  "must be strictly increasing")
+        _require(self.mach_table[0] >= 0, "aero.mach_table", "Mach numbers must be >= 0")
         _require(len(self.axial_coeff_table) == n, "aero.axial_coeff_table", "length must match mach_table")
         _require(len(self.normal_slope_table) == n, "aero.normal_slope_table", "length must match mach_table")
         _require(all(c >= 0 for c in self.axial_coeff_table), "aero.axial_coeff_table", "must be >= 0")
@@ -231,6 +250,9 @@ class DispersionConfig:
             v = getattr(self, f.name)
             if not isinstance(v, bool):
                 _require(v >= 0, f"dispersion.{f.name}", f"must be >= 0, got {v}")
+        # Draws are clipped at 3 sigma: a relative sigma of 1/3 or more could zero or flip the value.
+        for name in ("thrust_rel", "isp_rel", "drag_rel"):
+            _require(getattr(self, name) < 1 / 3, f"dispersion.{name}", "must be < 1/3 (3-sigma draws stay positive)")
 
 
 @dataclass(frozen=True)
@@ -259,8 +281,10 @@ class TerminationConfig:
     """Kinematic early termination y <= y_min(vy) (paper eq. for y_min); a training-time option."""
 
     early_termination: bool = False
-    a_max1_mps2: float = 44.5             # measured peak (sim.measure.measure_a_max: 44.3), rounded up
-    a_max2_mps2: float = 8.5              # measured peak 8.44, rounded up: y_min stays a true bound
+    # Peaks measured over the nominal start and Table I's corners (sim.measure.measure_a_max_envelope:
+    # 48.8 and 8.86; nominal start alone 44.3 and 8.44), rounded up so y_min stays a true bound.
+    a_max1_mps2: float = 49.0
+    a_max2_mps2: float = 9.0
 
     def __post_init__(self) -> None:
         _finite(self, "termination.")

@@ -214,7 +214,7 @@ class RocketCore:
             raise ValueError(f"action: NaN or Inf for environment indices {np.flatnonzero(bad).tolist()}")
         # The baseline observes every step (its integrators and mass estimate stay current), so a
         # handover to it at any step is bumpless whatever flew before.
-        guide = self.baseline.act(self.observation(), applied=self.applied, wind=self.wind_mps)
+        guide = self.baseline.act(self.observation(), applied=self.applied)   # unprivileged: no wind
         a = np.where(mask[:, None], guide, a)
         a = np.clip(a, -1.0, 1.0)
         c = self.config
@@ -276,7 +276,13 @@ class RocketCore:
             rev = running & ~landed & ~fuel & (base_vy > 0.0)
             ended = landed | fuel | rev
             if c.termination.early_termination:
-                ymin = y_min_m(base_vy, c.engine.switch_vy_mps, c.termination.a_max1_mps2, c.termination.a_max2_mps2)
+                # Speed the outer engines' decay can still take off: all of it (full throttle, lightest
+                # mass) before the switch, what their remaining thrust gives after it.
+                tmax = c.engine.max_thrust_per_engine_n * self.p.thrust_scale
+                tail = 2.0 * tmax * c.engine.shutdown_decay_s * np.where(
+                    self.stage2, self.thrust_outer / y_new[13], 1.0 / c.terminal.mass_floor_kg)
+                ymin = y_min_m(base_vy, c.engine.switch_vy_mps, c.termination.a_max1_mps2,
+                               c.termination.a_max2_mps2, tail)
                 early = running & ~ended & (base_y <= ymin)
                 ended |= early
             else:

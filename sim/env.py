@@ -81,7 +81,8 @@ class RocketLandingVectorEnv(VectorEnv):
     An environment whose episode ends in a step is reset within that step: the returned observation
     is the new episode's first, the end state is in infos["final_obs"] (masked by infos["_final_obs"]).
     Episodes are numbered in the order they start: 0..N−1 at reset, then one more per autoreset, so
-    each episode's initial state and wind depend only on (seed, episode id).
+    each episode's initial state and wind depend only on (seed, episode id). infos["reason"] holds
+    sim.terminal.Reason codes (ints); the single env names them.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
@@ -98,30 +99,48 @@ class RocketLandingVectorEnv(VectorEnv):
         self.observation_space = spaces.Box(-_OBS_BOUND, _OBS_BOUND, (self.num_envs, OBS_DIM), np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, (self.num_envs, ACTION_DIM), np.float64)
         self.use_baseline = np.zeros(self.num_envs, dtype=bool)
-        self._seed = 0
+        self._seed: int | None = None
         self._next_episode = 0
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        """With a seed: episodes (seed, 0..N−1). Without: the next N episodes of the current seed."""
+        if isinstance(seed, (list, tuple, np.ndarray)):
+            # Gymnasium allows a seed per sub-env; one plant seed numbers all episodes here.
+            if len(seed) != self.num_envs:
+                raise ValueError(f"seed: expected {self.num_envs} seeds, got {len(seed)}")
+            seed = seed[0]
         if seed is not None:
-            self._seed = int(seed)
-        elif self._next_episode == 0:
-            self._seed = int(np.random.SeedSequence().entropy % (2**31))
-        ids = np.arange(self.num_envs)
+            self._seed, self._next_episode = int(seed), 0
+        elif self._seed is None:
+            self._seed, self._next_episode = int(np.random.SeedSequence().entropy % (2**31)), 0
+        ids = self._next_episode + np.arange(self.num_envs)
+        self._next_episode += self.num_envs
         obs = self.core.reset(self._seed, ids)
-        self._next_episode = self.num_envs
         return obs, {"episode_id": ids.copy()}
 
     def step(self, actions):
+        if self._seed is None:
+            raise RuntimeError("step: call reset() first")
         obs, reward, terminated, truncated, info = self.core.step(actions, use_baseline=self.use_baseline)
         ended = terminated | truncated
-        infos: dict[str, Any] = {"reason": info["reason"], "episode_id": self.core.episode_ids.copy()}
+        infos: dict[str, Any] = {"reason": info["reason"]}
         if ended.any():
             idx = np.flatnonzero(ended)
             infos["final_obs"] = obs.copy()
             infos["_final_obs"] = ended
-            infos["final_info"] = _end_info(self.core, np.arange(self.num_envs))
+            # Per-key arrays over all sub-envs with their own masks, as Gymnasium's vector envs do.
+            results = _end_info(self.core, idx)
+            final: dict[str, Any] = {"episode_id": np.zeros(self.num_envs, dtype=np.int64),
+                                     "_episode_id": ended}
+            final["episode_id"][idx] = self.core.episode_ids[idx]
+            for key, values in results.items():
+                full = np.zeros((self.num_envs,) + values.shape[1:], dtype=values.dtype)
+                full[idx] = values
+                final[key], final["_" + key] = full, ended
+            infos["final_info"] = final
             infos["_final_info"] = ended
             ids = self._next_episode + np.arange(idx.size)
             self._next_episode += idx.size
             obs = self.core.reset(self._seed, ids, env_indices=idx)
+        infos["episode_id"] = self.core.episode_ids.copy()   # the episode each returned obs belongs to
         return obs, reward, terminated, truncated, infos

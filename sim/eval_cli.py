@@ -72,12 +72,18 @@ def config_from_args(args: argparse.Namespace) -> PlantConfig:
 
 
 def write_json_atomic(path: str, data: dict) -> None:
+    """Write to a temporary file beside `path`, flush it to disk, then rename it into place."""
     directory = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=".json")
     try:
         with os.fdopen(fd, "w") as f:
             json.dump(data, f, indent=2)
             f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)       # mkstemp makes 0600; give the file the usual mode
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)
@@ -93,6 +99,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--episodes: must be >= 1, got {args.episodes}")
         if args.seed < 0:
             raise ValueError(f"--seed: must be >= 0, got {args.seed}")
+        if args.batch_size < 1:
+            raise ValueError(f"--batch-size: must be >= 1, got {args.batch_size}")
         if args.json and not os.path.isdir(os.path.dirname(os.path.abspath(args.json))):
             raise ValueError(f"--json: directory of {args.json!r} does not exist")
         cfg = config_from_args(args)

@@ -13,7 +13,12 @@ from .terminal import CONSTRAINED_NAMES, Reason
 
 
 class Policy(Protocol):
-    """Maps (N, 13) observations to (N, 4) commands; reset(idx) starts new episodes."""
+    """Maps (N, 13) observations to (N, 4) commands; reset(idx) starts new episodes.
+
+    `privileged = True` marks a policy that may be told the true wind (analysis only).
+    """
+
+    privileged: bool
 
     def reset(self, env_indices: np.ndarray | None = None) -> None: ...
     def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray: ...
@@ -49,7 +54,9 @@ def run_episodes(config: PlantConfig, factory: PolicyFactory, episodes: int, see
             if policy is None:
                 obs, *_ = core.step(zeros, use_baseline=builtin)
             else:
-                obs, *_ = core.step(policy.act(obs, applied=core.applied, wind=core.wind_mps))
+                # The wind is unobserved: only a policy that declares itself privileged is told it.
+                wind = core.wind_mps if getattr(policy, "privileged", False) else None
+                obs, *_ = core.step(policy.act(obs, applied=core.applied, wind=wind))
         parts.append(core.episode_results(np.arange(n)))
         if progress is not None:
             progress(n)

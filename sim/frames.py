@@ -42,6 +42,7 @@ def dcm_to_euler(r: tuple[np.ndarray, ...]) -> tuple[np.ndarray, np.ndarray, np.
     pitch = np.arctan2(r10, r00)
     yaw = np.arcsin(np.clip(-r20, -1.0, 1.0))
     roll = np.arctan2(r21, r22)
+    roll = np.where(roll <= -np.pi, np.pi, roll)     # (−π, π]: atan2(−0.0, x<0) gives −π
     return pitch, yaw, roll
 
 

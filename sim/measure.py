@@ -17,15 +17,22 @@ def nominal_initial(config: PlantConfig) -> PlantConfig:
     return config.replace(initial=centred)
 
 
-def measure_a_max(config: PlantConfig | None = None) -> tuple[float, float]:
+def _start(config: PlantConfig, initial: dict[str, float]) -> PlantConfig:
+    cfg = nominal_initial(config)
+    if initial:
+        cfg = cfg.replace(initial={k: (v, 0.0) for k, v in initial.items()})
+    return cfg.replace(wind={"enabled": False}, termination={"early_termination": False})
+
+
+def measure_a_max(config: PlantConfig | None = None, **initial: float) -> tuple[float, float]:
     """Peak vertical deceleration (m/s²) of the base in stage 1 and in stage 2 under full thrust.
 
-    Open loop from the nominal initial state, no wind, gimbals centred, throttle at +1 every step;
-    the deceleration is measured over each control period. Peaks (not means) make the kinematic
-    bound y_min(vy) a true impossibility bound for this plant.
+    Open loop from the nominal initial state (or `initial` overrides of its centre values), no
+    wind, gimbals centred, throttle at +1 every step; measured over each control period. The
+    outer engines' decay tail after the switch is left out of a_max2 (the plant's y_min accounts
+    for it separately, see sim.terminal.y_min_m).
     """
-    cfg = nominal_initial(config if config is not None else PlantConfig())
-    cfg = cfg.replace(wind={"enabled": False}, termination={"early_termination": False})
+    cfg = _start(config if config is not None else PlantConfig(), initial)
     core = RocketCore(cfg, 1)
     obs = core.reset(seed=0)
     full = np.array([[0.0, 0.0, 0.0, 1.0]])
@@ -47,9 +54,29 @@ def measure_a_max(config: PlantConfig | None = None) -> tuple[float, float]:
     return float(max(decel[False])), float(max(decel[True]))
 
 
+def table_one_corners(config: PlantConfig) -> list[dict[str, float]]:
+    """Starts at the extremes of Table I that matter for braking: speed, altitude and mass."""
+    ini = config.initial
+    corners = []
+    for s_vy in (-1, 1):
+        for s_y in (-1, 1):
+            for s_m in (-1, 1):
+                corners.append({"vy_mps": ini.vy_mps[0] + s_vy * ini.vy_mps[1],
+                                "y_m": ini.y_m[0] + s_y * ini.y_m[1],
+                                "mass_kg": ini.mass_kg[0] + s_m * ini.mass_kg[1]})
+    return corners
+
+
+def measure_a_max_envelope(config: PlantConfig | None = None) -> tuple[float, float]:
+    """The largest a_max1 and a_max2 over the nominal start and the Table I corners."""
+    cfg = config if config is not None else PlantConfig()
+    peaks = [measure_a_max(cfg)] + [measure_a_max(cfg, **c) for c in table_one_corners(cfg)]
+    return max(p[0] for p in peaks), max(p[1] for p in peaks)
+
+
 def with_measured_a_max(config: PlantConfig) -> PlantConfig:
-    """The config with its early-termination bound set from this plant's measured a_max values."""
-    a1, a2 = measure_a_max(config)
+    """The config with its early-termination bound set from this plant's measured a_max envelope."""
+    a1, a2 = measure_a_max_envelope(config)
     return config.replace(termination={"a_max1_mps2": a1, "a_max2_mps2": a2})
 
 
@@ -57,40 +84,38 @@ def minimum_burn(config: PlantConfig | None = None, **initial: float) -> dict[st
     """Propellant (kg) and burn time (s) of the least-propellant vertical landing, open loop.
 
     Bang-bang: the engines idle at the throttle floor (they are lit at reset), then go to full
-    thrust at the latest ignition time from which the base still stops at the ground; bisection on
-    that time, flown with a 10 ms control period. `initial` overrides Table I centre values
+    thrust at the latest ignition time from which the base still stops at the ground; search on
+    that time (refined on batched grids), flown with a 10 ms control period. `initial` overrides Table I centre values
     (e.g. vy_mps=-350.0) for worst cases.
     """
-    cfg = nominal_initial(config if config is not None else PlantConfig())
-    centred = {k: (v, 0.0) for k, v in initial.items()}
-    cfg = cfg.replace(wind={"enabled": False}, termination={"early_termination": False},
-                      timing={"control_period_s": 0.01}, **({"initial": centred} if centred else {}))
+    cfg = _start(config if config is not None else PlantConfig(), initial).replace(timing={"control_period_s": 0.01})
     from .terminal import Reason
 
-    def fly(t_ignite: float) -> tuple[int, float, float, float]:
-        core = RocketCore(cfg, 1)
-        obs = core.reset(seed=0)
-        m0 = core.Y[13, 0]
-        idle, full = np.array([[0.0, 0.0, 0.0, -1.0]]), np.array([[0.0, 0.0, 0.0, 1.0]])
-        t_on = None
-        while not core.done[0]:
-            on = core.time_s[0] >= t_ignite
-            if on and t_on is None:
-                t_on = core.time_s[0]
-            obs, *_ = core.step(full if on else idle)
-        burn = core.time_s[0] - (t_on if t_on is not None else core.time_s[0])
-        return int(core.reason[0]), float(m0 - core.terminal_mass_kg[0]), burn, float(core.terminal_obs[0, 4])
+    def fly(t_ignite: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Batched: one environment per ignition time -> (reason, propellant kg, burn s)."""
+        n = t_ignite.size
+        core = RocketCore(cfg, n)
+        core.reset(seed=0, episode_ids=np.zeros(n, dtype=np.int64))
+        m0 = core.Y[13].copy()
+        act = np.zeros((n, 4))
+        while not core.done.all():
+            act[:, 3] = np.where(core.time_s >= t_ignite - 1e-9, 1.0, -1.0)
+            core.step(act)
+        burn = np.maximum(core.time_s - np.ceil(t_ignite / 0.01 - 1e-9) * 0.01, 0.0)
+        return core.reason.copy(), m0 - core.terminal_mass_kg, burn
 
-    lo, hi = 0.0, 30.0             # lo: stops above the ground (reversal); hi: too late
-    if fly(lo)[0] != Reason.SPEED_REVERSAL:
-        raise RuntimeError("even an immediate full-thrust burn does not stop the vehicle")
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        if fly(mid)[0] == Reason.SPEED_REVERSAL:
-            lo = mid
-        else:
-            hi = mid
-    reason, propellant, burn, vy = fly(lo)
+    # Refine on grids: the latest ignition time that still ends in a stop above the ground.
+    lo, hi = 0.0, 30.0
+    for _ in range(4):
+        grid = np.linspace(lo, hi, 33)
+        reasons, _, _ = fly(grid)
+        stops = np.flatnonzero(reasons == Reason.SPEED_REVERSAL)
+        if stops.size == 0:
+            raise RuntimeError("even an immediate full-thrust burn does not stop the vehicle")
+        k = stops.max()
+        lo, hi = grid[k], grid[min(k + 1, grid.size - 1)]
+    reasons, used, burns = fly(np.array([lo]))
+    propellant, burn = float(used[0]), float(burns[0])
     carried = cfg.initial.mass_kg[0] - cfg.terminal.mass_floor_kg
-    return {"ignition_s": lo, "propellant_kg": propellant, "burn_s": burn, "carried_kg": carried,
+    return {"ignition_s": float(lo), "propellant_kg": propellant, "burn_s": burn, "carried_kg": carried,
             "margin_kg": carried - propellant}

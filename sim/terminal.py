@@ -70,8 +70,17 @@ def terminal_reward(terminal_obs: np.ndarray, landed: np.ndarray, cfg: PlantConf
     return np.where(landed, r, 0.0)
 
 
-def y_min_m(vy_mps: np.ndarray, switch_vy_mps: float, a_max1: float, a_max2: float) -> np.ndarray:
-    """The paper's kinematic bound: the least altitude from which vy can still be brought to zero."""
-    stage1 = (vy_mps**2 - switch_vy_mps**2) / (2 * a_max1) + switch_vy_mps**2 / (2 * a_max2)
-    stage2 = vy_mps**2 / (2 * a_max2)
+def y_min_m(vy_mps: np.ndarray, switch_vy_mps: float, a_max1: float, a_max2: float,
+            tail_dv_mps: np.ndarray | float = 0.0) -> np.ndarray:
+    """The paper's kinematic bound: the least altitude from which vy can still be brought to zero,
+
+        y_min = (vy² − v_sw²)/(2 a_max1) + v_sw²/(2 a_max2)   for vy <= v_sw,
+        y_min = vy²/(2 a_max2)                                for v_sw < vy < 0,
+
+    with the speed the outer engines' thrust decay can still remove after the switch (tail_dv)
+    taken off the single-engine part, so that the bound stays a true impossibility bound.
+    """
+    v_sw = abs(switch_vy_mps)
+    stage1 = (vy_mps**2 - v_sw**2) / (2 * a_max1) + np.maximum(v_sw - tail_dv_mps, 0.0) ** 2 / (2 * a_max2)
+    stage2 = np.maximum(np.abs(vy_mps) - tail_dv_mps, 0.0) ** 2 / (2 * a_max2)
     return np.where(vy_mps <= switch_vy_mps, stage1, np.where(vy_mps < 0, stage2, 0.0))

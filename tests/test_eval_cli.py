@@ -33,3 +33,15 @@ def test_bad_input_exits_nonzero_and_writes_nothing(tmp_path, capsys):
     assert "wind.speed_max_mps" in capsys.readouterr().err
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_json_has_the_usual_file_mode(tmp_path):
+    import os
+    import stat
+
+    out = tmp_path / "m.json"
+    assert main(["--episodes", "2", "--json", str(out), "--no-progress"]) == 0
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask
+    assert main(["--episodes", "2", "--batch-size", "0", "--no-progress"]) == 2

@@ -79,3 +79,20 @@ def test_gains_are_validated():
         BaselineGains(kv_lateral=-1.0)
     with pytest.raises(ConfigError, match="touchdown_vy_mps"):
         BaselineGains(touchdown_vy_mps=-3.0)
+
+
+def test_feed_forward_variant_uses_the_wind_and_only_it_is_told():
+    cfg = PlantConfig()
+    core = RocketCore(cfg, 8)
+    obs = core.reset(seed=3)
+    for _ in range(20):
+        obs, *_ = core.step(np.zeros((8, 4)), use_baseline=np.ones(8, bool))
+    ff = BaselineController(cfg, 8, wind_feedforward=True)
+    plain = BaselineController(cfg, 8)
+    assert ff.privileged and not plain.privileged
+    with_wind = ff.act(obs, applied=core.applied, wind=core.wind_mps)
+    ff.reset()
+    calm = ff.act(obs, applied=core.applied, wind=np.zeros((8, 2)))
+    assert np.abs(with_wind[:, :2] - calm[:, :2]).max() > 1e-3
+    with pytest.raises(ValueError, match="wind"):
+        ff.act(obs, applied=core.applied)

@@ -13,6 +13,10 @@ from sim.config import ConfigError, EngineConfig, InitialStateConfig, PlantConfi
     (lambda: EngineConfig(isp_s=float("nan")), "engine.isp_s"),
     (lambda: PlantConfig().replace(vehicle={"dry_mass_kg": 39000.0}), "vehicle.dry_mass_kg"),
     (lambda: PlantConfig().replace(wind={"speed_max_mps": -1.0}), "wind.speed_max_mps"),
+    (lambda: InitialStateConfig(x_m=5.0), "initial.x_m"),
+    (lambda: EngineConfig(isp_s="300"), "engine.isp_s"),
+    (lambda: WindConfig(enabled=1), "wind.enabled"),
+    (lambda: PlantConfig().replace(dispersion={"isp_rel": 0.4}), "dispersion.isp_rel"),
 ])
 def test_nonsense_values_raise_naming_the_field(make, field):
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):

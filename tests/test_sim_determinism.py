@@ -2,6 +2,7 @@
 
 import gymnasium as gym
 import numpy as np
+import pytest
 
 import sim  # noqa: F401  (registers RocketLanding-v0)
 from sim.config import PlantConfig
@@ -58,10 +59,24 @@ def test_vector_env_matches_the_core_and_autoresets():
     for _ in range(400):
         obs, reward, term, trunc, infos = venv.step(np.zeros((4, 4)))
         if "final_obs" in infos:
+            final = infos["final_info"]
             for i in np.flatnonzero(infos["_final_obs"]):
-                seen.setdefault(int(infos["episode_id"][i]), infos["final_obs"][i])
+                assert final["_success"][i] and infos["episode_id"][i] != final["episode_id"][i]
+                seen.setdefault(int(final["episode_id"][i]), infos["final_obs"][i])
         if all(k in seen for k in range(4)):
             break
     for k in range(4):
         np.testing.assert_allclose(seen[k], ends[k], rtol=1e-12, atol=1e-9)
     assert set(venv.unwrapped.core.episode_ids) >= {4}   # autoreset started the next episodes
+
+
+def test_vector_env_reset_without_seed_continues_with_new_episodes():
+    venv = sim.env.RocketLandingVectorEnv(num_envs=3)
+    first, info = venv.reset(seed=5)
+    again, info2 = venv.reset()
+    assert list(info2["episode_id"]) == [3, 4, 5]
+    assert not np.allclose(first, again)
+    third, _ = venv.reset(seed=5)
+    np.testing.assert_array_equal(third, first)
+    with pytest.raises(RuntimeError, match="reset"):
+        sim.env.RocketLandingVectorEnv(num_envs=2).step(np.zeros((2, 4)))

@@ -73,9 +73,30 @@ def test_measured_a_max_matches_thrust_over_mass():
 
 
 def test_default_early_termination_bound_is_not_below_the_measured_a_max():
-    a1, a2 = measure_a_max()
+    from sim.measure import measure_a_max_envelope
+
+    a1, a2 = measure_a_max_envelope()
     term = PlantConfig().termination
     assert term.a_max1_mps2 >= a1 and term.a_max2_mps2 >= a2
+
+
+@pytest.mark.parametrize("start", [{}, {"vy_mps": -350.0, "y_m": 1990.0, "mass_kg": 49500.0},
+                                   {"vy_mps": -250.0, "y_m": 2010.0, "mass_kg": 50500.0}])
+def test_early_termination_never_cuts_off_a_feasible_landing(start):
+    # The latest-ignition full-thrust burn stops just above the ground: feasible by construction,
+    # and the path that hugs the bound most closely. With early termination on it must still stop.
+    from sim.measure import minimum_burn
+    from sim.terminal import Reason
+
+    t_ignite = minimum_burn(**start)["ignition_s"]
+    cfg = fixed_initial(PlantConfig(), **start).replace(
+        wind={"enabled": False}, termination={"early_termination": True}, timing={"control_period_s": 0.01})
+    core = RocketCore(cfg, 1)
+    core.reset(seed=0)
+    while not core.done[0]:
+        core.step(hold([0, 0, 0, 1.0 if core.time_s[0] >= t_ignite else -1.0]))
+    assert core.reason[0] == Reason.SPEED_REVERSAL      # it stopped: never cut off as impossible
+    assert core.terminal_obs[0, 1] < 5.0                  # and it was the tightest such burn
 
 
 def _momentum_drift(substep_s: float) -> tuple[float, float]:
@@ -108,25 +129,61 @@ def test_torque_free_rotation_conserves_angular_momentum():
 
 
 def test_mass_lost_equals_integral_of_mass_flow():
+    # The spy recomputes ṁ = T/(Isp·g0) from the engine states the plant hands to its force model,
+    # independently of the plant's own mass-flow expression, through the stage switch and its decay.
     cfg = PlantConfig()
     core = RocketCore(cfg, 3)
     core.reset(seed=4)
     m0 = core.Y[13].copy()
     flow = np.zeros(3)
     original = core._substep_context
+    e = cfg.engine
 
-    def spy(*args):
-        ctx = original(*args)
-        flow[:] += np.where(core.done, 0.0, ctx["mdot"]) * core.dt
-        return ctx
+    def spy(delta, thrust_centre, thrust_outer):
+        thrust = (thrust_centre + 2.0 * thrust_outer) * e.max_thrust_per_engine_n
+        flow[:] += np.where(core.done, 0.0, thrust / (e.isp_s * G0_MPS2)) * core.dt
+        return original(delta, thrust_centre, thrust_outer)
 
     core._substep_context = spy
-    for _ in range(120):   # through the stage switch and its outer-engine decay
+    for _ in range(120):
         core.step(np.zeros((3, 4)), use_baseline=np.ones(3, bool))
         if core.done.any():
             break
     assert core.stage2.all()
     np.testing.assert_allclose(m0 - core.Y[13], flow, rtol=1e-10)
+
+
+def test_gimbal_channels_act_on_pitch_yaw_and_roll():
+    cfg = fixed_initial(vacuum())
+    for channel, obs_index in ((0, 6), (1, 7), (2, 8)):
+        for sign in (1.0, -1.0):
+            core = RocketCore(cfg, 1)
+            obs0 = core.reset(seed=0)
+            command = [0.0, 0.0, 0.0, 0.0]
+            command[channel] = sign
+            for _ in range(10):
+                obs, *_ = core.step(hold(command))
+            moved = obs[0, 6:9] - obs0[0, 6:9]
+            assert np.sign(moved[obs_index - 6]) == sign and abs(moved[obs_index - 6]) > 1.0
+            others = np.delete(moved, obs_index - 6)
+            assert np.abs(others).max() < 0.05 * abs(moved[obs_index - 6])
+
+
+@pytest.mark.parametrize("cp_above_base_m, stable", [(22.0, True), (5.0, False)])
+def test_tail_first_flight_is_stable_with_the_centre_of_pressure_above_the_com(cp_above_base_m, stable):
+    cfg = engines_off(fixed_initial(PlantConfig().replace(wind={"enabled": False},
+                                                         aero={"cp_above_base_m": cp_above_base_m}),
+                                    pitch_deg=88.0, vy_mps=-250.0, vx_mps=0.0, pitch_rate_dps=0.0))
+    core = RocketCore(cfg, 1)
+    core.reset(seed=0)
+    pitch = []
+    for _ in range(30):
+        obs, *_ = core.step(hold([0, 0, 0, -1]))
+        pitch.append(obs[0, 6])
+    # Falling straight down, 2° off the flow: stable weathercocks back toward 90°, unstable diverges.
+    excursion = np.abs(np.array(pitch) - 90.0).max()
+    assert (excursion <= 2.0 + 1e-9) == stable and (excursion > 4.0) == (not stable), excursion
+    assert (abs(pitch[3] - 90.0) < 2.0) == stable
 
 
 def test_halving_the_substep_changes_terminal_states_by_under_a_tenth_of_the_tolerances():

@@ -25,11 +25,12 @@ def test_landing_is_interpolated_to_the_ground_crossing():
     core, obs, reward, term, trunc = _run(cfg, [0, 0, 0, -1])
     assert term[0] and not trunc[0] and core.reason[0] == Reason.LANDED
     t_cross = (-v0 - np.sqrt(v0 * v0 + 2 * G0_MPS2 * y0)) / -G0_MPS2
-    assert obs[0, 1] == 0.0
-    # Linear interpolation within a 10 ms substep: error ≈ g·dt²/8 in time, far below the tolerances.
+    # Linear interpolation within a 10 ms substep: error ≈ g·dt²/8 in time, far below the tolerances
+    # (the overshoot alone would be up to g·dt = 0.1 m/s).
     assert obs[0, 4] == pytest.approx(v0 - G0_MPS2 * t_cross, abs=2e-3)
-    assert core.terminal_obs[0, 4] == obs[0, 4]
-    assert reward[0] == 0.0 or reward[0] == pytest.approx(float(terminal_reward(obs, np.array([True]), cfg)[0]))
+    assert core.time_s[0] == pytest.approx(np.ceil(t_cross / 0.1) * 0.1)
+    e_max = max(abs(obs[0, 4] + 0.5) / 0.5, abs(obs[0, 0]) / 5.0, abs(obs[0, 3]) / 1.0)
+    assert reward[0] == pytest.approx(max(3.5 - np.log(1 + 0.1 * e_max), 0.0))
 
 
 def test_fuel_exhaustion_at_the_mass_floor():
