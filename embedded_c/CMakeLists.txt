@@ -15,7 +15,9 @@ set(RAJS_WARNINGS -Wall -Wextra -Wpedantic -Wconversion -Wdouble-promotion -Werr
 # The policy: dependency-free, no libm, safe to build -ffreestanding.
 add_library(rajs_policy STATIC "${RAJS_GENERATED_DIR}/${RAJS_PREFIX}.c")
 target_include_directories(rajs_policy PUBLIC "${RAJS_GENERATED_DIR}")
-target_compile_options(rajs_policy PRIVATE ${RAJS_WARNINGS} -ffreestanding -fstack-usage)
+# -ffp-contract=off: clang's -ffp-contract=fast (e.g. from a toolchain file's CMAKE_C_FLAGS) would override
+# the source's pragmas undetectably; a later -ffp-contract on the command line wins, so it comes last.
+target_compile_options(rajs_policy PRIVATE ${RAJS_WARNINGS} -ffreestanding -fstack-usage -ffp-contract=off)
 
 # Self-test: every exported test vector must reproduce the golden bits and return code.
 add_executable(rajs_selftest selftest.c)

@@ -5,6 +5,7 @@ accuracy against the plain torch module and onnxruntime."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 from pathlib import Path
 
@@ -14,7 +15,7 @@ import torch
 
 from export import cbuild, cgen, golden, graph as G, onnx_export, vectors
 from train import policy as P
-from tests.export_helpers import DEFAULT_POLICY, assert_bits_equal, baseline_observations, host_lib, require_tools
+from tests.export_helpers import REPO, DEFAULT_POLICY, assert_bits_equal, baseline_observations, host_lib, require_tools
 
 PREFIX = "rajs_policy"
 
@@ -113,18 +114,75 @@ def test_strict_warning_free_and_no_undefined_symbols(cc: cbuild.Compiler, setup
         f"{cc.name}: writable globals present:\n{defined}"
 
 
-@pytest.mark.parametrize("cc", [cbuild.host_gcc("-O2"), cbuild.host_clang("-O2")], ids=lambda c: c.name)
-def test_fast_math_refused(cc: cbuild.Compiler, setup: dict) -> None:
-    p = subprocess.run([*cc.cmd, "-ffast-math", "-c", str(setup["src"] / f"{PREFIX}.c"), "-o", "/dev/null"],
+ASSOC = ("-fassociative-math", "-fno-signed-zeros", "-fno-trapping-math")
+REFUSED = [(cbuild.host_gcc("-O2", "-ffast-math"), "fast-math"), (cbuild.host_clang("-O2", "-ffast-math"), "fast-math"),
+           (cbuild.host_gcc("-O2", "-ffinite-math-only"), "finite-math-only"),
+           (cbuild.host_clang("-O2", "-ffinite-math-only"), "finite-math-only"),
+           (cbuild.a53_gcc("-O2", "-ffinite-math-only"), "finite-math-only"),
+           (cbuild.host_gcc("-O2", *ASSOC), "associative-math"),
+           (cbuild.host_gcc("-O2", "-funsafe-math-optimizations"), "unsafe-math-optimizations"),
+           (cbuild.host_gcc("-O2", "-freciprocal-math"), "reciprocal-math")]
+
+
+@pytest.mark.parametrize("cc,needle", REFUSED, ids=lambda c: c.name if isinstance(c, cbuild.Compiler) else "")
+def test_value_changing_flags_refused(cc: cbuild.Compiler, needle: str, setup: dict) -> None:
+    require_tools(cc.cmd[0])
+    p = subprocess.run([*cc.cmd, *cc.flags, "-c", str(setup["src"] / f"{PREFIX}.c"), "-o", "/dev/null"],
                        capture_output=True, text=True)
-    assert p.returncode != 0 and "fast-math" in p.stderr
+    assert p.returncode != 0 and "#error" in p.stderr and needle in p.stderr, p.stderr
 
 
-def test_nan_inf_at_run_time(setup: dict, tmp_path: Path) -> None:
+# clang defines no macro for these: the float_control / fp reassociate pragmas keep the code as written.
+@pytest.mark.parametrize("cc", [cbuild.host_clang("-O3", "-march=x86-64-v3", *ASSOC),
+                                cbuild.host_clang("-O3", "-march=x86-64-v3", "-freciprocal-math"),
+                                cbuild.host_clang("-O3", "-march=x86-64-v3", "-funsafe-math-optimizations")],
+                         ids=lambda c: c.name)
+def test_clang_reassociation_flags_neutralised(cc: cbuild.Compiler, setup: dict) -> None:
+    require_tools(cc.cmd[0])
+    so = cbuild.build_shared(setup["src"], PREFIX, setup["tmp"] / cc.name.replace(" ", "_") / "lib.so", cc)
+    y, rc = cbuild.HostLib(so, PREFIX, 17, 4).forward_batch(setup["x"][:30_000])
+    assert (rc == setup["grc"][:30_000]).all()
+    assert_bits_equal(y, setup["gy"][:30_000], cc.name)
+
+
+@pytest.mark.parametrize("cc", [cbuild.host_gcc("-std=gnu11", "-O2", "-march=sapphirerapids"),   # avx512fp16
+                                cbuild.a53_gcc("-std=gnu11", "-O2", "-mcpu=cortex-a55")],       # FP16 arithmetic
+                         ids=lambda c: c.name)
+def test_fp16_targets_accepted(cc: cbuild.Compiler, setup: dict, tmp_path: Path) -> None:
+    """FLT_EVAL_METHOD is 16 there (it only concerns _Float16): the source must still build."""
+    require_tools(cc.cmd[0])
+    probe = tmp_path / "probe.c"
+    probe.write_text("#include <float.h>\nint probe = FLT_EVAL_METHOD;\n")
+    assert "probe = 16" in cbuild.run([*cc.cmd, *cc.flags, "-E", str(probe)]).stdout
+    p = cbuild.run([*cc.cmd, *cc.flags, *cbuild.STRICT[1:], "-c", str(setup["src"] / f"{PREFIX}.c"), "-o", "/dev/null"])
+    assert p.stderr == ""
+
+
+def test_clang_fp_contract_fast_is_a_documented_limit(setup: dict) -> None:
+    """clang -ffp-contract=fast overrides the in-source pragmas (no macro to refuse it): documented as
+    unsupported, and the CMake library target pins -ffp-contract=off. If this starts failing, clang began
+    honouring the pragmas: update the docs."""
+    require_tools("clang")
+    cc = cbuild.host_clang("-O3", "-march=x86-64-v3", "-ffp-contract=fast")
+    asm = cbuild.run([*cc.cmd, *cc.flags, "-S", str(setup["src"] / f"{PREFIX}.c"), "-o", "-"]).stdout
+    assert "vfmadd" in asm
+    for f in (setup["src"] / f"{PREFIX}.h", setup["src"] / f"{PREFIX}.c", REPO / "docs" / "export.md",
+              REPO / "embedded_c" / "README.md"):
+        assert "-ffp-contract=fast" in f.read_text(), f
+    cm = (REPO / "embedded_c" / "CMakeLists.txt").read_text()
+    assert re.search(r"target_compile_options\(rajs_policy PRIVATE[^)]*-ffp-contract=off", cm)
+
+
+@pytest.mark.parametrize("cc", [None, cbuild.host_gcc("-std=gnu11", "-O3", "-march=x86-64-v3"),
+                                cbuild.host_clang("-std=gnu11", "-O3", "-march=x86-64-v3")],
+                         ids=lambda c: c.name if c else "gcc -O2 strict")
+def test_nan_inf_at_run_time(cc: cbuild.Compiler | None, setup: dict, tmp_path: Path) -> None:
     g = setup["graph"]
     pol = setup["policy"]
     am = pol.spec.action_mode
-    lib = host_lib(g, tmp_path, step=cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover))
+    if cc is not None:
+        require_tools(cc.cmd[0])
+    lib = host_lib(g, tmp_path, cc=cc, step=cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover))
     base = pol.obs_mean.numpy().copy()
     for bad in (np.nan, np.inf, -np.inf):
         for j in (0, 16):

@@ -4,17 +4,40 @@
  */
 #include "rajs_policy.h"
 #include <float.h>
+#include <stdint.h>
 
-/* The bit-exact contract needs IEEE float32 arithmetic evaluated as written. */
+/* The bit-exact contract needs IEEE float32 arithmetic evaluated as written. Unsupported build flags:
+ * -ffast-math, -ffinite-math-only, -funsafe-math-optimizations, -fassociative-math, -freciprocal-math
+ * (gcc: all refused by #error below; clang: the first two refused, it defines no macro for the others,
+ * so the pragmas below neutralise them, but -freciprocal-math / -funsafe-math-optimizations stay
+ * unsupported where clang lacks float_control, e.g. aarch64 in clang 14), and clang -ffp-contract=fast,
+ * which overrides the in-source pragmas and defines no macro: it silently fuses a*b + c into FMA.
+ * Build with -ffp-contract=off (or the compiler's default). */
 #if defined(__FAST_MATH__)
 #error "rajs_policy.c must not be built with -ffast-math (it reassociates sums and flushes subnormals)"
 #endif
-#if defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0
-#error "rajs_policy.c needs FLT_EVAL_METHOD == 0 (float arithmetic in float, e.g. SSE or NEON, not x87)"
+#if defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__
+#error "rajs_policy.c must not be built with -ffinite-math-only (it would remove the NaN/Inf checks)"
 #endif
-/* Forbid contracting a*b + c into a fused multiply-add whatever the build flags:
- * clang honours the standard pragma, gcc ignores it and needs its own. */
+#if defined(__ASSOCIATIVE_MATH__) || defined(__RECIPROCAL_MATH__)
+#error "rajs_policy.c must not be built with -funsafe-math-optimizations, -fassociative-math or -freciprocal-math (they reorder or approximate float arithmetic)"
+#endif
+/* 16 (gcc for targets with _Float16 arithmetic) differs from 0 only for _Float16, which is not used. */
+#if defined(FLT_EVAL_METHOD) && FLT_EVAL_METHOD != 0 && FLT_EVAL_METHOD != 16
+#error "rajs_policy.c needs FLT_EVAL_METHOD 0 or 16 (float arithmetic in float, e.g. SSE or NEON, not x87)"
+#endif
+/* Forbid contracting a*b + c into a fused multiply-add whatever the build flags (except clang
+ * -ffp-contract=fast, see above): clang honours the standard pragma, gcc ignores it and needs its own.
+ * For clang, float_control(precise, on) (where the target supports it) also turns off reassociation
+ * and reciprocal approximation, and fp reassociate(off) turns off reassociation everywhere; precise
+ * implies contract(on), so the contract pragmas come last. */
 #if defined(__clang__)
+#pragma clang diagnostic push
+#pragma clang diagnostic ignored "-Wignored-pragmas"
+#pragma clang diagnostic ignored "-Wunknown-pragmas"
+#pragma float_control(precise, on)
+#pragma clang fp reassociate(off)
+#pragma clang diagnostic pop
 #pragma STDC FP_CONTRACT OFF
 #pragma clang fp contract(off)
 #elif defined(__GNUC__)
@@ -9124,8 +9147,14 @@ RAJS_POLICY_NOINLINE static void rajs_policy_dense4(const float *restrict w, con
 
 static int rajs_policy_finite(float v)
 {
-    /* v - v is 0 for finite v and NaN for +-Inf or NaN; needs no libm. */
-    return v - v == 0.0f;
+    /* On the bits, with integer operations, so no compiler flag can assume it away: finite unless
+     * the exponent field is all ones (+-Inf, NaN). A union is C99's type punning; needs no libc. */
+    union {
+        float f;
+        uint32_t u;
+    } b;
+    b.f = v;
+    return (b.u & 0x7f800000u) != 0x7f800000u;
 }
 
 int rajs_policy_forward(const float in[RAJS_POLICY_IN_DIM], float out[RAJS_POLICY_OUT_DIM])

@@ -38,7 +38,10 @@
  *   every dense output j: acc = bias[j] (or +0.0f); then acc = acc + w[j][i]*x[i] for i = 0..n-1 in
  *   index order, each product and sum rounded to float32 (no FMA contraction, no reassociation);
  *   own tanh (rational, +,-,*,/ only; max error 4.0e-07 abs / 6.7 ULP); sigmoid(x) =
- *   0.5f*tanh(0.5f*x) + 0.5f. The source refuses -ffast-math and disables FP contraction itself.
+ *   0.5f*tanh(0.5f*x) + 0.5f. The source refuses -ffast-math, -ffinite-math-only and (gcc) the
+ *   reassociating/reciprocal flags by #error, and disables FP contraction itself. Unsupported: clang
+ *   -ffp-contract=fast (overrides the pragmas undetectably: build with -ffp-contract=off), and clang
+ *   -freciprocal-math where the target lacks #pragma float_control (aarch64 in clang 14).
  *   Reentrant: no writable globals, no allocation, no recursion, no library calls.
  */
 #ifndef RAJS_POLICY_H
