@@ -44,6 +44,14 @@ class ModelInfo:
 
 
 _PREFIX_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,40}$")
+_COMMENT_UNSAFE = re.compile(r"[^A-Za-z0-9_ .:/+=-]")
+
+
+def comment_safe(text: object, limit: int = 120) -> str:
+    """Untrusted text (ONNX node names, policy name, producer) for a C block comment: every character
+    outside [A-Za-z0-9_ .:/+=-] becomes '_' (so no '*/', no newline, no quote), cut to `limit`."""
+    s = _COMMENT_UNSAFE.sub("_", str(text))
+    return s if len(s) <= limit else s[:limit - 3] + "..."
 
 OBS_UNITS = {
     "x_m": "x, north, m", "y_m": "y, up (altitude), m", "z_m": "z, east, m",
@@ -98,10 +106,10 @@ def _elementwise(P: str, op: object, idx: int, n: int, tensors: list[dict[str, A
         else:
             name = f"{P}_c{idx}"
             tensors.append({"name": name, "size": op.const.size, "body": _floats(op.const),
-                            "comment": f"op {idx} ({op.name}): {op.op} operand"})
+                            "comment": f"op {idx} ({comment_safe(op.name)}): {op.op} operand"})
             c = f"{name}[j]"
         stmt = f"x[j] = {c} {sym} x[j];" if op.const_first else f"x[j] = x[j] {sym} {c};"
-        return {"kind": "elem", "n": n, "stmt": stmt, "comment": f"op {idx}: {op.op} ({op.name})"}
+        return {"kind": "elem", "n": n, "stmt": stmt, "comment": f"op {idx}: {op.op} ({comment_safe(op.name)})"}
     if isinstance(op, Unary):
         stmt = {
             "Tanh": f"x[j] = {P}_tanh(x[j]);",
@@ -109,7 +117,7 @@ def _elementwise(P: str, op: object, idx: int, n: int, tensors: list[dict[str, A
             "LeakyRelu": f"x[j] = x[j] < 0.0f ? {ta.c_literal(op.alpha)} * x[j] : x[j];",
             "Sigmoid": f"x[j] = 0.5f * {P}_tanh(0.5f * x[j]) + 0.5f;",
         }[op.op]
-        return {"kind": "elem", "n": n, "stmt": stmt, "comment": f"op {idx}: {op.op} ({op.name})"}
+        return {"kind": "elem", "n": n, "stmt": stmt, "comment": f"op {idx}: {op.op} ({comment_safe(op.name)})"}
     if isinstance(op, Clip):
         parts = []
         if op.lo is not None:
@@ -119,7 +127,7 @@ def _elementwise(P: str, op: object, idx: int, n: int, tensors: list[dict[str, A
             hi = ta.c_literal(op.hi)
             parts.append(f"x[j] = x[j] > {hi} ? {hi} : x[j];")
         return {"kind": "elem", "n": n, "stmt": " ".join(parts) or "(void)x[j];",
-                "comment": f"op {idx}: Clip [{op.lo}, {op.hi}] ({op.name})"}
+                "comment": f"op {idx}: Clip [{op.lo}, {op.hi}] ({comment_safe(op.name)})"}
     raise TypeError(op)
 
 
@@ -141,7 +149,7 @@ def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = 
         if isinstance(op, Dense):
             wname, bname = f"{P}_w{idx}", f"{P}_b{idx}"
             tensors.append({"name": wname, "size": op.weight.size, "body": _floats(tile_layout(op.weight)),
-                            "comment": f"op {idx} ({op.name}): dense {op.n_in} -> {op.n_out} weights, tiled by {TILE}"})
+                            "comment": f"op {idx} ({comment_safe(op.name)}): dense {op.n_in} -> {op.n_out} weights, tiled by {TILE}"})
             bias = op.bias if op.bias is not None else np.zeros(op.n_out, np.float32)
             tensors.append({"name": bname, "size": op.n_out, "body": _floats(bias),
                             "comment": f"op {idx}: bias" + ("" if op.bias is not None else " (none: +0.0f)")})
@@ -154,7 +162,7 @@ def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = 
                 calls.append({"width": rem, "w_off": full * TILE * op.n_in, "off": full * TILE, "tiles": 1})
                 widths.add(rem)
             ops.append({"kind": "dense", "w": wname, "b": bname, "n_in": op.n_in, "calls": calls,
-                        "comment": f"op {idx}: dense {op.n_in} -> {op.n_out} ({op.name})"})
+                        "comment": f"op {idx}: dense {op.n_in} -> {op.n_out} ({comment_safe(op.name)})"})
             n = op.n_out
             dims.append(n)
         else:
@@ -187,6 +195,11 @@ def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = 
             "handover_desc": ("applied = the guide's last command, clipped to [-1, 1]."
                               if step.handover == "guide_command" else "applied = the reset value."),
         }
+    comment_texts = [model.description, *model.lines, *input_lines, *output_lines, model.call_period,
+                     model.command, net_desc] + [t["comment"] for t in tensors] + [o["comment"] for o in ops]
+    for t in comment_texts:
+        if "*/" in t or "/*" in t or "\n" in t or "\r" in t:
+            raise ValueError(f"text for a C comment would end or nest the comment: {t!r}")
     env = jinja2.Environment(loader=jinja2.PackageLoader("export", "templates"), undefined=jinja2.StrictUndefined,
                              keep_trailing_newline=True, autoescape=False)
     return {f"{P}.h": env.get_template("policy.h.j2").render(ctx),

@@ -41,10 +41,11 @@ def cmd_onnx(a: argparse.Namespace) -> int:
 
 
 def _model_info(policy_path: str | None, policy: object | None, graph: object, prefix: str) -> object:
-    from export.cgen import ModelInfo
+    from export.cgen import ModelInfo, comment_safe
     if policy is None:
         return ModelInfo(description=f"ONNX graph sha256 {graph.sha256}",  # type: ignore[attr-defined]
-                         lines=(f"producer: {graph.producer or 'unknown'}, opset {graph.opset}",),  # type: ignore[attr-defined]
+                         lines=(f"producer: {comment_safe(graph.producer or 'unknown')}, "  # type: ignore[attr-defined]
+                                f"opset {graph.opset}",),  # type: ignore[attr-defined]
                          command=f"rajs-export c --onnx MODEL.onnx -o DIR --prefix {prefix}")
     spec = policy.spec  # type: ignore[attr-defined]
     digest = hashlib.sha256(Path(policy_path).read_bytes()).hexdigest()  # type: ignore[arg-type]
@@ -59,7 +60,8 @@ def _model_info(policy_path: str | None, policy: object | None, graph: object, p
     names = tuple(spec.to_json()["obs_names"])
     names = tuple(n if not n.startswith("applied_") else f"currently applied {n[8:]} command, [-1, 1]" for n in names)
     return ModelInfo(
-        description=f"rajs policy {spec.name!r} (seed {spec.seed}), policy file sha256 {digest}",
+        description=(f"rajs policy '{comment_safe(spec.name, 64)}' (seed {comment_safe(spec.seed)}), "
+                     f"policy file sha256 {digest}"),
         lines=(f"{spec.activation} MLP, hidden {list(spec.hidden)}, obs clip +-{spec.obs_clip:g} after "
                f"(obs - mean)/std, action clip +-{spec.action_clip:g}, action mode {am.mode}",
                "frame: origin on the ground at the target, y up, x north, z east; position/velocity of the base"),

@@ -193,3 +193,22 @@ def test_truncated_and_corrupt_onnx_files(tmp_path: Path) -> None:
         G.read_file(tmp_path / "c.onnx")
     with pytest.raises(G.GraphError, match="no such ONNX file"):
         G.read_file(tmp_path / "missing.onnx")
+
+
+def test_node_names_cannot_escape_c_comments(tmp_path: Path) -> None:
+    import subprocess
+    from export import cgen
+    m = mlp_model([4, 8, 2])
+    m.graph.node[0].name = "g0 */ int rajs_injected = 1; /*"
+    m.graph.node[1].name = "act\n#error injected"
+    m.producer_name = "evil */ int rajs_injected2; /*"
+    g = G.read_model(m)
+    files = cgen.render(g)
+    for text in files.values():
+        assert "*/ int" not in text and "\n#error injected" not in text
+    assert cgen.comment_safe(m.graph.node[0].name) == "g0 _/ int rajs_injected = 1_ /_"
+    assert "(g0 _/ int rajs_injected = 1_ /_)" in files["rajs_policy.c"]
+    check_c_matches_golden(g, _x(4, rows=300), tmp_path, "injection-named nodes")
+    so = next((tmp_path / "build").glob("*.so"))
+    syms = subprocess.run(["nm", str(so)], capture_output=True, text=True, check=True).stdout
+    assert "rajs_injected" not in syms

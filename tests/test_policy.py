@@ -104,6 +104,26 @@ def test_spec_validation() -> None:
         P.ActionMode(k=0.0)
     with pytest.raises(ValueError, match="reset_action"):
         P.ActionMode(reset_action=(0.0, 0.0, 2.0, 0.0))
+    with pytest.raises(ValueError, match="name"):
+        _spec(name="x */ int injected; /*")
+    with pytest.raises(ValueError, match="name"):
+        _spec(name=5)
+    for bad in ("5", 1.5, True):
+        with pytest.raises(ValueError, match="seed"):
+            _spec(seed=bad)
+    assert _spec(name="ppo run-3 v1.2", seed=None).seed is None
+
+
+def test_injected_metadata_in_file_refused(tmp_path: Path) -> None:
+    f = tmp_path / "inj.pt"
+    P.save(P.untrained(_spec(), 0), f)
+    blob = torch.load(f, weights_only=True)
+    meta = json.loads(blob["metadata"])
+    for key, val in (("name", "u */ int injected = 1; /*"), ("seed", "0 */ int injected; /*")):
+        m = dict(meta, **{key: val})
+        torch.save({**blob, "metadata": json.dumps(m)}, f)
+        with pytest.raises(P.PolicyFileError, match=f"inj.pt: .*{key}"):
+            P.load(f)
 
 
 def test_cli_creates_seeded_policy(tmp_path: Path) -> None:

@@ -13,6 +13,7 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import tempfile
 from dataclasses import dataclass, field
@@ -33,6 +34,7 @@ OBS_NAMES = (
     "pitch_rate_dps", "yaw_rate_dps", "roll_rate_dps", "axial_load_mps2",
 )
 ACT_NAMES = ("pitch_gimbal", "yaw_gimbal", "roll_gimbal", "throttle")
+_NAME_RE = re.compile(r"^[A-Za-z0-9_ .:/+=-]{0,64}$")   # the name goes into generated C comments
 
 
 class PolicyFileError(ValueError):
@@ -86,6 +88,10 @@ class PolicySpec:
             raise ValueError(f"obs_clip: must be finite and > 0, got {self.obs_clip!r}")
         if not (math.isfinite(self.action_clip) and self.action_clip > 0):
             raise ValueError(f"action_clip: must be finite and > 0, got {self.action_clip!r}")
+        if not (isinstance(self.name, str) and _NAME_RE.match(self.name)):
+            raise ValueError(f"name: need at most 64 characters from [A-Za-z0-9_ .:/+=-], got {self.name!r}")
+        if self.seed is not None and (isinstance(self.seed, bool) or not isinstance(self.seed, int)):
+            raise ValueError(f"seed: must be an integer or null, got {self.seed!r}")
         if not isinstance(self.plant_config, dict):
             raise ValueError("plant_config: must be a mapping (PlantConfig.to_dict())")
 
@@ -118,7 +124,7 @@ class PolicySpec:
                    action_mode=ActionMode(mode=am["mode"], k=float(am["k"]),
                                           reset_action=tuple(float(v) for v in am["reset_action"]),
                                           handover=am["handover"]),
-                   plant_config=d["plant_config"], name=str(d.get("name", "")), seed=d.get("seed"))
+                   plant_config=d["plant_config"], name=d.get("name", ""), seed=d.get("seed"))
         if d["obs_dim"] != spec.obs_dim or d["act_dim"] != ACT_DIM:
             raise ValueError(f"obs_dim/act_dim {d['obs_dim']}/{d['act_dim']} disagree with the action mode "
                              f"(expected {spec.obs_dim}/{ACT_DIM})")
