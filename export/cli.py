@@ -72,7 +72,7 @@ def _model_info(policy_path: str | None, policy: object | None, graph: object, p
 
 
 def cmd_c(a: argparse.Namespace) -> int:
-    from export import budget, cgen, graph as G, vectors
+    from export import budget, cbuild, cgen, graph as G, vectors
     from train.policy import PolicyFileError, load
     try:
         prefix = cgen.check_prefix(a.prefix)
@@ -149,6 +149,10 @@ def cmd_c(a: argparse.Namespace) -> int:
         (tmp / f"{prefix}_manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
         for name in sorted(os.listdir(tmp)):
             os.replace(tmp / name, out / name)
+    except cbuild.BuildError as e:
+        first = str(e).strip().splitlines()
+        return _fail(f"the generated C failed to build (an exporter bug; please report it), nothing written: "
+                     f"{first[0] if first else e}\n" + "\n".join(first[1:12]))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     print(f"wrote {out}/{prefix}.h, {prefix}.c, {prefix}_testvec.h ({x.shape[0]} vectors), {prefix}_manifest.json")

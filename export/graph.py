@@ -289,6 +289,8 @@ def read_model(model: onnx.ModelProto, sha256: str | None = None) -> Graph:
             ops.append(Binary(node.name or op, op, c, const_first=(ins[0] != cur)))
         elif op in _UNARY:
             alpha = float(np.float32(at.get("alpha", 0.01))) if op == "LeakyRelu" else 0.0
+            if not np.isfinite(alpha):
+                raise _err(node, f"attribute alpha={alpha} is not finite")
             ops.append(Unary(node.name or op, op, alpha))
         elif op == "Clip":
             if opset < 11 or ("min" in at or "max" in at):
@@ -297,7 +299,9 @@ def read_model(model: onnx.ModelProto, sha256: str | None = None) -> Graph:
                 lo = hi = None
                 for k, nm in ((1, "min"), (2, "max")):
                     if len(ins) > k and ins[k]:
-                        v = _f32(node, consts[ins[k]], nm)
+                        v = consts[ins[k]]
+                        if v.dtype != np.float32:
+                            raise _err(node, f"{nm} must be float32, got {v.dtype}")
                         if v.size != 1:
                             raise _err(node, f"{nm} must be a scalar, has shape {v.shape}")
                         if k == 1:
@@ -306,6 +310,13 @@ def read_model(model: onnx.ModelProto, sha256: str | None = None) -> Graph:
                             hi = float(v.reshape(-1)[0])
             lo = None if lo is None else float(np.float32(lo))
             hi = None if hi is None else float(np.float32(hi))
+            # An infinite bound on its own side is no bound; NaN or a bound at the wrong infinity is refused.
+            if (lo is not None and np.isnan(lo)) or (hi is not None and np.isnan(hi)):
+                raise _err(node, f"min {lo} / max {hi}: a bound is NaN")
+            if lo == float("inf") or hi == float("-inf"):
+                raise _err(node, f"min {lo} / max {hi}: the bound would clip every value to infinity")
+            lo = None if lo == float("-inf") else lo
+            hi = None if hi == float("inf") else hi
             if lo is not None and hi is not None and lo > hi:
                 raise _err(node, f"min {lo} > max {hi}")
             ops.append(Clip(node.name or op, lo, hi))

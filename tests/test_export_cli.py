@@ -85,6 +85,21 @@ def test_bad_policy_file(content: object, tmp_path: Path, capsys: pytest.Capture
     assert _nothing_written(tmp_path / "out")
 
 
+def test_build_error_is_a_clean_failure(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    from export import cbuild
+
+    def broken(*a: object, **k: object) -> None:
+        raise cbuild.BuildError("command failed (1): cc x.c\nx.c:3: error: use of undeclared identifier 'inff'")
+    monkeypatch.setattr(budget, "estimate", broken)
+    f = tmp_path / "m.onnx"
+    onnx.save(mlp_model([5, 8, 2]), f)
+    assert cli.main(["c", "--onnx", str(f), "-o", str(tmp_path / "out"), "--vectors", "10"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("rajs-export: error: the generated C failed to build") and "Traceback" not in err
+    assert _nothing_written(tmp_path / "out")
+
+
 def test_budget_refusal_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     require_tools("aarch64-linux-gnu-gcc", "llvm-mca", "qemu-aarch64")
     f = tmp_path / "m.onnx"

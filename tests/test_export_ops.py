@@ -75,6 +75,22 @@ def test_clip_inputs_and_attributes(tmp_path: Path) -> None:
     _check(_single("Clip", {"min": -2.0, "max": 0.5}, opset=6), tmp_path / "c", "Clip opset 6 attrs", 0)
 
 
+def test_clip_infinite_bounds_and_nonfinite_attributes(tmp_path: Path) -> None:
+    inf = float("inf")
+    g = G.read_model(_single("Clip", {"min": -inf, "max": inf}, opset=6))
+    assert (g.ops[0].lo, g.ops[0].hi) == (None, None)
+    _check(_single("Clip", {"min": -inf, "max": 0.5}, opset=6), tmp_path / "a", "Clip opset 6 (-inf, 0.5]", 0)
+    lo, hi = np.array(-np.inf, np.float32), np.array(np.inf, np.float32)
+    g = G.read_model(_single("Clip", consts=[("lo", lo), ("hi", hi)]))
+    assert (g.ops[0].lo, g.ops[0].hi) == (None, None)
+    _check(_single("Clip", consts=[("lo", np.array(-1.0, np.float32)), ("hi", hi)]), tmp_path / "b", "Clip [-1, inf)", 0)
+    for attrs in ({"min": float("nan")}, {"min": inf}, {"max": -inf}):
+        with pytest.raises(G.GraphError, match="'the_clip' \\(Clip\\)"):
+            G.read_model(_single("Clip", attrs, opset=6))
+    with pytest.raises(G.GraphError, match="'the_leakyrelu' \\(LeakyRelu\\): attribute alpha=nan"):
+        G.read_model(_single("LeakyRelu", {"alpha": float("nan")}))
+
+
 @pytest.mark.parametrize("gemm,trans_b", [(True, 1), (True, 0), (False, 0)])
 @pytest.mark.parametrize("act", ["Tanh", "Relu"])
 def test_mlp_layers_any_size(gemm: bool, trans_b: int, act: str, tmp_path: Path) -> None:
