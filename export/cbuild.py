@@ -68,7 +68,8 @@ def run(cmd: list[str], **kw: Any) -> subprocess.CompletedProcess[str]:
 
 
 def compile_object(cc: Compiler, src: Path, out: Path, extra: tuple[str, ...] = ()) -> subprocess.CompletedProcess[str]:
-    return run([*cc.cmd, *cc.flags, *extra, "-c", str(src), "-o", str(out)])
+    """extra (e.g. STRICT) comes before cc.flags, so a -std=... in cc.flags wins over STRICT's -std=c99."""
+    return run([*cc.cmd, *extra, *cc.flags, "-c", str(src), "-o", str(out)])
 
 
 def build_shared(src_dir: Path, prefix: str, out: Path, cc: Compiler | None = None, step: bool = False) -> Path:

@@ -84,6 +84,21 @@ def test_aarch64_qemu_bit_exact(cc: cbuild.Compiler, setup: dict) -> None:
     assert_bits_equal(y, setup["gy"][idx], f"{cc.name} under qemu -cpu cortex-a53")
 
 
+@pytest.mark.parametrize("cc,std", [(cbuild.a53_gcc("-std=gnu11", "-O3"), "201112L gnu"),
+                                    (cbuild.a53_clang("-std=gnu11", "-O3"), "201112L gnu"),
+                                    (cbuild.a53_gcc("-O2"), "199901L strict")], ids=lambda c: getattr(c, "name", c))
+def test_vecrun_builds_in_the_dialect_asked_for(cc: cbuild.Compiler, std: str, tmp_path: Path) -> None:
+    """build_vecrun compiles the policy with STRICT + cc.flags: the GNU-dialect qemu runs must really be gnu11."""
+    require_tools(cc.cmd[0])
+    probe = tmp_path / "probe.c"
+    probe.write_text("#ifdef __STRICT_ANSI__\nconst char *probe_std = \"strict\";\n#else\n"
+                     "const char *probe_std = \"gnu\";\n#endif\nlong probe_version = __STDC_VERSION__;\n")
+    cbuild.compile_object(cc, probe, tmp_path / "probe.o", cbuild.STRICT + ("-save-temps=obj",))
+    pre = (tmp_path / "probe.i").read_text()
+    version, dialect = std.split()
+    assert f"probe_version = {version}" in pre and f'probe_std = "{dialect}"' in pre, pre[-300:]
+
+
 @pytest.mark.parametrize("cc", [cbuild.a53_gcc("-std=gnu11", "-O3"), cbuild.a53_clang("-std=gnu11", "-O3"),
                                 cbuild.host_gcc("-std=gnu11", "-O3", "-march=x86-64-v3")], ids=lambda c: c.name)
 def test_no_fma_instructions(cc: cbuild.Compiler, setup: dict) -> None:
