@@ -49,7 +49,12 @@ def _model_info(policy_path: str | None, policy: object | None, graph: object, p
                          command=f"rajs-export c --onnx MODEL.onnx -o DIR --prefix {prefix}")
     spec = policy.spec  # type: ignore[attr-defined]
     digest = hashlib.sha256(Path(policy_path).read_bytes()).hexdigest()  # type: ignore[arg-type]
-    period = spec.plant_config.get("timing", {}).get("control_period_s")
+    timing = spec.plant_config.get("timing", {})
+    period = timing.get("control_period_s") if isinstance(timing, dict) else None
+    if period is not None and (isinstance(period, bool) or not isinstance(period, (int, float))
+                               or not (0 < period < float("inf"))):
+        raise ValueError(f"{policy_path}: plant_config.timing.control_period_s must be a positive number, "
+                         f"got {period!r}")
     am = spec.action_mode
     if am.incremental:
         outs = tuple(f"[{j}] delta {n}: the step function applies a' = clip(a + {am.k:g}*delta, -1, 1)"

@@ -266,8 +266,9 @@ def read_model(model: onnx.ModelProto, sha256: str | None = None) -> Graph:
             bias = None
             if len(ins) > 2 and ins[2]:
                 c = _f32(node, consts[ins[2]], "C")
-                if c.size not in (1, w.shape[0]) or c.ndim > 2:
-                    raise _err(node, f"C of shape {c.shape} does not broadcast to ({w.shape[0]},)")
+                n_out = int(w.shape[0])
+                if c.shape not in ((), (1,), (1, 1), (n_out,), (1, n_out)):
+                    raise _err(node, f"C of shape {c.shape} does not broadcast to (1, {n_out})")
                 beta = np.float32(at.get("beta", 1.0))
                 # beta is folded into the bias in float32 (one rounding), documented in docs/export.md
                 bias = np.ascontiguousarray(np.broadcast_to(c.reshape(-1) * beta, (w.shape[0],)), dtype=np.float32)

@@ -100,6 +100,20 @@ def test_build_error_is_a_clean_failure(tmp_path: Path, monkeypatch: pytest.Monk
     assert _nothing_written(tmp_path / "out")
 
 
+@pytest.mark.parametrize("period", ["0.1", -1.0, True])
+def test_bad_control_period_named(period: object, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from train import policy as P
+    pol = P.load(DEFAULT_POLICY)
+    spec = P.PolicySpec(**{**pol.spec.__dict__, "hidden": pol.spec.hidden,
+                           "plant_config": {**pol.spec.plant_config, "timing": {"control_period_s": period}}})
+    f = tmp_path / "period.pt"
+    P.save(P.Policy(spec, pol.weights, pol.biases, pol.obs_mean, pol.obs_std), f)
+    assert cli.main(["c", "--policy", str(f), "-o", str(tmp_path / "out"), "--vectors", "10"]) == 1
+    err = capsys.readouterr().err
+    assert "period.pt" in err and "control_period_s" in err and "Traceback" not in err
+    assert _nothing_written(tmp_path / "out")
+
+
 def test_budget_refusal_writes_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     require_tools("aarch64-linux-gnu-gcc", "llvm-mca", "qemu-aarch64")
     f = tmp_path / "m.onnx"

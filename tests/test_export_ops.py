@@ -170,6 +170,17 @@ def test_gemm_attributes_rejected_by_name() -> None:
         G.read_model(_single("Gemm", {"transA": 1}, consts=[("W", w)]))
 
 
+def test_gemm_bias_must_broadcast_to_one_row(tmp_path: Path) -> None:
+    w = np.random.default_rng(3).normal(size=(3, 8)).astype(np.float32)
+    for shape in [(3, 1), (3, 3), (2,), (1, 1, 3)]:
+        with pytest.raises(G.GraphError, match="the_gemm.*C of shape"):
+            G.read_model(_single("Gemm", {"transB": 1}, consts=[("W", w), ("C", np.ones(shape, np.float32))]))
+    for shape in [(), (1,), (1, 1), (3,), (1, 3)]:
+        m = _single("Gemm", {"transB": 1}, consts=[("W", w), ("C", np.full(shape, 0.25, np.float32))])
+        m.graph.output[0].type.tensor_type.shape.dim[1].dim_value = 3
+        _check(m, tmp_path / str(len(shape)) / str(shape[-1] if shape else 0), f"Gemm C {shape}", 1e-5)
+
+
 def test_dynamic_shape_rejected() -> None:
     m = _single("Tanh")
     m.graph.input[0].type.tensor_type.shape.dim[0].dim_param = "batch"

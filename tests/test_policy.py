@@ -114,6 +114,19 @@ def test_spec_validation() -> None:
     assert _spec(name="ppo run-3 v1.2", seed=None).seed is None
 
 
+def test_non_integer_hidden_sizes_refused(tmp_path: Path) -> None:
+    for hidden in ((8.0, 6), (True, 6), (256.9, 256)):
+        with pytest.raises(ValueError, match="hidden"):
+            P.PolicySpec(hidden=hidden)  # type: ignore[arg-type]
+    f = tmp_path / "h.pt"
+    P.save(P.untrained(_spec(), 0), f)
+    blob = torch.load(f, weights_only=True)
+    meta = json.loads(blob["metadata"])
+    torch.save({**blob, "metadata": json.dumps(dict(meta, hidden=[8.9, 6]))}, f)
+    with pytest.raises(P.PolicyFileError, match="h.pt: .*hidden"):
+        P.load(f)
+
+
 def test_injected_metadata_in_file_refused(tmp_path: Path) -> None:
     f = tmp_path / "inj.pt"
     P.save(P.untrained(_spec(), 0), f)

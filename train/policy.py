@@ -80,7 +80,8 @@ class PolicySpec:
     seed: int | None = None
 
     def __post_init__(self) -> None:
-        if not self.hidden or not all(isinstance(h, int) and 1 <= h <= 4096 for h in self.hidden):
+        if not self.hidden or not all(isinstance(h, int) and not isinstance(h, bool) and 1 <= h <= 4096
+                                      for h in self.hidden):
             raise ValueError(f"hidden: need one or more layer sizes in [1, 4096], got {self.hidden!r}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation: must be one of {ACTIVATIONS}, got {self.activation!r}")
@@ -119,7 +120,7 @@ class PolicySpec:
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> "PolicySpec":
         am = d["action_mode"]
-        spec = cls(hidden=tuple(int(h) for h in d["hidden"]), activation=d["activation"],
+        spec = cls(hidden=tuple(d["hidden"]), activation=d["activation"],
                    obs_clip=float(d["obs_clip"]), action_clip=float(d["action_clip"]),
                    action_mode=ActionMode(mode=am["mode"], k=float(am["k"]),
                                           reset_action=tuple(float(v) for v in am["reset_action"]),
