@@ -137,7 +137,8 @@ class Controller:
             t = a + t
             t = torch.where(t < -1.0, _f(-1.0), torch.where(t > 1.0, _f(1.0), t))
             new = t.numpy()
-        else:
-            new = y
+        else:                           # absolute: clip(a, -1, 1), as the C step does
+            t = torch.from_numpy(y)
+            new = torch.where(t < -1.0, _f(-1.0), torch.where(t > 1.0, _f(1.0), t)).numpy()
         self.applied = np.where(good[:, None], new, self.applied).astype(np.float32)
         return self.applied.copy(), rc

@@ -59,3 +59,28 @@ def test_closed_loop_trajectories_bit_identical(tmp_path: Path) -> None:
     assert np.array_equal(act_c.view(np.uint64), act_g.view(np.uint64)), "commands differ"
     assert np.array_equal(traj_c.view(np.uint64), traj_g.view(np.uint64)), "trajectories differ"
     assert len(np.unique(act_c[1], axis=0)) > 50        # the policy really acts differently per episode
+
+
+def test_absolute_mode_step_clips_to_unit_range(tmp_path: Path) -> None:
+    """Absolute action mode with action_clip 3: the network outputs beyond [-1, 1]; the C step and the
+    golden Controller both clip the applied command to [-1, 1], bit for bit."""
+    spec = P.PolicySpec(hidden=(16,), action_clip=3.0, action_mode=P.ActionMode(mode="absolute"), seed=3)
+    pol = P.untrained(spec, 3)
+    pol = P.Policy(spec, pol.weights[:-1] + (pol.weights[-1] * 40,), pol.biases, pol.obs_mean, pol.obs_std)
+    g = G.read_model(onnx_export.to_onnx(pol, dynamo=False))
+    am = spec.action_mode
+    lib = host_lib(g, tmp_path, step=cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover))
+    n = 500
+    obs = (pol.obs_mean.numpy() + pol.obs_std.numpy() * np.random.default_rng(0).normal(size=(n, 13))).astype(np.float32)
+    states = lib.new_states(n)
+    lib.reset(states, np.ones(n, bool))
+    cmd, rc = lib.step(states, obs, np.ones(n, bool))
+    ref = golden.Controller(g, am.incremental, am.k, np.array(am.reset_action), n)
+    gcmd, grc = ref.step(obs)
+    raw, _ = golden.forward(g, obs)
+    assert (rc == 0).all() and (grc == 0).all()
+    assert (np.abs(raw) > 1).mean() > 0.2                 # the network really leaves [-1, 1]
+    assert np.abs(cmd).max() <= 1.0
+    assert np.array_equal(cmd.view(np.uint32), gcmd.view(np.uint32))
+    inside = np.abs(raw) <= 1
+    assert np.array_equal(cmd[inside], raw[inside])
