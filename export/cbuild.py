@@ -154,6 +154,15 @@ class HostLib:
         m = np.ascontiguousarray(mask, dtype=np.uint8)
         getattr(self.lib, f"{self.P}_reset_batch")(states, self._ptr(m, "unsigned char *"), m.shape[0])
 
+    def handover(self, states: Any, guide: np.ndarray) -> np.ndarray:
+        """NAME_handover on states[i] with guide[i] for each row; returns the return codes."""
+        guide = np.ascontiguousarray(guide, dtype=np.float32)
+        fn = getattr(self.lib, f"{self.P}_handover")
+        return np.array([fn(states + i, self._ptr(guide[i], "float *")) for i in range(guide.shape[0])], np.int32)
+
+    def applied(self, states: Any, n: int) -> np.ndarray:
+        return np.array([list(states[i].applied) for i in range(n)], np.float32).reshape(n, self.cmd_dim)
+
     def step(self, states: Any, obs: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         obs = np.ascontiguousarray(obs, dtype=np.float32)
         n = obs.shape[0]

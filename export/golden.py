@@ -112,8 +112,8 @@ class Controller:
     """Batched golden mirror of the generated NAME_state / NAME_reset / NAME_step."""
 
     def __init__(self, graph: Graph, incremental: bool, k: float, reset_action: np.ndarray,
-                 n: int, obs_dim: int = 13) -> None:
-        self.graph, self.incremental, self.obs_dim = graph, incremental, obs_dim
+                 n: int, obs_dim: int = 13, handover_mode: str = "guide_command") -> None:
+        self.graph, self.incremental, self.obs_dim, self.handover_mode = graph, incremental, obs_dim, handover_mode
         self.k = np.float32(k)
         self.reset_action = np.asarray(reset_action, dtype=np.float32)
         self.applied = np.tile(self.reset_action, (n, 1))
@@ -123,6 +123,18 @@ class Controller:
             self.applied[:] = self.reset_action
         else:
             self.applied[mask] = self.reset_action
+
+    def handover(self, guide: np.ndarray) -> np.ndarray:
+        """Mirror of NAME_handover for every row: reset; guide_command: each finite guide value clipped
+        to [-1, 1] (a non-finite one keeps the reset value); rc 1 if any guide value was non-finite."""
+        guide = np.ascontiguousarray(guide, dtype=np.float32)
+        self.reset()
+        fin = np.isfinite(guide)
+        if self.handover_mode == "guide_command":
+            g = torch.from_numpy(np.where(fin, guide, np.float32(0.0)))
+            clipped = torch.where(g < -1.0, _f(-1.0), torch.where(g > 1.0, _f(1.0), g)).numpy()
+            self.applied = np.where(fin, clipped, self.applied).astype(np.float32)
+        return np.where(fin.all(axis=1), OK, ERR_NONFINITE_INPUT).astype(np.int32)
 
     def step(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         obs = np.ascontiguousarray(obs, dtype=np.float32)

@@ -51,8 +51,11 @@ def test_host_cffi_100k_bit_exact(setup: dict) -> None:
     assert len(y) >= 100_000 and setup["n_flight"] > 1000
     assert (rc == setup["grc"]).all()
     assert_bits_equal(y, setup["gy"], "host gcc -O2 -std=c99 via cffi")
+    # Rows with subnormal or zero raw inputs are present, but (obs - mean)/std maps them to ordinary
+    # normal values, so this set does not exercise subnormal arithmetic inside the network;
+    # tests/test_export_ops.py feeds subnormals straight into each op for that.
     sub = np.flatnonzero(np.abs(setup["x"]).min(axis=1) < 1e-37)
-    assert sub.size > 100                            # subnormal / zero inputs were exercised
+    assert sub.size > 100
 
 
 HOST_BUILDS = [cbuild.host_gcc("-std=gnu11", "-O0"), cbuild.host_gcc("-std=gnu11", "-O3"),

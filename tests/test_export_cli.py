@@ -142,9 +142,10 @@ def test_cmake_cross_build_and_ctest_under_qemu(tmp_path: Path) -> None:
     p = subprocess.run(["cmake", "--build", str(b), "-j", "2"], capture_output=True, text=True)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "warning" not in (p.stdout + p.stderr).lower()
-    p = subprocess.run(["ctest", "--output-on-failure"], cwd=b, capture_output=True, text=True)
+    p = subprocess.run(["ctest", "-V", "--output-on-failure"], cwd=b, capture_output=True, text=True)
     assert p.returncode == 0, p.stdout + p.stderr
-    assert "1000 vectors, 0 mismatching outputs" in p.stdout or "Passed" in p.stdout
+    assert "rajs selftest: 1000 vectors, 0 mismatching outputs" in p.stdout, p.stdout
+    assert "100% tests passed, 0 tests failed out of 2" in p.stdout, p.stdout
     # The self-test must be able to fail: corrupt one expected word and it must exit non-zero.
     gen = tmp_path / "gen"
     shutil.copytree(src / "generated", gen)

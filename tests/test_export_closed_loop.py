@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from export import cgen, golden, graph as G, onnx_export
 from train import policy as P
@@ -84,3 +85,28 @@ def test_absolute_mode_step_clips_to_unit_range(tmp_path: Path) -> None:
     assert np.array_equal(cmd.view(np.uint32), gcmd.view(np.uint32))
     inside = np.abs(raw) <= 1
     assert np.array_equal(cmd[inside], raw[inside])
+
+
+@pytest.mark.parametrize("handover", ["guide_command", "reset_action"])
+def test_handover_matches_golden(handover: str, tmp_path: Path) -> None:
+    """NAME_handover against the golden Controller: in-range, out-of-range, -0.0, NaN and Inf guide values."""
+    spec = P.PolicySpec(hidden=(8,), action_mode=P.ActionMode(handover=handover), seed=1)
+    g = G.read_model(onnx_export.to_onnx(P.untrained(spec, 1), dynamo=False))
+    am = spec.action_mode
+    lib = host_lib(g, tmp_path, step=cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover))
+    guide = np.array([[0.1, -0.7, 0.0, 0.9], [1.5, -3.0, -0.0, 1.0], [np.nan, 0.2, -0.3, 0.4],
+                      [0.5, np.inf, -np.inf, np.nan], [-1.0, 1e-40, 0.999999, -1.0000001]], np.float32)
+    n = len(guide)
+    states = lib.new_states(n)
+    lib.reset(states, np.ones(n, bool))
+    rc = lib.handover(states, guide)
+    ref = golden.Controller(g, am.incremental, am.k, np.array(am.reset_action), n, handover_mode=handover)
+    grc = ref.handover(guide)
+    assert rc.tolist() == grc.tolist() == [0, 0, 1, 1, 0]
+    got = lib.applied(states, n)
+    assert np.array_equal(got.view(np.uint32), ref.applied.view(np.uint32)), (got, ref.applied)
+    if handover == "guide_command":
+        assert got[2, 0] == am.reset_action[0] and got[2, 1] == np.float32(0.2)   # NaN channel: reset value
+        assert got[1].tolist() == [1.0, -1.0, 0.0, 1.0]
+    else:
+        assert (got == np.array(am.reset_action, np.float32)).all()
