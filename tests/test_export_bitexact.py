@@ -63,13 +63,18 @@ HOST_BUILDS = [cbuild.host_gcc("-std=gnu11", "-O0"), cbuild.host_gcc("-std=gnu11
                cbuild.host_clang("-std=gnu11", "-O2"), cbuild.host_clang("-std=gnu11", "-O3", "-march=x86-64-v3")]
 
 
-@pytest.mark.parametrize("cc", HOST_BUILDS, ids=lambda c: c.name)
-def test_host_gnu_dialect_builds(cc: cbuild.Compiler, setup: dict) -> None:
+def _assert_host_build_bit_exact(cc: cbuild.Compiler, setup: dict, rows: int = 30_000) -> None:
+    """Build the generated C with `cc` as a shared library and compare `rows` outputs bit for bit."""
     require_tools(cc.cmd[0])
     so = cbuild.build_shared(setup["src"], PREFIX, setup["tmp"] / cc.name.replace(" ", "_") / "lib.so", cc)
-    y, rc = cbuild.HostLib(so, PREFIX, 17, 4).forward_batch(setup["x"][:30_000])
-    assert (rc == setup["grc"][:30_000]).all()
-    assert_bits_equal(y, setup["gy"][:30_000], cc.name)
+    y, rc = cbuild.HostLib(so, PREFIX, 17, 4).forward_batch(setup["x"][:rows])
+    assert (rc == setup["grc"][:rows]).all()
+    assert_bits_equal(y, setup["gy"][:rows], cc.name)
+
+
+@pytest.mark.parametrize("cc", HOST_BUILDS, ids=lambda c: c.name)
+def test_host_gnu_dialect_builds(cc: cbuild.Compiler, setup: dict) -> None:
+    _assert_host_build_bit_exact(cc, setup)
 
 
 A53_BUILDS = [cbuild.a53_gcc("-std=c99", "-O0"), cbuild.a53_gcc("-std=c99", "-O2"),
@@ -156,11 +161,7 @@ def test_value_changing_flags_refused(cc: cbuild.Compiler, needle: str, setup: d
                                 cbuild.host_clang("-O3", "-march=x86-64-v3", "-funsafe-math-optimizations")],
                          ids=lambda c: c.name)
 def test_clang_reassociation_flags_neutralised(cc: cbuild.Compiler, setup: dict) -> None:
-    require_tools(cc.cmd[0])
-    so = cbuild.build_shared(setup["src"], PREFIX, setup["tmp"] / cc.name.replace(" ", "_") / "lib.so", cc)
-    y, rc = cbuild.HostLib(so, PREFIX, 17, 4).forward_batch(setup["x"][:30_000])
-    assert (rc == setup["grc"][:30_000]).all()
-    assert_bits_equal(y, setup["gy"][:30_000], cc.name)
+    _assert_host_build_bit_exact(cc, setup)
 
 
 @pytest.mark.parametrize("cc", [cbuild.host_gcc("-std=gnu11", "-O2", "-march=sapphirerapids"),   # avx512fp16
