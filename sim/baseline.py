@@ -241,8 +241,6 @@ class BaselineController:
         self.last_action = out
         return out
 
-    __call__ = act
-
     def _aero_feedforward(self, obs: np.ndarray, wind: np.ndarray, m_hat: np.ndarray):
         """Nominal aerodynamic lateral acceleration (world x, z) and body moment (y, z) the wind causes."""
         c = self.config

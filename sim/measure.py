@@ -74,12 +74,6 @@ def measure_a_max_envelope(config: PlantConfig | None = None) -> tuple[float, fl
     return max(p[0] for p in peaks), max(p[1] for p in peaks)
 
 
-def with_measured_a_max(config: PlantConfig) -> PlantConfig:
-    """The config with its early-termination bound set from this plant's measured a_max envelope."""
-    a1, a2 = measure_a_max_envelope(config)
-    return config.replace(termination={"a_max1_mps2": a1, "a_max2_mps2": a2})
-
-
 def minimum_burn(config: PlantConfig | None = None, **initial: float) -> dict[str, float]:
     """Propellant (kg) and burn time (s) of the least-propellant vertical landing, open loop.
 
