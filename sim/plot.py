@@ -1,0 +1,92 @@
+"""Trajectory figure in the style of the paper's Fig. "100 trajectories", for a controller.
+
+    python -m sim.plot --policy baseline --episodes 100 --seed 0 -o docs/figures/baseline_trajectories.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+
+import numpy as np
+
+from .config import PlantConfig
+from .core import RocketCore
+from .eval_cli import POLICIES
+
+
+def record(config: PlantConfig, policy: str, episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(T, N, 13) observations (frozen after the end), (N,) success, (N,) steps flown."""
+    factory, _ = POLICIES[policy]
+    core = RocketCore(config, episodes)
+    obs = core.reset(seed)
+    ctl = factory(config, episodes)
+    frames = [obs.copy()]
+    while not core.done.all():
+        if ctl is None:
+            obs, *_ = core.step(np.zeros((episodes, 4)), use_baseline=np.ones(episodes, bool))
+        else:
+            wind = core.wind_mps if getattr(ctl, "privileged", False) else None
+            obs, *_ = core.step(ctl.act(obs, applied=core.applied, wind=wind))
+        frames.append(obs.copy())
+    res = core.episode_results(np.arange(episodes))
+    return np.array(frames), res["success"], core.steps.copy()
+
+
+def plot(frames: np.ndarray, ok: np.ndarray, steps: np.ndarray, title: str, path: str) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 5), sharey=True)
+    for ax, k, name in ((axes[0], 2, "z (east) [m]"), (axes[1], 0, "x (north) [m]")):
+        for i in range(frames.shape[1]):
+            t = steps[i] + 1
+            ax.plot(frames[:t, i, k], frames[:t, i, 1], lw=0.7, alpha=0.8,
+                    color="tab:green" if ok[i] else "tab:red")
+        ax.axvspan(-5, 5, color="k", alpha=0.08)
+        ax.set_xlabel(name)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("y (up) [m]")
+    fig.suptitle(f"{title}: {ok.sum()} of {ok.size} successful (green); shaded: ±5 m")
+    fig.tight_layout()
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".png")
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)       # mkstemp makes 0600; give the figure the usual mode
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    finally:
+        plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m sim.plot", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy", default="baseline", choices=sorted(POLICIES))
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-o", "--output", required=True)
+    args = p.parse_args(argv)
+    if args.episodes < 1 or args.seed < 0:
+        print("python -m sim.plot: error: --episodes must be >= 1 and --seed >= 0", file=sys.stderr)
+        return 2
+    if not os.path.isdir(os.path.dirname(os.path.abspath(args.output))):
+        print(f"python -m sim.plot: error: -o: directory of {args.output!r} does not exist", file=sys.stderr)
+        return 2
+    frames, ok, steps = record(PlantConfig(), args.policy, args.episodes, args.seed)
+    plot(frames, ok, steps, f"{args.policy}, seed {args.seed}", args.output)
+    print(f"wrote {args.output}: {ok.sum()}/{ok.size} successful")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
