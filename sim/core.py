@@ -322,7 +322,8 @@ class RocketCore:
         if d.sensor_noise:
             sig = np.array([d.position_noise_m] * 3 + [d.velocity_noise_mps] * 3 + [d.angle_noise_deg] * 3
                            + [d.rate_noise_dps] * 3 + [0.0])
-            noise = np.stack([seeding.normal(self.seeds, self.episode_ids, _STREAMS["noise"] + k, self.steps) for k in range(OBS_DIM)], axis=1)
+            noise = np.stack([seeding.normal(self.seeds, self.episode_ids, _STREAMS["noise"] + k, self.steps)
+                              for k in range(OBS_DIM)], axis=1)
             obs += np.where(self.done[:, None], 0.0, noise * sig)
         return obs
 
