@@ -6,11 +6,11 @@ import argparse
 import json
 import os
 import sys
-import tempfile
 import time
 
 from tqdm import tqdm
 
+from .atomic import atomic_write
 from .config import ConfigError, PlantConfig
 from .evaluate import baseline_factory, format_table, privileged_baseline_factory, run_episodes, table_iii
 
@@ -72,22 +72,7 @@ def config_from_args(args: argparse.Namespace) -> PlantConfig:
 
 
 def write_json_atomic(path: str, data: dict) -> None:
-    """Write to a temporary file beside `path`, flush it to disk, then rename it into place."""
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=".json")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=2)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)       # mkstemp makes 0600; give the file the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    atomic_write(path, lambda f: f.write((json.dumps(data, indent=2) + "\n").encode()), suffix=".json")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -8,10 +8,10 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import tempfile
 
 import numpy as np
 
+from .atomic import atomic_write
 from .config import PlantConfig
 from .core import RocketCore
 from .eval_cli import POLICIES
@@ -52,18 +52,8 @@ def plot(frames: np.ndarray, ok: np.ndarray, steps: np.ndarray, title: str, path
     axes[0].set_ylabel("y (up) [m]")
     fig.suptitle(f"{title}: {ok.sum()} of {ok.size} successful (green); shaded: ±5 m")
     fig.tight_layout()
-    directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".png")
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)       # mkstemp makes 0600; give the figure the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+        atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=110), suffix=".png")
     finally:
         plt.close(fig)
 
