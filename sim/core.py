@@ -282,7 +282,7 @@ class RocketCore:
                 tail = 2.0 * tmax * c.engine.shutdown_decay_s * np.where(
                     self.stage2, self.thrust_outer / y_new[13], 1.0 / c.terminal.mass_floor_kg)
                 ymin = y_min_m(base_vy, c.engine.switch_vy_mps, c.termination.a_max1_mps2,
-                               c.termination.a_max2_mps2, tail)
+                               c.termination.a_max2_mps2, tail, -c.terminal.vy_min_mps)
                 early = running & ~ended & (base_y <= ymin)
                 ended |= early
             else:

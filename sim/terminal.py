@@ -71,16 +71,21 @@ def terminal_reward(terminal_obs: np.ndarray, landed: np.ndarray, cfg: PlantConf
 
 
 def y_min_m(vy_mps: np.ndarray, switch_vy_mps: float, a_max1: float, a_max2: float,
-            tail_dv_mps: np.ndarray | float = 0.0) -> np.ndarray:
-    """The paper's kinematic bound: the least altitude from which vy can still be brought to zero,
+            tail_dv_mps: np.ndarray | float = 0.0, touchdown_vy_tol_mps: float = 0.0) -> np.ndarray:
+    """The paper's two-stage kinematic bound, as the least altitude from which a landing within the
+    touchdown-speed tolerance v_tol (Table I: |vy| <= 1 m/s) can still be reached:
 
-        y_min = (vy² − v_sw²)/(2 a_max1) + v_sw²/(2 a_max2)   for vy <= v_sw,
-        y_min = vy²/(2 a_max2)                                for v_sw < vy < 0,
+        y_min = (vy² − v_sw²)/(2 a_max1) + (v_sw² − v_tol²)⁺/(2 a_max2)   for vy <= v_sw,
+        y_min = (vy² − v_tol²)⁺/(2 a_max2)                                for v_sw < vy < 0,
 
     with the speed the outer engines' thrust decay can still remove after the switch (tail_dv)
-    taken off the single-engine part, so that the bound stays a true impossibility bound.
+    taken off the single-engine part as if it came at once (its best case), so that the bound stays a
+    true impossibility bound. v_tol = 0 gives the paper's stopping distance; with v_tol = 0 every
+    touchdown at a non-zero speed would be cut just above the ground, successful ones included.
     """
     v_sw = abs(switch_vy_mps)
-    stage1 = (vy_mps**2 - v_sw**2) / (2 * a_max1) + np.maximum(v_sw - tail_dv_mps, 0.0) ** 2 / (2 * a_max2)
-    stage2 = np.maximum(np.abs(vy_mps) - tail_dv_mps, 0.0) ** 2 / (2 * a_max2)
+    v_tol2 = float(touchdown_vy_tol_mps) ** 2
+    stage1 = (vy_mps**2 - v_sw**2) / (2 * a_max1) + np.maximum(
+        np.maximum(v_sw - tail_dv_mps, 0.0) ** 2 - v_tol2, 0.0) / (2 * a_max2)
+    stage2 = np.maximum(np.maximum(np.abs(vy_mps) - tail_dv_mps, 0.0) ** 2 - v_tol2, 0.0) / (2 * a_max2)
     return np.where(vy_mps <= switch_vy_mps, stage1, np.where(vy_mps < 0, stage2, 0.0))

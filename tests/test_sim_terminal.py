@@ -118,3 +118,46 @@ def test_nan_action_raises_naming_the_environments_before_touching_state():
     np.testing.assert_array_equal(core.Y, before)
     with pytest.raises(ValueError, match="shape"):
         core.step(np.zeros((3, 4)))
+
+
+def test_y_min_with_the_touchdown_tolerance_is_zero_inside_it():
+    a1, a2, vsw, tol = 40.0, 8.0, -60.0, 1.0
+    v = np.array([-0.5, -1.0, -1.5, -10.0, -60.0, -300.0])
+    y = y_min_m(v, vsw, a1, a2, 0.0, tol)
+    assert y[0] == 0.0 and y[1] == 0.0                        # within tolerance: never cut
+    assert y[2] == pytest.approx((2.25 - 1.0) / 16)          # distance to slow from 1.5 to 1 m/s
+    assert y[3] == pytest.approx((100 - 1) / 16)
+    assert y[4] == pytest.approx((3600 - 1) / 16)
+    assert y[5] == pytest.approx((90000 - 3600) / 80 + (3600 - 1) / 16)
+    # Always below the full-stop distance, by exactly v_tol²/(2 a_max2) outside the tolerance.
+    y0 = y_min_m(v, vsw, a1, a2)
+    assert np.all(y <= y0) and y0[3] - y[3] == pytest.approx(1 / 16)
+
+
+@pytest.mark.parametrize("touchdown_speed", [0.5, 0.9, 0.99])
+def test_early_termination_never_cuts_a_touchdown_within_the_speed_tolerance(touchdown_speed):
+    # Free fall onto the ground at a speed just inside the 1 m/s tolerance (the edge): it must land.
+    v0 = 0.3
+    y0 = (touchdown_speed**2 - v0**2) / (2 * G0_MPS2)
+    cfg = engines_off(fixed_initial(vacuum(), y_m=y0, vy_mps=-v0, pitch_rate_dps=0.0)).replace(
+        termination={"early_termination": True})
+    core, obs, reward, term, trunc = _run(cfg, [0, 0, 0, -1])
+    assert core.reason[0] == Reason.LANDED
+    assert -1.0 <= obs[0, 4] < 0 and obs[0, 4] == pytest.approx(-touchdown_speed, abs=0.01)
+
+
+def test_early_termination_keeps_every_success_and_cuts_only_failures():
+    # Baseline flights, the same episodes with the bound on and off: every success survives with the
+    # same end state; each cut episode is one that failed without the bound, and it is cut earlier.
+    from sim.evaluate import baseline_factory, run_episodes
+
+    cfg = PlantConfig()
+    off = run_episodes(cfg, baseline_factory, 600, seed=21)
+    on = run_episodes(cfg.replace(termination={"early_termination": True}), baseline_factory, 600, seed=21)
+    assert off["success"].sum() > 30
+    np.testing.assert_array_equal(on["success"], off["success"])
+    s = off["success"]
+    np.testing.assert_array_equal(on["terminal_obs"][s], off["terminal_obs"][s])
+    cut = on["reason"] == Reason.EARLY_TERMINATION
+    assert cut.any() and not off["success"][cut].any()
+    assert np.all(on["time_s"][cut] <= off["time_s"][cut])
