@@ -22,7 +22,8 @@ POLICIES = {
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rajs-eval", description=__doc__)
-    p.add_argument("--policy", default="baseline", help=f"one of {sorted(POLICIES)}")
+    p.add_argument("--policy", default="baseline",
+                   help=f"controller to fly: one of {sorted(POLICIES)} or a policy file (rajs-eval only; default baseline)")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", metavar="FILE", help="also write the statistics as JSON (atomically)")
@@ -75,11 +76,16 @@ def write_json_atomic(path: str, data: dict) -> None:
     atomic_write(path, lambda f: f.write((json.dumps(data, indent=2) + "\n").encode()), suffix=".json")
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, resolve=None) -> int:
+    """resolve(name, config) -> (factory, description) or None: how a caller above sim/ (train/, which
+    owns the policy file) adds controllers named by a path; sim/ itself knows only the baselines."""
     args = build_parser().parse_args(argv)
     try:
-        if args.policy not in POLICIES:
-            raise ValueError(f"--policy: unknown policy {args.policy!r}; choose from {sorted(POLICIES)}")
+        cfg = config_from_args(args)
+        resolved = resolve(args.policy, cfg) if resolve is not None and args.policy not in POLICIES else None
+        if args.policy not in POLICIES and resolved is None:
+            raise ValueError(f"--policy: unknown policy {args.policy!r}; choose from {sorted(POLICIES)}"
+                             + (" or a policy file" if resolve is not None else ""))
         if args.episodes < 1:
             raise ValueError(f"--episodes: must be >= 1, got {args.episodes}")
         if args.seed < 0:
@@ -88,11 +94,10 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--batch-size: must be >= 1, got {args.batch_size}")
         if args.json and not os.path.isdir(os.path.dirname(os.path.abspath(args.json))):
             raise ValueError(f"--json: directory of {args.json!r} does not exist")
-        cfg = config_from_args(args)
     except (ValueError, ConfigError) as exc:
         print(f"rajs-eval: error: {exc}", file=sys.stderr)
         return 2
-    factory, description = POLICIES[args.policy]
+    factory, description = resolved if resolved is not None else POLICIES[args.policy]
     t0 = time.perf_counter()
     with tqdm(total=args.episodes, unit="ep", disable=args.no_progress, file=sys.stderr) as bar:
         results = run_episodes(cfg, factory, args.episodes, args.seed, args.batch_size, progress=bar.update)

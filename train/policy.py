@@ -237,14 +237,8 @@ def save(policy: Policy, path: str | os.PathLike[str]) -> None:
         tensors[f"layers.{i}.bias"] = b.contiguous()
     blob = {"format": FORMAT, "metadata": json.dumps(policy.spec.to_json(), sort_keys=True), "tensors": tensors}
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    os.close(fd)
-    try:
-        torch.save(blob, tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    from sim.atomic import atomic_write     # temp file, fsync, rename; the usual file mode (not mkstemp's 0600)
+    atomic_write(str(path), lambda f: torch.save(blob, f), suffix=".pt")
 
 
 def load(path: str | os.PathLike[str], plant_config: dict[str, Any] | None = None) -> Policy:

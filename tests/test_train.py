@@ -1,0 +1,346 @@
+"""The trainer: GAE, the PPO losses and KL control, β annealing and guide horizons, guide steps kept out of
+the batch, incremental actions against the exported step function, checkpoints and resume, the CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from sim.terminal import ACTION_DIM
+from train import checkpoint as ckpt
+from train import policy as pf
+from train.cli import main as train_main
+from train.config import TrainConfig, TrainConfigError, preset
+from train.ppo import (RunningMeanStd, Trainer, adapt_kl_coef, anneal_beta, clipped_surrogate, gae,
+                       sample_guide_steps)
+
+TINY = dict(num_envs=16, rollout_steps=8, hidden=(16, 16), minibatch_size=32, update_epochs=2, torch_threads=1)
+
+
+def tiny(name: str = "ppo-rajs", **kw) -> TrainConfig:
+    return preset(name, **{**TINY, **kw})
+
+
+# ------------------------------------------------------------------------------------------ GAE
+def test_gae_by_hand_with_a_termination_and_a_truncation():
+    g, lam = 0.9, 0.5
+    # One column, four steps: step 1 terminates (reward 1), step 3 is truncated (V of its last state 2.0).
+    r = np.array([[0.0], [1.0], [0.0], [0.0]])
+    v = np.array([[0.5], [0.4], [0.3], [0.2]])
+    d = np.array([[0.0], [1.0], [0.0], [1.0]])
+    boot = np.array([[0.0], [0.0], [0.0], [2.0]])
+    nv = np.array([7.0])                     # V after the rollout: never used (step 3 ended)
+    adv, ret = gae(r, v, d, boot, nv, g, lam)
+    d3 = 0.0 + g * 2.0 - 0.2                 # truncation bootstraps from V(last state)
+    d2 = 0.0 + g * 0.2 - 0.3
+    d1 = 1.0 - 0.4                           # termination: no bootstrap
+    d0 = 0.0 + g * 0.4 - 0.5
+    a3, a2 = d3, d2 + g * lam * d3
+    a1, a0 = d1, d0 + g * lam * d1
+    np.testing.assert_allclose(adv[:, 0], [a0, a1, a2, a3])
+    np.testing.assert_allclose(ret, adv + v)
+    # A running episode at the end of the rollout bootstraps from next_value.
+    adv2, _ = gae(np.zeros((1, 1)), np.array([[1.0]]), np.zeros((1, 1)), np.zeros((1, 1)), np.array([3.0]), g, lam)
+    assert adv2[0, 0] == pytest.approx(g * 3.0 - 1.0)
+
+
+# ------------------------------------------------------------------------------------ PPO losses
+def test_clipped_surrogate_clips_only_in_the_improving_direction():
+    adv = torch.tensor([1.0, 1.0, -1.0, -1.0])
+    ratio = torch.tensor([1.5, 0.5, 1.5, 0.5])
+    per = [float(clipped_surrogate(ratio[i:i + 1], adv[i:i + 1], 0.2)) for i in range(4)]
+    # A > 0: gains capped at 1 + ε, losses not; A < 0: the other way round.
+    assert per == pytest.approx([-1.2, -0.5, 1.5, 0.8])
+
+
+def test_adaptive_kl_coefficient_follows_rllib():
+    assert adapt_kl_coef(0.2, 0.05, 0.01) == pytest.approx(0.3)
+    assert adapt_kl_coef(0.2, 0.001, 0.01) == pytest.approx(0.1)
+    assert adapt_kl_coef(0.2, 0.01, 0.01) == pytest.approx(0.2)
+
+
+def test_kl_early_stop_ends_the_epochs():
+    cfg = tiny("ppo", update_epochs=50, target_kl=1e-9, learning_rate=1e-2)
+    tr = Trainer(cfg)
+    buf, _ = tr.rollout()
+    stats = tr.update(buf)
+    n_mb = max(1, round(stats["samples"] / cfg.minibatch_size))
+    assert stats["losses/early_stop"] == 1 and stats["losses/grad_steps"] == n_mb   # stopped after one epoch
+    cfg = tiny("ppo", update_epochs=3, target_kl=1e9)
+    tr = Trainer(cfg)
+    buf, _ = tr.rollout()
+    stats = tr.update(buf)
+    assert stats["losses/early_stop"] == 0 and stats["losses/grad_steps"] == 3 * max(1, round(stats["samples"] / 32))
+
+
+def test_adaptive_penalty_mode_moves_the_coefficient():
+    tr = Trainer(tiny("ppo", kl_mode="adaptive_penalty", target_kl=1e-9))
+    buf, _ = tr.rollout()
+    tr.update(buf)
+    assert tr.kl_coef == pytest.approx(0.2 * 1.5)
+
+
+# ---------------------------------------------------------------------------------- β and H
+def test_beta_decreases_only_when_success_reaches_the_threshold_and_never_below_zero():
+    cfg = tiny(anneal="success", success_threshold=0.3, anneal_step=0.25)
+    assert anneal_beta(1.0, cfg, 0.29, 0) == 1.0
+    assert anneal_beta(1.0, cfg, None, 0) == 1.0
+    assert anneal_beta(1.0, cfg, 0.3, 0) == 0.75
+    assert anneal_beta(0.1, cfg, 0.9, 0) == 0.0
+    assert anneal_beta(0.0, cfg, 1.0, 0) == 0.0
+    ramp = tiny(anneal="ramp", anneal_ramp_steps=1000)
+    assert [anneal_beta(1.0, ramp, None, s) for s in (0, 250, 1000, 5000)] == [1.0, 0.75, 0.0, 0.0]
+    assert anneal_beta(0.7, tiny("ppo-jsrl"), 1.0, 10**9) == 0.7      # JSRL: no annealing
+
+
+@pytest.mark.parametrize("beta", [1.0, 0.37, 0.0])
+def test_guide_horizon_stays_within_h_bar_beta(beta):
+    cfg = tiny(guide_horizon_max_s=30.0)
+    h = sample_guide_steps(np.random.default_rng(0), 100_000, beta, cfg, 0.1)
+    assert h.min() >= 0 and h.max() <= 30.0 * beta / 0.1
+    if beta > 0:
+        assert h.mean() == pytest.approx(15.0 * beta / 0.1, rel=0.02)
+    assert (sample_guide_steps(np.random.default_rng(0), 10, 1.0, tiny("ppo"), 0.1) == 0).all()
+
+
+def test_success_gated_beta_moves_in_training_when_p_passes():
+    tr = Trainer(tiny(anneal="success", success_threshold=0.0, anneal_step=0.1, success_window=1))
+    tr.window = [0.0]
+    tr.iterate()
+    assert tr.beta == pytest.approx(0.9)
+
+
+# ------------------------------------------------------------------------ guide steps excluded
+def test_guide_steps_never_enter_the_batch():
+    tr = Trainer(tiny(guide_horizon_max_s=30.0))
+    tr.guide_steps[:8] = 10**6          # these environments are flown by the guide throughout
+    tr.guide_steps[8:] = 0              # these by the policy from the first step
+    buf, _ = tr.rollout()
+    valid = buf["valid"].astype(bool)
+    assert not valid[:, :8].any() and valid[:, 8:].all()
+    stats = tr.update(buf)
+    assert stats["samples"] == valid.sum() == 8 * tr.cfg.rollout_steps
+
+
+def test_all_guided_rollout_gives_an_empty_batch_and_no_update():
+    tr = Trainer(tiny())
+    tr.guide_steps[:] = 10**6
+    before = [p.detach().clone() for p in tr.agent.parameters()]
+    buf, log = tr.rollout()
+    stats = tr.update(buf)
+    assert stats["samples"] == 0
+    assert all(torch.equal(a, b) for a, b in zip(before, tr.agent.parameters()))
+
+
+def test_guide_flies_like_the_plain_baseline_until_the_handover():
+    from sim.core import RocketCore
+
+    tr = Trainer(tiny())
+    tr.guide_steps[:] = 10**6
+    ref = RocketCore(tr.plant, tr.cfg.num_envs)
+    ref.reset(tr.plant_seed, np.arange(tr.cfg.num_envs))
+    tr.rollout()
+    for _ in range(tr.cfg.rollout_steps):
+        ref.step(np.zeros((tr.cfg.num_envs, 4)), use_baseline=np.ones(tr.cfg.num_envs, bool))
+    np.testing.assert_array_equal(tr.core.Y, ref.Y)
+
+
+# ------------------------------------------------------------------------- incremental actions
+def test_incremental_policy_matches_the_exported_step_function():
+    from export.golden import Controller
+    from export.graph import read_model
+    from export.onnx_export import to_onnx
+    from train.controller import PolicyController
+
+    tr = Trainer(tiny("ppo-rajs", guide="baseline", action_mode="incremental", smooth_coef=0.01))
+    for _ in range(2):
+        tr.iterate()
+    policy = tr.policy()
+    assert policy.spec.action_mode.incremental and policy.spec.obs_dim == 17
+    n = 64
+    rng = np.random.default_rng(3)
+    obs = tr.obs_rms.mean[:13] + tr.obs_rms.std[:13] * rng.standard_normal((n, 13))
+    applied = rng.uniform(-1, 1, (n, ACTION_DIM))
+    ctl = PolicyController(policy, n)
+    ours = ctl.act(obs, applied=applied)
+    # The trainer's own rule on the network's mean output.
+    y = ctl.network(obs, applied)
+    np.testing.assert_allclose(ours, np.clip(applied + 0.4 * np.clip(y, -1, 1), -1, 1))
+    gold = Controller(read_model(to_onnx(policy, dynamo=False)), True, 0.4, np.array(policy.spec.action_mode.reset_action), n, obs_dim=13)
+    gold.applied = applied.astype(np.float32)
+    cmd, rc = gold.step(obs.astype(np.float32))
+    assert (rc == 0).all()
+    np.testing.assert_allclose(cmd, ours, atol=2e-5)     # golden: float32 own tanh; ours: torch float32
+
+
+# -------------------------------------------------------------------------- checkpoints
+def _metrics(path) -> list[dict]:
+    rows = list(csv.DictReader(open(path)))
+    return [{k: v for k, v in r.items() if not k.startswith("time/") and k != "charts/SPS"} for r in rows]
+
+
+def test_resume_reproduces_the_uninterrupted_run(tmp_path):
+    common = ["--preset", "ppo-rajs", "--seed", "3", "--no-progress",
+              *[x for k, v in TINY.items() for x in ("--set", f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}")]]
+    per_iter = TINY["num_envs"] * TINY["rollout_steps"]
+    assert train_main([*common, "--steps", str(6 * per_iter), "--out", str(tmp_path / "a")]) == 0
+    assert train_main([*common, "--steps", str(3 * per_iter), "--out", str(tmp_path / "b")]) == 0
+    assert train_main(["--resume", str(tmp_path / "b"), "--steps", str(6 * per_iter), "--no-progress"]) == 0
+    a, b = _metrics(tmp_path / "a" / "metrics.csv"), _metrics(tmp_path / "b" / "metrics.csv")
+    assert len(a) == len(b) == 6
+    assert a == b
+    pa, pb = pf.load(tmp_path / "a" / "policy.pt"), pf.load(tmp_path / "b" / "policy.pt")
+    assert all(torch.equal(x, y) for x, y in zip(pa.weights, pb.weights))
+    assert oct(os.stat(tmp_path / "a" / "policy.pt").st_mode & 0o777) == oct(0o666 & ~_umask())
+
+
+def _umask() -> int:
+    m = os.umask(0)
+    os.umask(m)
+    return m
+
+
+def test_corrupt_truncated_and_mismatched_checkpoints_are_refused(tmp_path):
+    tr = Trainer(tiny())
+    tr.iterate()
+    good = tmp_path / "checkpoint.pt"
+    ckpt.save(tr, good)
+    back = ckpt.load(good)
+    assert back.iteration == 1 and back.global_step == tr.global_step
+    np.testing.assert_array_equal(back.core.Y, tr.core.Y)
+    data = good.read_bytes()
+    (tmp_path / "trunc.pt").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ckpt.CheckpointError, match="trunc.pt.*corrupt or truncated"):
+        ckpt.load(tmp_path / "trunc.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint at all")
+    with pytest.raises(ckpt.CheckpointError, match="junk.pt"):
+        ckpt.load(tmp_path / "junk.pt")
+    with pytest.raises(ckpt.CheckpointError, match="preset 'ppo-rajs', not 'ppo'"):
+        ckpt.load(good, expect_preset="ppo")
+    with pytest.raises(ckpt.CheckpointError, match="no such checkpoint"):
+        ckpt.load(tmp_path / "missing.pt")
+    # Another plant configuration: refused by name.
+    blob = torch.load(good, weights_only=True)
+    meta = json.loads(blob["metadata"])
+    meta["plant_config"]["engine"]["isp_s"] = 300.0
+    blob["metadata"] = json.dumps(meta)
+    torch.save(blob, tmp_path / "plant.pt")
+    with pytest.raises(ckpt.CheckpointError, match="plant.pt: made with a different plant"):
+        ckpt.load(tmp_path / "plant.pt")
+    # A tensor of the wrong shape (another run's number of environments).
+    blob = torch.load(good, weights_only=True)
+    blob["arrays"]["core.Y"] = torch.zeros(14, 3, dtype=torch.float64)
+    torch.save(blob, tmp_path / "shape.pt")
+    with pytest.raises(ckpt.CheckpointError, match="shape.pt.*core.Y"):
+        ckpt.load(tmp_path / "shape.pt")
+
+
+def test_non_finite_loss_stops_naming_the_iteration():
+    tr = Trainer(tiny("ppo"))
+    buf, _ = tr.rollout()
+    with torch.no_grad():
+        tr.agent.actor_mean[0].weight.fill_(float("nan"))
+    with pytest.raises(FloatingPointError, match="iteration 1: non-finite loss"):
+        tr.update(buf)
+
+
+# ----------------------------------------------------------------------------------- CLI
+def test_cli_smoke_run_writes_an_inspectable_run_folder_and_the_policy_flies(tmp_path, capsys):
+    from train.eval_cli import main as eval_main
+
+    out = tmp_path / "run"
+    rc = train_main(["--preset", "ppo-rajs", "--steps", "256", "--out", str(out), "--no-progress",
+                     "--set", "num_envs=32", "--set", "rollout_steps=4", "--set", "hidden=[16,16]"])
+    assert rc == 0
+    assert {p.name for p in out.iterdir()} >= {"config.json", "metrics.csv", "checkpoint.pt", "policy.pt"}
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["train_config"]["preset"] == "ppo-rajs" and cfg["steps"] == 256
+    rows = list(csv.DictReader(open(out / "metrics.csv")))
+    assert len(rows) == 2 and int(rows[-1]["global_step"]) == 256
+    assert {"charts/success_rate", "losses/approx_kl", "losses/clipfrac", "losses/explained_variance",
+            "losses/entropy", "charts/SPS", "charts/beta", "charts/f2"} <= set(rows[0])
+    capsys.readouterr()
+    js = tmp_path / "eval.json"
+    assert eval_main(["--policy", str(out / "policy.pt"), "--episodes", "8", "--no-progress", "--json", str(js)]) == 0
+    stats = json.loads(js.read_text())
+    assert stats["episodes"] == 8 and 0.0 <= stats["success_rate"] <= 1.0
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["--steps", "10", "--out", "X"], "--preset: required"),
+    (["--preset", "ppo", "--out", "X"], "--steps and --out"),
+    (["--preset", "ppo", "--steps", "10", "--out", "X", "--set", "num_envs=0"], "num_envs"),
+    (["--preset", "ppo", "--steps", "10", "--out", "X", "--set", "no_such=1"], "no_such"),
+    (["--preset", "ppo-rajs-s", "--steps", "10", "--out", "X"], "--guide"),
+    (["--resume", "NOPE"], "nope/checkpoint.pt does not exist"),
+])
+def test_cli_usage_errors_exit_2_naming_the_problem(tmp_path, capsys, argv, msg):
+    argv = [a.replace("X", str(tmp_path / "run")).replace("NOPE", str(tmp_path / "nope")) for a in argv]
+    assert train_main(argv) == 2
+    err = capsys.readouterr().err
+    assert msg in err and err.count("\n") == 1
+    assert not (tmp_path / "run").exists()
+
+
+def test_cli_refuses_a_non_empty_out_and_a_file(tmp_path, capsys):
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "x").write_text("x")
+    (tmp_path / "file").write_text("x")
+    for target, msg in ((tmp_path / "full", "not empty"), (tmp_path / "file", "not a directory")):
+        assert train_main(["--preset", "ppo", "--steps", "10", "--out", str(target)]) == 2
+        assert msg in capsys.readouterr().err
+
+
+def test_rajs_eval_says_a_directory_is_not_a_policy_file(tmp_path, capsys):
+    from train.eval_cli import main as eval_main
+
+    assert eval_main(["--policy", str(tmp_path), "--episodes", "1", "--no-progress"]) == 2
+    assert "is a directory" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------ config
+def test_presets_are_the_paper_methods():
+    assert preset("ppo").guide == "none" and preset("ppo").anneal == "none"
+    assert preset("ppo-track").reward == "track"
+    assert preset("ppo-jsrl").guide == "baseline" and preset("ppo-jsrl").anneal == "none"
+    assert preset("ppo-rajs").anneal in ("success", "ramp")
+    s = preset("ppo-rajs-s", guide_policy="x.pt")
+    assert s.action_mode == "incremental" and s.smooth_coef == 0.01 and s.action_k == 0.4
+    p = preset("paper")
+    assert (p.learning_rate, p.gamma, p.gae_lambda, p.update_epochs, p.clip_coef, p.target_kl, p.ent_coef,
+            p.hidden, p.guide_horizon_max_s, p.success_threshold) == (3e-4, 0.995, 0.97, 30, 0.2, 0.01, 0.007,
+                                                                      (256, 256), 18.0, 0.3)
+    assert p.batch_steps == 20_000 and p.kl_mode == "adaptive_penalty"
+    with pytest.raises(TrainConfigError, match="smooth_coef"):
+        preset("ppo", smooth_coef=0.1)
+    with pytest.raises(TrainConfigError, match="gamma"):
+        preset("ppo", gamma=1.5)
+
+
+def test_running_mean_std_matches_numpy():
+    rms = RunningMeanStd.zeros(3)
+    x = np.random.default_rng(0).normal(5.0, 2.0, (1000, 3))
+    for part in np.array_split(x, 7):
+        rms.update(part)
+    np.testing.assert_allclose(rms.mean, x.mean(axis=0), rtol=1e-6)
+    np.testing.assert_allclose(rms.var, x.var(axis=0), rtol=1e-3)
+
+
+def test_tracking_reward_penalises_leaving_the_reference():
+    tr = Trainer(tiny("ppo-track"))
+    obs = tr.core.observation()
+    on_ref = obs.copy()
+    vy_ref, _ = tr.track_ref.vy_reference(obs[:, 1])
+    on_ref[:, 4] = vy_ref
+    tau = np.maximum(0.5 * tr.track_ref.time_to_go(obs[:, 1]), 4.0)
+    on_ref[:, 3], on_ref[:, 5] = -obs[:, 0] / tau, -obs[:, 2] / tau
+    assert np.allclose(tr._tracking_penalty(on_ref), 0.0)
+    off = on_ref.copy()
+    off[:, 4] += 10.0
+    assert (tr._tracking_penalty(off) < 0).all()

@@ -1,0 +1,138 @@
+"""Training checkpoints: everything a killed run needs to continue the same curve, and nothing to unpickle.
+
+A checkpoint is `torch.save` of a dict of tensors, numbers and one JSON string (loaded back with
+`weights_only=True`): the agent and optimizer state, the observation normalizer, β, the KL coefficient, the
+moving success window, the random generators (torch and numpy), the step counters, and the mid-episode state
+of every environment of the batched plant (plant, built-in baseline, guide). A resumed run on CPU therefore
+reproduces the uninterrupted run's metrics for the same seed (tests/test_train.py).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sim.atomic import atomic_write
+
+from .config import TrainConfig, TrainConfigError
+from .ppo import RunningMeanStd, Trainer
+
+FORMAT = "rajs-train-checkpoint"
+VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, corrupt, truncated or belongs to another run; the message names the file."""
+
+
+def _array_holders(tr: Trainer) -> dict[str, object]:
+    holders = {"core": tr.core, "core.p": tr.core.p, "core.baseline": tr.core.baseline}
+    if tr.guide is not None:
+        holders["guide"] = tr.guide
+    return holders
+
+
+def _arrays(tr: Trainer) -> dict[str, torch.Tensor]:
+    out = {}
+    for prefix, obj in _array_holders(tr).items():
+        for name, v in vars(obj).items():
+            if isinstance(v, np.ndarray):
+                out[f"{prefix}.{name}"] = torch.from_numpy(np.ascontiguousarray(v).copy())
+    out["trainer.guide_steps"] = torch.from_numpy(tr.guide_steps.copy())
+    out["trainer.pending_obs"] = torch.from_numpy(np.ascontiguousarray(tr.pending_obs, dtype=np.float64))
+    out["trainer.obs_rms.mean"] = torch.from_numpy(tr.obs_rms.mean.copy())
+    out["trainer.obs_rms.var"] = torch.from_numpy(tr.obs_rms.var.copy())
+    out["trainer.window"] = torch.tensor(tr.window, dtype=torch.float64)
+    return out
+
+
+def save(tr: Trainer, path: str | Path) -> None:
+    """Write the trainer's whole state atomically (temp file, fsync, rename; the usual file mode)."""
+    meta = {
+        "format": FORMAT, "version": VERSION, "train_config": tr.cfg.to_dict(),
+        "plant_config": tr.plant.to_dict(), "iteration": tr.iteration, "global_step": tr.global_step,
+        "beta": tr.beta, "kl_coef": tr.kl_coef, "next_episode": tr.next_episode,
+        "obs_rms_count": tr.obs_rms.count, "numpy_rng": tr.rng.bit_generator.state,
+    }
+    blob = {"format": FORMAT, "metadata": json.dumps(meta, sort_keys=True), "agent": tr.agent.state_dict(),
+            "optimizer": tr.optimizer.state_dict(), "torch_generator": tr.gen.get_state(), "arrays": _arrays(tr)}
+    atomic_write(str(path), lambda f: torch.save(blob, f), suffix=".pt")
+
+
+def read_metadata(path: str | Path) -> tuple[dict, dict]:
+    """(metadata, blob) of a checkpoint file, refusing anything that is not one."""
+    path = Path(path)
+    if path.is_dir():
+        raise CheckpointError(f"{path}: is a directory, not a checkpoint file")
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint file")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:   # truncated or corrupt zip, refused pickle: torch raises many types
+        first = str(e).splitlines()[0] if str(e) else ""
+        raise CheckpointError(f"{path}: not a readable checkpoint (corrupt or truncated?): "
+                              f"{type(e).__name__}: {first}") from None
+    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: not a {FORMAT} file (missing format marker)")
+    try:
+        meta = json.loads(blob["metadata"])
+    except (KeyError, TypeError, json.JSONDecodeError) as e:
+        raise CheckpointError(f"{path}: unreadable metadata: {e}") from None
+    if meta.get("version") != VERSION:
+        raise CheckpointError(f"{path}: unsupported checkpoint version {meta.get('version')!r} (this reader knows {VERSION})")
+    return meta, blob
+
+
+def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu") -> Trainer:
+    """A Trainer restored from a checkpoint. Refuses (CheckpointError naming the file) a corrupt or truncated
+    file, another preset than `expect_preset`, a plant configuration other than this code's, and any tensor
+    whose name, shape or dtype does not match a freshly built trainer of the stored configuration."""
+    from sim.config import PlantConfig
+
+    path = Path(path)
+    meta, blob = read_metadata(path)
+    try:
+        cfg = TrainConfig.from_dict(meta["train_config"])
+    except (KeyError, TypeError, TrainConfigError) as e:
+        raise CheckpointError(f"{path}: invalid training configuration: {e}") from None
+    if expect_preset is not None and cfg.preset != expect_preset:
+        raise CheckpointError(f"{path}: checkpoint of preset {cfg.preset!r}, not {expect_preset!r}")
+    plant = PlantConfig().replace(termination={"early_termination": cfg.early_termination})
+    if json.loads(json.dumps(plant.to_dict())) != meta.get("plant_config"):
+        raise CheckpointError(f"{path}: made with a different plant configuration than this code's")
+    try:
+        tr = Trainer(cfg, plant, device=device)
+        tr.agent.load_state_dict(blob["agent"])
+        tr.optimizer.load_state_dict(blob["optimizer"])
+        tr.gen.set_state(blob["torch_generator"])
+        arrays = blob["arrays"]
+        fresh = _arrays(tr)
+        if set(arrays) != set(fresh):
+            missing = sorted(set(fresh) - set(arrays)) or sorted(set(arrays) - set(fresh))
+            raise ValueError(f"state arrays do not match this trainer (e.g. {missing[0]!r})")
+        for name, t in arrays.items():
+            want = fresh[name]
+            resizable = name in ("trainer.pending_obs", "trainer.window")
+            if t.dtype != want.dtype or (not resizable and t.shape != want.shape):
+                raise ValueError(f"{name}: shape {tuple(t.shape)} {t.dtype}, expected {tuple(want.shape)} {want.dtype}")
+        holders = _array_holders(tr)
+        for name, t in arrays.items():
+            prefix, attr = name.rsplit(".", 1)
+            if prefix in holders:
+                setattr(holders[prefix], attr, t.numpy().copy())
+        tr.guide_steps = arrays["trainer.guide_steps"].numpy().copy()
+        tr.pending_obs = arrays["trainer.pending_obs"].numpy().copy()
+        tr.obs_rms = RunningMeanStd(arrays["trainer.obs_rms.mean"].numpy().copy(),
+                                    arrays["trainer.obs_rms.var"].numpy().copy(), float(meta["obs_rms_count"]))
+        tr.window = [float(v) for v in arrays["trainer.window"].tolist()]
+        tr.iteration, tr.global_step = int(meta["iteration"]), int(meta["global_step"])
+        tr.beta, tr.kl_coef, tr.next_episode = float(meta["beta"]), float(meta["kl_coef"]), int(meta["next_episode"])
+        tr.rng.bit_generator.state = meta["numpy_rng"]
+    except CheckpointError:
+        raise
+    except (KeyError, TypeError, ValueError, RuntimeError) as e:
+        raise CheckpointError(f"{path}: does not fit its configuration: {type(e).__name__}: {e}") from None
+    return tr

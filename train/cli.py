@@ -1,0 +1,240 @@
+"""rajs-train: train a landing policy with PPO (+ RAJS) and write a run folder anyone can inspect.
+
+    rajs-train --preset ppo-rajs --seed 0 --steps 50000000 --out RUN
+    rajs-train --resume RUN [--steps N]
+
+The run folder holds config.json (training and plant configuration, the command), metrics.csv (one row
+per iteration, CleanRL's charts/ and losses/ names), checkpoint.pt (every --checkpoint-minutes, at the
+end and on SIGINT/SIGTERM) and policy.pt (the deterministic policy, written with each checkpoint).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+from sim.atomic import atomic_write
+
+from . import checkpoint as ckpt
+from . import policy as pf
+from .config import PRESETS, TrainConfig, TrainConfigError, preset
+
+CONFIG, METRICS, CHECKPOINT, POLICY = "config.json", "metrics.csv", "checkpoint.pt", "policy.pt"
+METRIC_KEYS = ("iteration", "global_step", "charts/success_rate", "charts/beta", "charts/guide_horizon_s",
+               "charts/episode_success", "charts/episodic_return", "charts/episodic_length_s", "charts/guided_s",
+               "charts/landed", "charts/early_termination", "charts/f2", "charts/episodes",
+               "charts/guide_only_episodes", "charts/action_std", "charts/learning_rate", "samples",
+               "losses/policy_loss", "losses/value_loss", "losses/entropy", "losses/smoothness",
+               "losses/approx_kl", "losses/kl", "losses/kl_coef", "losses/clipfrac", "losses/explained_variance",
+               "losses/grad_steps", "losses/early_stop", "time/rollout_s", "time/update_s", "charts/SPS",
+               "time/wall_s")
+
+
+class UsageError(ValueError):
+    pass
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="rajs-train", description=__doc__.splitlines()[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--preset", choices=PRESETS, help="training method (required unless --resume)")
+    p.add_argument("--seed", type=int, default=0, help="seed of networks, noise, horizons and training episodes")
+    p.add_argument("--steps", type=int, help="total plant control steps to train for, guide steps included "
+                                             "(required unless --resume, which keeps the run's total)")
+    p.add_argument("--out", metavar="DIR", help="run folder to create (must not exist or be empty)")
+    p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoint")
+    p.add_argument("--guide", metavar="POLICY", help="guide policy file (cascading jump start: ppo-rajs-s)")
+    p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="torch device for the networks")
+    p.add_argument("--set", metavar="FIELD=VALUE", action="append", default=[],
+                   help="override a TrainConfig field (JSON value), e.g. --set num_envs=2048; repeatable")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (log a line per checkpoint)")
+    return p
+
+
+def _parse_sets(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise UsageError(f"--set: expected FIELD=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        try:
+            out[k] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k] = v
+        if k == "hidden" and isinstance(out[k], list):
+            out[k] = tuple(out[k])
+    return out
+
+
+def _check_out_dir(path: Path) -> None:
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"--out: {path} exists and is not a directory")
+    if path.is_dir() and any(path.iterdir()):
+        raise UsageError(f"--out: {path} is not empty (use --resume {path} to continue a run)")
+    parent = path.parent if path.parent != Path("") else Path(".")
+    probe = parent
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir():
+        raise UsageError(f"--out: {probe} is not a directory")
+    if not os.access(probe, os.W_OK):
+        raise UsageError(f"--out: {probe} is not writable")
+
+
+def _write_text(path: Path, text: str) -> None:
+    atomic_write(str(path), lambda f: f.write(text.encode()), suffix=path.suffix)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return "" if math.isnan(v) else repr(v)
+    return str(v)
+
+
+def _truncate_metrics(path: Path, iterations: int) -> None:
+    """Keep the header and the rows up to the checkpoint's iteration (later rows are recomputed)."""
+    if not path.exists():
+        return
+    rows = list(csv.reader(path.read_text().splitlines()))
+    kept = [rows[0]] + [r for r in rows[1:] if r and int(r[0]) <= iterations] if rows else []
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows(kept)
+    _write_text(path, buf.getvalue())
+
+
+def _tensorboard(run: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter   # only if tensorboard is installed
+    except Exception:
+        return None
+    return SummaryWriter(str(run / "tb"))
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.resume:
+            if args.out or args.guide or args.set:
+                raise UsageError("--resume: continues the run as configured; --out, --guide and --set are refused")
+            run = Path(args.resume)
+            if not (run / CHECKPOINT).is_file():
+                raise UsageError(f"--resume: {run / CHECKPOINT} does not exist")
+            meta, _ = ckpt.read_metadata(run / CHECKPOINT)
+            saved = json.loads((run / CONFIG).read_text()) if (run / CONFIG).is_file() else {}
+            total = args.steps if args.steps is not None else int(saved.get("steps", 0))
+            if args.preset and args.preset != meta["train_config"]["preset"]:
+                raise UsageError(f"--preset: the run in {run} is {meta['train_config']['preset']!r}, not {args.preset!r}")
+            trainer = ckpt.load(run / CHECKPOINT, device=args.device)
+            cfg = trainer.cfg
+        else:
+            if not args.preset:
+                raise UsageError("--preset: required (or --resume DIR)")
+            if args.steps is None or args.out is None:
+                raise UsageError("--steps and --out: required for a new run")
+            run = Path(args.out)
+            _check_out_dir(run)
+            overrides = _parse_sets(args.set)
+            if args.guide:
+                if not Path(args.guide).is_file():
+                    raise UsageError(f"--guide: {args.guide} is not a file")
+                pf.load(args.guide)          # refuse a bad guide before any work starts
+                overrides.update(guide="policy", guide_policy=str(Path(args.guide).resolve()))
+            elif args.preset == "ppo-rajs-s":
+                raise UsageError("--guide: ppo-rajs-s needs a trained guide policy (e.g. policies/ppo-rajs.pt)")
+            cfg = preset(args.preset, seed=args.seed, **overrides)
+            total = args.steps
+            trainer = None
+        if total < 1:
+            raise UsageError(f"--steps: must be >= 1, got {total}")
+        if args.device == "cuda":
+            import torch
+            if not torch.cuda.is_available():
+                raise UsageError("--device cuda: no CUDA device is available to torch here")
+    except (UsageError, TrainConfigError, ckpt.CheckpointError, pf.PolicyFileError) as e:
+        print(f"rajs-train: error: {e}", file=sys.stderr)
+        return 2
+    except TypeError as e:        # an unknown --set field reaches the dataclass as a keyword
+        print(f"rajs-train: error: --set: {e}", file=sys.stderr)
+        return 2
+
+    from .ppo import Trainer
+    if trainer is None:
+        run.mkdir(parents=True, exist_ok=True)
+        trainer = Trainer(cfg, device=args.device)
+        (run / METRICS).write_text(",".join(METRIC_KEYS) + "\n")
+    else:
+        _truncate_metrics(run / METRICS, trainer.iteration)
+    trainer.total_steps = total
+    _write_text(run / CONFIG, json.dumps({"train_config": cfg.to_dict(), "plant_config": trainer.plant.to_dict(),
+                                          "steps": total, "command": ["rajs-train", *(argv if argv is not None else sys.argv[1:])]},
+                                         indent=2) + "\n")
+    stop = {"signal": None}
+
+    def on_signal(signum, frame):
+        stop["signal"] = signum
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    tb = _tensorboard(run)
+
+    def checkpoint() -> None:
+        ckpt.save(trainer, run / CHECKPOINT)
+        pf.save(trainer.policy(name=f"{cfg.preset} seed {cfg.seed}"), run / POLICY)
+
+    t_start, t_ckpt = time.perf_counter(), time.perf_counter()
+    bar = tqdm(total=total, initial=min(trainer.global_step, total), unit="step", unit_scale=True,
+               disable=args.no_progress, file=sys.stderr, dynamic_ncols=True)
+    rc = 0
+    try:
+        with open(run / METRICS, "a", newline="") as mf:
+            while trainer.global_step < total and stop["signal"] is None:
+                m = trainer.iterate()
+                m["time/wall_s"] = time.perf_counter() - t_start
+                mf.write(",".join(_fmt(m.get(k, float("nan"))) for k in METRIC_KEYS) + "\n")
+                mf.flush()
+                if tb is not None:
+                    for k, v in m.items():
+                        if "/" in k and isinstance(v, (int, float)):
+                            tb.add_scalar(k, v, m["global_step"])
+                bar.update(min(m["global_step"], total) - bar.n)
+                sr = m["charts/success_rate"]
+                bar.set_postfix_str(f"SPS {m['charts/SPS']:,.0f} P {sr:.3f} β {m['charts/beta']:.3f} "
+                                    f"H̄β {m['charts/guide_horizon_s']:.1f}s R {m['charts/episodic_return']:.2f} "
+                                    f"kl {m.get('losses/approx_kl', float('nan')):.4f}", refresh=False)
+                if time.perf_counter() - t_ckpt >= 60 * cfg.checkpoint_minutes:
+                    checkpoint()
+                    t_ckpt = time.perf_counter()
+                    if args.no_progress:
+                        print(f"iteration {m['iteration']} step {m['global_step']:,} P {sr:.3f} "
+                              f"beta {m['charts/beta']:.3f} return {m['charts/episodic_return']:.3f}", flush=True)
+        checkpoint()
+    except FloatingPointError as e:
+        print(f"rajs-train: error: {e}; the last good checkpoint in {run} is kept", file=sys.stderr)
+        rc = 1
+    finally:
+        bar.close()
+        if tb is not None:
+            tb.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+    if rc == 0:
+        how = f"stopped by signal {stop['signal']}" if stop["signal"] else "done"
+        print(f"rajs-train: {how}: {trainer.global_step:,} steps, {trainer.iteration} iterations, "
+              f"success rate {(sum(trainer.window) / len(trainer.window)) if trainer.window else 0.0:.3f}, beta {trainer.beta:.3f}; "
+              f"policy {run / POLICY}, checkpoint {run / CHECKPOINT}")
+        if stop["signal"]:
+            rc = 128 + stop["signal"]
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

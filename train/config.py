@@ -1,0 +1,221 @@
+"""Training hyperparameters: one frozen, validated dataclass, and the presets that name the paper's methods.
+
+Every benchmark method of the paper is a preset of the same trainer, not a copy of it:
+
+- `paper`      the paper's hyperparameter table as written (RLlib naming: 30 SGD epochs over a 20,000-step
+               batch with RLlib's default minibatch of 128, an adaptive KL penalty with target 0.01,
+               entropy 0.007; RAJS with H̄ = 18 s, P_thresh = 0.3, α = 1/1500). Kept for comparison;
+               it costs more than a day of this machine per 10⁸ steps (docs/training.md).
+- `ppo`        no guide: the policy flies every episode from the top.
+- `ppo-track`  no guide; a shaped quadratic reward for tracking the baseline's reference trajectory
+               (its vy(y) profile and its lateral velocity reference −r/τ) on top of the terminal reward.
+- `ppo-jsrl`   JSRL-Random: guide horizon H ~ U(0, H̄), no annealing (β stays 1).
+- `ppo-rajs`   Random Annealing Jump Start: H ~ U(0, H̄·β), β annealed to 0.
+- `ppo-rajs-s` cascading jump start: a trained PPO-RAJS policy (`--guide`) is the guide, the actions are
+               increments a' = clip(a + k·Δa, −1, 1) and ε·‖Δa‖² is added to the policy loss.
+
+All but `paper` share the speed-oriented settings measured in docs/training.md (batch of about 2 × 10⁴
+plant steps per iteration, 4 epochs, minibatch 1,024, early stop on approximate KL).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+PRESETS = ("paper", "ppo", "ppo-track", "ppo-jsrl", "ppo-rajs", "ppo-rajs-s")
+GUIDES = ("none", "baseline", "policy")
+ANNEALS = ("none", "success", "ramp")
+KL_MODES = ("early_stop", "adaptive_penalty")
+REWARDS = ("terminal", "track")
+
+
+class TrainConfigError(ValueError):
+    """A training configuration value is invalid; the message names the field."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Hyperparameters of one PPO(-RAJS) run. Units in names; steps are plant control steps (0.1 s)."""
+
+    preset: str = "ppo-rajs"
+    """Which of PRESETS this configuration was built from (recorded; checked on resume)."""
+    seed: int = 0
+    """Seeds the networks, the action noise, the guide horizons and the training episodes' initial states."""
+    num_envs: int = 1024
+    """Environments stepped at once by the batched plant."""
+    rollout_steps: int = 20
+    """Control steps per environment per iteration; an iteration collects num_envs × rollout_steps plant steps
+    (guide steps included), of which only the exploration policy's enter the PPO batch."""
+    learning_rate: float = 3e-4
+    """Adam step size (the paper's 3e-4)."""
+    anneal_lr: bool = False
+    """Linearly anneal the learning rate to 0 over --steps (CleanRL's option)."""
+    gamma: float = 0.995
+    """Discount factor γ."""
+    gae_lambda: float = 0.97
+    """GAE λ."""
+    update_epochs: int = 4
+    """Passes over the batch per iteration (RLlib's num_sgd_iter: the paper's "30 gradient iterations")."""
+    minibatch_size: int = 1024
+    """Samples per gradient step."""
+    clip_coef: float = 0.2
+    """PPO's surrogate clip ε."""
+    kl_mode: str = "early_stop"
+    """"early_stop": stop the epochs once the approximate KL exceeds 1.5 × target_kl (SB3/CleanRL reading);
+    "adaptive_penalty": add kl_coef·KL(old‖new) to the loss and adapt kl_coef (RLlib's reading of kl_target)."""
+    target_kl: float = 0.01
+    """The KL target of either mode."""
+    kl_coef_init: float = 0.2
+    """Initial KL penalty coefficient (adaptive_penalty; RLlib's default)."""
+    ent_coef: float = 0.0
+    """Entropy bonus coefficient (paper 0.007; 0 learned faster in the pilot, see docs/training.md)."""
+    vf_coef: float = 0.5
+    """Value-loss weight."""
+    max_grad_norm: float = 0.5
+    """Global gradient-norm clip."""
+    hidden: tuple[int, ...] = (256, 256)
+    """Hidden layer sizes of the policy and value networks (tanh). The policy's is the exported shape."""
+    init_std: float = 0.3
+    """Initial standard deviation of the Gaussian policy (state-independent log-std)."""
+    privileged_critic: bool = True
+    """Give the value network the true wind (asymmetric actor-critic); the policy never sees it."""
+    obs_clip: float = 10.0
+    """Normalized observations are clipped to ±obs_clip (stored in the policy file)."""
+    guide: str = "baseline"
+    """Who flies the first H of an episode: "none", the PID "baseline", or a trained "policy" (--guide FILE)."""
+    guide_policy: str = ""
+    """Path of the guide policy file when guide = "policy"."""
+    guide_horizon_max_s: float = 30.0
+    """H̄ in seconds of flight: H ~ U(0, H̄·β) per episode. Flights here last 25-28 s, so H̄ = 30 s lets the
+    curriculum start at touchdown; the paper's 18 leaves the policy at least the last 8 s (docs/training.md)."""
+    anneal: str = "success"
+    """How β falls: "none" (JSRL), "success" (paper: β ← max(β − α·I(P ≥ P_thresh), 0) per iteration)
+    or "ramp" (the paper's alternative: β = clip(1 − steps/anneal_ramp_steps, 0, 1))."""
+    success_threshold: float = 0.3
+    """P_thresh of the success-gated anneal."""
+    anneal_step: float = 1.0 / 1500.0
+    """α: the β decrement per iteration whose moving success P ≥ P_thresh."""
+    success_window: int = 1000
+    """Episodes in the moving success rate P (only episodes the exploration policy flew a part of)."""
+    anneal_ramp_steps: int = 40_000_000
+    """Plant steps over which the ramp takes β from 1 to 0."""
+    action_mode: str = "absolute"
+    """"absolute" (the network outputs the command) or "incremental" (it outputs Δa)."""
+    action_k: float = 0.4
+    """k of the incremental update a' = clip(a + k·Δa, −1, 1)."""
+    smooth_coef: float = 0.0
+    """ε of the smoothness loss ε·‖Δa‖² on the policy's mean increment (paper 0.01 for PPO-RAJS-S)."""
+    reward: str = "terminal"
+    """"terminal" (the paper's: zero until the end, log-proximity on landings) or "track" (PPO-Track)."""
+    track_coef: float = 0.05
+    """Weight per second of flight of the quadratic tracking penalty (reward = "track")."""
+    early_termination: bool = True
+    """End episodes from which success is kinematically impossible (y <= y_min(vy))."""
+    torch_threads: int = 2
+    """torch intra-op threads: 2 of this machine's 2 cores update 1.6× faster than 1 (docs/training.md)."""
+    checkpoint_minutes: float = 5.0
+    """Wall-clock minutes between checkpoints (and one at the end and on SIGINT/SIGTERM)."""
+
+    def __post_init__(self) -> None:
+        def bad(name: str, msg: str) -> None:
+            raise TrainConfigError(f"{name}: {msg}")
+
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not math.isfinite(v):
+                bad(f.name, f"must be finite, got {v!r}")
+        if self.preset not in PRESETS:
+            bad("preset", f"must be one of {PRESETS}, got {self.preset!r}")
+        for name in ("num_envs", "rollout_steps", "update_epochs", "minibatch_size", "success_window",
+                     "anneal_ramp_steps", "torch_threads"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                bad(name, f"must be a positive integer, got {v!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**31:
+            bad("seed", f"must be an integer in [0, 2^31), got {self.seed!r}")
+        if not 0 < self.learning_rate < 1:
+            bad("learning_rate", f"must lie in (0, 1), got {self.learning_rate}")
+        if not 0 < self.gamma <= 1:
+            bad("gamma", f"must lie in (0, 1], got {self.gamma}")
+        if not 0 <= self.gae_lambda <= 1:
+            bad("gae_lambda", f"must lie in [0, 1], got {self.gae_lambda}")
+        for name in ("clip_coef", "target_kl", "init_std", "obs_clip", "max_grad_norm", "action_k"):
+            if not getattr(self, name) > 0:
+                bad(name, f"must be > 0, got {getattr(self, name)}")
+        for name in ("ent_coef", "vf_coef", "kl_coef_init", "smooth_coef", "track_coef", "guide_horizon_max_s",
+                     "anneal_step", "checkpoint_minutes"):
+            if getattr(self, name) < 0:
+                bad(name, f"must be >= 0, got {getattr(self, name)}")
+        if not 0 <= self.success_threshold <= 1:
+            bad("success_threshold", f"must lie in [0, 1], got {self.success_threshold}")
+        if not self.hidden or not all(isinstance(h, int) and not isinstance(h, bool) and 1 <= h <= 4096
+                                      for h in self.hidden):
+            bad("hidden", f"need one or more layer sizes in [1, 4096], got {self.hidden!r}")
+        for name, allowed in (("guide", GUIDES), ("anneal", ANNEALS), ("kl_mode", KL_MODES),
+                              ("reward", REWARDS), ("action_mode", ("absolute", "incremental"))):
+            if getattr(self, name) not in allowed:
+                bad(name, f"must be one of {allowed}, got {getattr(self, name)!r}")
+        if self.guide == "policy" and not self.guide_policy:
+            bad("guide_policy", "guide = 'policy' needs a guide policy file (--guide FILE)")
+        if self.guide != "policy" and self.guide_policy:
+            bad("guide_policy", f"a guide policy file is only used with guide = 'policy' (guide is {self.guide!r})")
+        if self.smooth_coef > 0 and self.action_mode != "incremental":
+            bad("smooth_coef", "the smoothness loss ε·‖Δa‖² needs action_mode = 'incremental'")
+        if self.action_k > 2:
+            bad("action_k", f"must lie in (0, 2], got {self.action_k}")
+
+    @property
+    def batch_steps(self) -> int:
+        """Plant steps per iteration (guide steps included)."""
+        return self.num_envs * self.rollout_steps
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise TrainConfigError(f"{unknown[0]}: unknown training option")
+        d = dict(d)
+        if "hidden" in d:
+            d["hidden"] = tuple(d["hidden"])
+        return cls(**d)
+
+    def replace(self, **changes: Any) -> "TrainConfig":
+        return dataclasses.replace(self, **changes)
+
+
+def preset(name: str, **overrides: Any) -> TrainConfig:
+    """The named preset with field overrides (validated)."""
+    if name not in PRESETS:
+        raise TrainConfigError(f"preset: must be one of {PRESETS}, got {name!r}")
+    base: dict[str, Any] = {}
+    if name == "paper":
+        # The paper's table as written, in RLlib's reading (see TrainConfig.update_epochs / kl_mode).
+        base = dict(num_envs=1000, rollout_steps=20, update_epochs=30, minibatch_size=128,
+                    kl_mode="adaptive_penalty", target_kl=0.01, ent_coef=0.007, init_std=1.0,
+                    privileged_critic=False, guide="baseline", guide_horizon_max_s=18.0, anneal="success",
+                    success_threshold=0.3, anneal_step=1.0 / 1500.0)
+    elif name == "ppo":
+        base = dict(guide="none", anneal="none")
+    elif name == "ppo-track":
+        base = dict(guide="none", anneal="none", reward="track")
+    elif name == "ppo-jsrl":
+        base = dict(guide="baseline", anneal="none")
+    elif name == "ppo-rajs":
+        # The paper's success-gated anneal, gated at the guide's own success rate (the baseline
+        # succeeds 0.107 here, so the paper's P_thresh = 0.3 asks a policy to beat its guide threefold
+        # from mid-flight handovers before β moves at all), with a larger step α to fit this budget.
+        base = dict(guide="baseline", anneal="success", success_threshold=0.1, anneal_step=1.0 / 500.0)
+    elif name == "ppo-rajs-s":
+        base = dict(guide="policy", anneal="success", success_threshold=0.3, anneal_step=1.0 / 500.0,
+                    action_mode="incremental", smooth_coef=0.01)
+    base.update(overrides)
+    return TrainConfig(preset=name, **base)

@@ -1,0 +1,62 @@
+"""A policy file flying the plant: the deterministic controller of a trained (or untrained) policy.
+
+Used by `rajs-eval --policy PATH` and as the guide of cascading jump start. Absolute mode: the command
+is the network's clipped output. Incremental mode: the network sees the 13 observations and the applied
+command, outputs Δa, and the command becomes clip(a + k·Δa, −1, 1), as the exported C step function does.
+The network runs in float32 torch (the C is checked against its own golden reference elsewhere).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from . import policy as pf
+
+
+class PolicyController:
+    """Batched sim policy (the `sim.evaluate.Policy` protocol) over a policy file."""
+
+    privileged = False
+
+    def __init__(self, policy: pf.Policy, num_envs: int) -> None:
+        self.policy = policy
+        self.module = policy.module().eval()
+        am = policy.spec.action_mode
+        self.incremental = am.incremental
+        self.k = float(am.k)
+        self.reset_action = np.asarray(am.reset_action, dtype=np.float64)
+        self.applied = np.tile(self.reset_action, (num_envs, 1))
+
+    def reset(self, env_indices: np.ndarray | None = None) -> None:
+        idx = slice(None) if env_indices is None else env_indices
+        self.applied[idx] = self.reset_action
+
+    def network(self, obs: np.ndarray, applied: np.ndarray) -> np.ndarray:
+        """The network's clipped output for (N, 13) observations and (N, 4) applied commands."""
+        x = np.concatenate([obs, applied], axis=1) if self.incremental else obs
+        with torch.inference_mode():
+            return self.module(torch.as_tensor(x, dtype=torch.float32)).double().numpy()
+
+    def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
+        """Commands (N, 4). `applied` (the plant's applied command) replaces the held one if given, so a
+        handover from another controller continues from the command it left (handover = guide_command)."""
+        if applied is not None:
+            self.applied = np.asarray(applied, dtype=np.float64).copy()
+        y = self.network(obs, self.applied)
+        if self.incremental:
+            cmd = np.clip(self.applied + self.k * y, -1.0, 1.0)
+        else:
+            cmd = np.clip(y, -1.0, 1.0)
+        self.applied = cmd
+        return cmd
+
+
+def policy_factory(path: str, plant_config: dict | None = None):
+    """A `sim.evaluate.PolicyFactory` for a policy file (loaded and validated once)."""
+    policy = pf.load(path, plant_config=plant_config)
+
+    def make(config, n: int) -> PolicyController:
+        return PolicyController(policy, n)
+
+    return make, policy

@@ -1,0 +1,464 @@
+"""PPO with Random Annealing Jump Start over the batched plant, readable top to bottom (CleanRL style).
+
+One iteration:
+  1. Rollout. N environments of `sim.core.RocketCore` step together for T control periods. Each episode
+     draws a guide horizon H ~ U(0, H̄·β) (seconds of flight, rounded to control steps); for its first H
+     steps the guide flies (the plant's built-in PID baseline through the `use_baseline` mask, or a trained
+     policy for cascading jump start), then the exploration policy. Only the exploration policy's steps
+     enter the PPO batch (the guide's are off-policy for PPO and never do); episodes flown wholly by the
+     guide are not counted in the success rate P that gates β.
+  2. Advantages by GAE over each environment's column of steps,
+        δ_t = r_t + γ·V(s_{t+1})·(1 − d_t) + γ·V(s_T)·[truncated_t] − V(s_t),   A_t = δ_t + γλ(1 − d_t)·A_{t+1},
+     where d_t marks any episode end; a time-limit truncation bootstraps from the value of its last state.
+  3. PPO update: clipped surrogate  L = −E[min(ρA, clip(ρ, 1 − ε, 1 + ε)A)]  (ρ = π/π_old), value MSE,
+     entropy bonus, optional smoothness ε_s·‖Δa‖² on the mean increment, and KL control: either an early
+     stop once approx KL > 1.5·target (CleanRL/SB3), or RLlib's adaptive penalty β_KL·KL(π_old‖π) with
+     β_KL ×1.5 when KL > 2·target and ×0.5 when KL < target/2 (the reading of the paper's table).
+  4. β annealing: "success" (the paper's Algorithm 1)  β ← max(β − α·I(P ≥ P_thresh), 0)  once per
+     iteration, or "ramp"  β = clip(1 − steps/S_ramp, 0, 1)  on plant steps.
+
+Reward (the paper's): zero at every step, max(b − log(1 + p·max e), 0) on landings, zero on other endings;
+the kinematic early termination ends hopeless episodes. PPO-Track adds a quadratic penalty for leaving
+the baseline's reference trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+
+from sim.baseline import BaselineController
+from sim.config import PlantConfig
+from sim.core import RocketCore
+from sim.terminal import ACTION_DIM, OBS_DIM, Reason
+
+from . import policy as pf
+from .config import TrainConfig
+from .controller import PolicyController
+
+# Training episodes draw their initial states from this plant seed offset + the run seed, so that the
+# evaluation seeds users pick (0, 1, 2, ...) are never seen in training.
+TRAIN_SEED_OFFSET = 1_000_000
+
+
+# ------------------------------------------------------------------------------------ networks
+def mlp(sizes: tuple[int, ...], out_gain: float) -> nn.Sequential:
+    """tanh MLP with orthogonal init (√2 on hidden layers, out_gain on the last), as in CleanRL."""
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+        lin = nn.Linear(a, b)
+        last = i == len(sizes) - 2
+        nn.init.orthogonal_(lin.weight, out_gain if last else math.sqrt(2))
+        nn.init.zeros_(lin.bias)
+        layers.append(lin)
+        if not last:
+            layers.append(nn.Tanh())
+    return nn.Sequential(*layers)
+
+
+class Agent(nn.Module):
+    """Gaussian policy (tanh MLP mean, state-independent log-std) and a separate value network."""
+
+    def __init__(self, obs_dim: int, critic_extra: int, hidden: tuple[int, ...], init_std: float) -> None:
+        super().__init__()
+        self.actor_mean = mlp((obs_dim, *hidden, ACTION_DIM), out_gain=0.01)
+        self.actor_logstd = nn.Parameter(torch.full((ACTION_DIM,), math.log(init_std)))
+        self.critic = mlp((obs_dim + critic_extra, *hidden, 1), out_gain=1.0)
+
+    def value(self, x_critic: torch.Tensor) -> torch.Tensor:
+        return self.critic(x_critic).squeeze(-1)
+
+    def dist(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mean = self.actor_mean(x)
+        return mean, self.actor_logstd.expand_as(mean)
+
+
+def gaussian_logp(a: torch.Tensor, mean: torch.Tensor, logstd: torch.Tensor) -> torch.Tensor:
+    return (-0.5 * ((a - mean) / logstd.exp()) ** 2 - logstd - 0.5 * math.log(2 * math.pi)).sum(-1)
+
+
+def gaussian_kl(mean0: torch.Tensor, logstd0: torch.Tensor, mean1: torch.Tensor, logstd1: torch.Tensor) -> torch.Tensor:
+    """KL(N0 ‖ N1) per sample, summed over the action dimensions."""
+    var0, var1 = (2 * logstd0).exp(), (2 * logstd1).exp()
+    return (logstd1 - logstd0 + (var0 + (mean0 - mean1) ** 2) / (2 * var1) - 0.5).sum(-1)
+
+
+# ----------------------------------------------------------------------- observation normalizer
+@dataclass
+class RunningMeanStd:
+    """Running mean and variance (parallel algorithm of Chan et al.), float64, as gymnasium's."""
+
+    mean: np.ndarray
+    var: np.ndarray
+    count: float = 1e-4
+
+    @classmethod
+    def zeros(cls, dim: int) -> "RunningMeanStd":
+        return cls(np.zeros(dim), np.ones(dim))
+
+    def update(self, x: np.ndarray) -> None:
+        if x.shape[0] == 0:
+            return
+        b_mean, b_var, b_n = x.mean(axis=0), x.var(axis=0), x.shape[0]
+        delta, tot = b_mean - self.mean, self.count + b_n
+        m2 = self.var * self.count + b_var * b_n + delta**2 * self.count * b_n / tot
+        self.mean, self.var, self.count = self.mean + delta * b_n / tot, m2 / tot, tot
+
+    @property
+    def std(self) -> np.ndarray:
+        return np.sqrt(self.var + 1e-8)
+
+
+# ----------------------------------------------------------------------------------- GAE
+def gae(rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, boot: np.ndarray,
+        next_value: np.ndarray, gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Generalized advantage estimation over (T, N) columns.
+
+    dones[t]: the episode ended at step t (terminated or truncated); boot[t]: V of the last state of an
+    episode truncated at step t (0 otherwise); next_value: V(s_T) after the rollout. Returns (A, A + V).
+    """
+    T = rewards.shape[0]
+    adv = np.zeros_like(rewards)
+    last = np.zeros_like(next_value)
+    for t in reversed(range(T)):
+        nxt = next_value if t == T - 1 else values[t + 1]
+        live = 1.0 - dones[t]
+        delta = rewards[t] + gamma * (nxt * live + boot[t]) - values[t]
+        last = delta + gamma * lam * live * last
+        adv[t] = last
+    return adv, adv + values
+
+
+# ----------------------------------------------------------------------------- PPO losses
+def clipped_surrogate(ratio: torch.Tensor, adv: torch.Tensor, clip_coef: float) -> torch.Tensor:
+    """PPO's policy loss −E[min(ρ·A, clip(ρ, 1 − ε, 1 + ε)·A)]."""
+    return torch.max(-adv * ratio, -adv * torch.clamp(ratio, 1 - clip_coef, 1 + clip_coef)).mean()
+
+
+def adapt_kl_coef(kl_coef: float, kl: float, target_kl: float) -> float:
+    """RLlib's adaptive KL penalty: ×1.5 when KL > 2·target, ×0.5 when KL < target/2."""
+    if kl > 2.0 * target_kl:
+        return kl_coef * 1.5
+    if kl < 0.5 * target_kl:
+        return kl_coef * 0.5
+    return kl_coef
+
+
+# -------------------------------------------------------------------------------- β schedule
+def anneal_beta(beta: float, cfg: TrainConfig, success_rate: float | None, global_step: int) -> float:
+    """The next β. success: β − α·I(P ≥ P_thresh), floored at 0 (no estimate of P yet: unchanged)."""
+    if cfg.anneal == "none":
+        return beta
+    if cfg.anneal == "ramp":
+        return float(min(max(1.0 - global_step / cfg.anneal_ramp_steps, 0.0), 1.0))
+    if success_rate is not None and success_rate >= cfg.success_threshold:
+        beta = beta - cfg.anneal_step
+    return float(max(beta, 0.0))
+
+
+def sample_guide_steps(rng: np.random.Generator, n: int, beta: float, cfg: TrainConfig,
+                       control_period_s: float) -> np.ndarray:
+    """H ~ U(0, H̄·β) seconds per episode, as whole control steps (the guide flies steps 0..H−1)."""
+    if cfg.guide == "none":
+        return np.zeros(n, dtype=np.int64)
+    h_s = rng.uniform(0.0, cfg.guide_horizon_max_s * beta, n)
+    return np.floor(h_s / control_period_s).astype(np.int64)
+
+
+# ---------------------------------------------------------------------------------- trainer
+@dataclass
+class EpisodeLog:
+    """Finished episodes of the current iteration (policy-flown ones only, for P)."""
+
+    success: list = field(default_factory=list)
+    reward: list = field(default_factory=list)
+    length_s: list = field(default_factory=list)
+    f2: list = field(default_factory=list)
+    guided_s: list = field(default_factory=list)
+    reasons: list = field(default_factory=list)
+    guide_only: int = 0
+
+
+class Trainer:
+    """Holds the plant, the agent and every piece of state a checkpoint must restore."""
+
+    def __init__(self, cfg: TrainConfig, plant: PlantConfig | None = None, device: str = "cpu") -> None:
+        self.cfg = cfg
+        self.device = torch.device(device)
+        plant = plant if plant is not None else PlantConfig()
+        if cfg.early_termination != plant.termination.early_termination:
+            plant = plant.replace(termination={"early_termination": cfg.early_termination})
+        self.plant = plant
+        torch.set_num_threads(cfg.torch_threads)
+        torch.manual_seed(cfg.seed)
+        self.incremental = cfg.action_mode == "incremental"
+        self.obs_dim = OBS_DIM + (ACTION_DIM if self.incremental else 0)
+        self.critic_extra = 2 if cfg.privileged_critic else 0
+        self.agent = Agent(self.obs_dim, self.critic_extra, cfg.hidden, cfg.init_std).to(self.device)
+        self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=cfg.learning_rate, eps=1e-5)
+        self.obs_rms = RunningMeanStd.zeros(self.obs_dim)
+        self.gen = torch.Generator().manual_seed(cfg.seed)        # action noise and minibatch order
+        self.rng = np.random.default_rng(cfg.seed)                 # guide horizons
+        self.beta = 1.0 if cfg.guide != "none" else 0.0
+        self.kl_coef = cfg.kl_coef_init
+        self.global_step = 0
+        self.iteration = 0
+        self.window: list[float] = []                              # moving success of policy-flown episodes
+        self.pending_obs: np.ndarray = np.zeros((0, self.obs_dim))
+        self.guide = None
+        if cfg.guide == "policy":
+            gp = pf.load(cfg.guide_policy)
+            self.guide = PolicyController(gp, cfg.num_envs)
+        n = cfg.num_envs
+        self.plant_seed = TRAIN_SEED_OFFSET + cfg.seed
+        self.core = RocketCore(self.plant, n)
+        self.core.reset(self.plant_seed, np.arange(n))
+        self.next_episode = n
+        self.guide_steps = sample_guide_steps(self.rng, n, self.beta, cfg, self.plant.timing.control_period_s)
+        self.track_ref = BaselineController(self.plant, 1) if cfg.reward == "track" else None
+
+    # -------------------------------------------------------------------------- inputs
+    def _policy_input(self, obs: np.ndarray) -> np.ndarray:
+        return np.concatenate([obs, self.core.applied], axis=1) if self.incremental else obs
+
+    def _normalize(self, x: np.ndarray) -> np.ndarray:
+        return np.clip((x - self.obs_rms.mean) / self.obs_rms.std, -self.cfg.obs_clip, self.cfg.obs_clip)
+
+    def _critic_input(self, xn: np.ndarray) -> np.ndarray:
+        if not self.cfg.privileged_critic:
+            return xn
+        return np.concatenate([xn, self.core.wind_mps / 15.0], axis=1)
+
+    def _tracking_penalty(self, obs: np.ndarray) -> np.ndarray:
+        """PPO-Track: −c·dt·(Δvy² + Δvx² + Δvz²)/(10 m/s)² against the baseline's reference trajectory."""
+        ref = self.track_ref
+        y = obs[:, 1]
+        vy_ref, _ = ref.vy_reference(y)
+        tau = np.maximum(ref.gains.tau_fraction * ref.time_to_go(y), ref.gains.tau_min_s)
+        err = ((obs[:, 4] - vy_ref) ** 2 + (obs[:, 3] + obs[:, 0] / tau) ** 2 + (obs[:, 5] + obs[:, 2] / tau) ** 2)
+        return -self.cfg.track_coef * self.plant.timing.control_period_s * np.minimum(err / 100.0, 10.0)
+
+    # ------------------------------------------------------------------------- rollout
+    def rollout(self) -> tuple[dict[str, np.ndarray], EpisodeLog]:
+        cfg, core, agent = self.cfg, self.core, self.agent
+        T, n = cfg.rollout_steps, cfg.num_envs
+        buf = {k: np.zeros((T, n)) for k in ("reward", "done", "boot", "value", "logp", "valid")}
+        buf["x"] = np.zeros((T, n, self.obs_dim), dtype=np.float32)
+        buf["xc"] = np.zeros((T, n, self.obs_dim + self.critic_extra), dtype=np.float32)
+        buf["action"] = np.zeros((T, n, ACTION_DIM), dtype=np.float32)
+        log = EpisodeLog()
+        raw_inputs = []
+        std = agent.actor_logstd.detach().exp().cpu()
+        dt = self.plant.timing.control_period_s
+        for t in range(T):
+            obs = core.observation()
+            x_raw = self._policy_input(obs)
+            xn = self._normalize(x_raw)
+            xc = self._critic_input(xn)
+            flying = core.steps >= self.guide_steps                  # the exploration policy's turn
+            with torch.inference_mode():
+                xt = torch.as_tensor(xn, dtype=torch.float32, device=self.device)
+                mean = agent.actor_mean(xt).cpu()
+                value = agent.value(torch.as_tensor(xc, dtype=torch.float32, device=self.device)).cpu()
+                noise = torch.randn(mean.shape, generator=self.gen)
+                action = mean + std * noise
+                logp = gaussian_logp(action, mean, agent.actor_logstd.detach().cpu())
+            a = action.double().numpy()
+            if self.incremental:
+                cmd = np.clip(core.applied + cfg.action_k * np.clip(a, -1.0, 1.0), -1.0, 1.0)
+            else:
+                cmd = np.clip(a, -1.0, 1.0)
+            use_baseline = np.zeros(n, dtype=bool)
+            if cfg.guide == "baseline":
+                use_baseline = ~flying
+            elif cfg.guide == "policy":
+                g = self.guide.act(obs, applied=core.applied)
+                cmd = np.where(flying[:, None], cmd, g)
+            _, reward, terminated, truncated, info = core.step(cmd, use_baseline=use_baseline)
+            if self.track_ref is not None:
+                reward = reward + np.where(flying, self._tracking_penalty(obs), 0.0)
+            ended = terminated | truncated
+            boot = np.zeros(n)
+            if truncated.any():
+                ti = np.flatnonzero(truncated)
+                xb = self._normalize(self._policy_input(core.observation())[ti])
+                xcb = self._critic_input(np.zeros((n, self.obs_dim)))[ti]
+                xcb[:, :self.obs_dim] = xb
+                with torch.inference_mode():
+                    boot[ti] = agent.value(torch.as_tensor(xcb, dtype=torch.float32, device=self.device)).cpu().numpy()
+            buf["x"][t], buf["xc"][t], buf["action"][t] = xn, xc, action.numpy()
+            buf["value"][t], buf["logp"][t] = value.numpy(), logp.numpy()
+            buf["reward"][t], buf["done"][t], buf["boot"][t] = reward, ended, boot
+            buf["valid"][t] = flying
+            raw_inputs.append(x_raw[flying])
+            if ended.any():
+                self._finish(np.flatnonzero(ended), log, reward)
+        obs = core.observation()
+        xn = self._normalize(self._policy_input(obs))
+        with torch.inference_mode():
+            next_value = agent.value(torch.as_tensor(self._critic_input(xn), dtype=torch.float32,
+                                                     device=self.device)).cpu().numpy()
+        buf["next_value"] = next_value
+        self.pending_obs = np.concatenate(raw_inputs) if raw_inputs else np.zeros((0, self.obs_dim))
+        self.global_step += T * n
+        return buf, log
+
+    def _finish(self, idx: np.ndarray, log: EpisodeLog, reward: np.ndarray) -> None:
+        """Record the episodes that ended in environments idx, then start new ones there."""
+        core, cfg = self.core, self.cfg
+        res = core.episode_results(idx)
+        flown = core.steps[idx] > self.guide_steps[idx]              # the policy flew at least one step
+        log.guide_only += int((~flown).sum())
+        for k in np.flatnonzero(flown):
+            log.success.append(float(res["success"][k]))
+            log.reward.append(float(reward[idx[k]]))
+            log.length_s.append(float(res["time_s"][k]))
+            log.f2.append(float(res["f2"][k]))
+            log.guided_s.append(float(self.guide_steps[idx[k]] * self.plant.timing.control_period_s))
+            log.reasons.append(int(res["reason"][k]))
+        self.window.extend(float(s) for s in res["success"][flown])
+        self.window = self.window[-cfg.success_window:]
+        ids = np.arange(self.next_episode, self.next_episode + idx.size)
+        self.next_episode += idx.size
+        core.reset(self.plant_seed, ids, env_indices=idx)
+        self.guide_steps[idx] = sample_guide_steps(self.rng, idx.size, self.beta, cfg,
+                                                   self.plant.timing.control_period_s)
+        if self.guide is not None:
+            self.guide.reset(idx)
+
+    # -------------------------------------------------------------------------- update
+    def update(self, buf: dict[str, np.ndarray]) -> dict[str, float]:
+        cfg, agent = self.cfg, self.agent
+        adv, ret = gae(buf["reward"], buf["value"], buf["done"], buf["boot"], buf["next_value"],
+                       cfg.gamma, cfg.gae_lambda)
+        valid = buf["valid"].astype(bool)                            # the guide's steps never enter
+        dev = self.device
+        b_x = torch.as_tensor(buf["x"][valid], device=dev)
+        b_xc = torch.as_tensor(buf["xc"][valid], device=dev)
+        b_a = torch.as_tensor(buf["action"][valid], device=dev)
+        b_logp = torch.as_tensor(buf["logp"][valid], dtype=torch.float32, device=dev)
+        b_adv = torch.as_tensor(adv[valid], dtype=torch.float32, device=dev)
+        b_ret = torch.as_tensor(ret[valid], dtype=torch.float32, device=dev)
+        b_val = buf["value"][valid]
+        nb = b_x.shape[0]
+        stats = {"samples": nb}
+        if nb < 2:
+            return stats
+        with torch.no_grad():
+            old_mean, old_logstd = agent.dist(b_x)
+            old_logstd = old_logstd.clone()           # a copy, not a view of the parameter Adam updates
+        if cfg.anneal_lr:
+            frac = max(1.0 - self.global_step / max(self.total_steps, 1), 0.0)
+            self.optimizer.param_groups[0]["lr"] = frac * cfg.learning_rate
+        n_mb = max(1, round(nb / cfg.minibatch_size))               # minibatches of about minibatch_size
+        clipfracs, approx_kl, n_grad = [], 0.0, 0
+        pg_l = v_l = ent = smooth = kl_pen = torch.zeros(())
+        stopped = False
+        for epoch in range(cfg.update_epochs):
+            perm = torch.randperm(nb, generator=self.gen).to(dev)
+            for i in torch.chunk(perm, n_mb):
+                mean, logstd = agent.dist(b_x[i])
+                newlogp = gaussian_logp(b_a[i], mean, logstd)
+                logratio = newlogp - b_logp[i]
+                ratio = logratio.exp()
+                with torch.no_grad():
+                    approx_kl = float(((ratio - 1) - logratio).mean())
+                    clipfracs.append(float(((ratio - 1.0).abs() > cfg.clip_coef).float().mean()))
+                a = b_adv[i]
+                a = (a - a.mean()) / (a.std() + 1e-8)
+                pg_l = clipped_surrogate(ratio, a, cfg.clip_coef)
+                v_l = 0.5 * ((agent.value(b_xc[i]) - b_ret[i]) ** 2).mean()
+                ent = (logstd + 0.5 + 0.5 * math.log(2 * math.pi)).sum(-1).mean()
+                loss = pg_l - cfg.ent_coef * ent + cfg.vf_coef * v_l
+                if cfg.smooth_coef > 0:
+                    # ε·‖Δa‖² on the mean increment (the network output the exported policy applies)
+                    smooth = (mean.clamp(-1, 1) ** 2).sum(-1).mean()
+                    loss = loss + cfg.smooth_coef * smooth
+                if cfg.kl_mode == "adaptive_penalty":
+                    kl_pen = gaussian_kl(old_mean[i], old_logstd[i], mean, logstd).mean()
+                    loss = loss + self.kl_coef * kl_pen
+                if not torch.isfinite(loss):
+                    raise FloatingPointError(f"iteration {self.iteration + 1}: non-finite loss ({float(loss.detach())}) "
+                                             f"in epoch {epoch + 1}")
+                self.optimizer.zero_grad()
+                loss.backward()
+                nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
+                self.optimizer.step()
+                n_grad += 1
+            if cfg.kl_mode == "early_stop" and approx_kl > 1.5 * cfg.target_kl:
+                stopped = True
+                break
+        with torch.no_grad():
+            mean, logstd = agent.dist(b_x)
+            kl_full = float(gaussian_kl(old_mean, old_logstd, mean, logstd).mean())
+        if cfg.kl_mode == "adaptive_penalty":
+            self.kl_coef = adapt_kl_coef(self.kl_coef, kl_full, cfg.target_kl)
+        for p in agent.parameters():
+            if not bool(torch.isfinite(p).all()):
+                raise FloatingPointError(f"iteration {self.iteration + 1}: non-finite network parameters")
+        var_y = np.var(ret[valid])
+        stats.update({
+            "losses/policy_loss": float(pg_l.detach()), "losses/value_loss": float(v_l.detach()),
+            "losses/entropy": float(ent.detach()), "losses/smoothness": float(smooth.detach()), "losses/approx_kl": approx_kl, "losses/kl": kl_full,
+            "losses/kl_coef": self.kl_coef, "losses/clipfrac": float(np.mean(clipfracs)) if clipfracs else 0.0,
+            "losses/explained_variance": float(1 - np.var(ret[valid] - b_val) / var_y) if var_y > 0 else float("nan"),
+            "losses/grad_steps": n_grad, "losses/early_stop": int(stopped),
+            "charts/action_std": float(agent.actor_logstd.detach().exp().mean()),
+        })
+        return stats
+
+    # ----------------------------------------------------------------------- iteration
+    total_steps = 0          # the run's --steps (for anneal_lr); set by the caller
+
+    def iterate(self) -> dict[str, float]:
+        """One rollout + update + β step; returns the iteration's metrics (CleanRL names)."""
+        t0 = time.perf_counter()
+        self.obs_rms.update(self.pending_obs)          # stats of the previous rollout, frozen for this one
+        buf, log = self.rollout()
+        t1 = time.perf_counter()
+        stats = self.update(buf)
+        t2 = time.perf_counter()
+        self.iteration += 1
+        p = float(np.mean(self.window)) if len(self.window) >= min(self.cfg.success_window, 100) else None
+        self.beta = anneal_beta(self.beta, self.cfg, p, self.global_step) if self.cfg.guide != "none" else 0.0
+        m = {
+            "iteration": self.iteration, "global_step": self.global_step,
+            "charts/beta": self.beta, "charts/guide_horizon_s": self.cfg.guide_horizon_max_s * self.beta,
+            "charts/success_rate": p if p is not None else float("nan"),
+            "charts/episodes": len(log.success), "charts/guide_only_episodes": log.guide_only,
+            "charts/episode_success": float(np.mean(log.success)) if log.success else float("nan"),
+            "charts/episodic_return": float(np.mean(log.reward)) if log.reward else float("nan"),
+            "charts/episodic_length_s": float(np.mean(log.length_s)) if log.length_s else float("nan"),
+            "charts/guided_s": float(np.mean(log.guided_s)) if log.guided_s else float("nan"),
+            "charts/f2": float(np.mean(log.f2)) if log.f2 else float("nan"),
+            "charts/landed": float(np.mean(np.array(log.reasons) == Reason.LANDED)) if log.reasons else float("nan"),
+            "charts/early_termination": float(np.mean(np.array(log.reasons) == Reason.EARLY_TERMINATION))
+            if log.reasons else float("nan"),
+            "charts/learning_rate": self.optimizer.param_groups[0]["lr"],
+            "time/rollout_s": t1 - t0, "time/update_s": t2 - t1,
+            "charts/SPS": self.cfg.batch_steps / max(t2 - t0, 1e-9),
+        }
+        m.update(stats)
+        return m
+
+    # ------------------------------------------------------------------------- export
+    def policy(self, name: str | None = None) -> pf.Policy:
+        """The deterministic policy (mean action) as a policy file object, normalizer included."""
+        cfg = self.cfg
+        am = pf.ActionMode(mode=cfg.action_mode, k=cfg.action_k, reset_action=(0.0, 0.0, 0.0, -1.0),
+                           handover="guide_command")
+        spec = pf.PolicySpec(hidden=tuple(cfg.hidden), activation="tanh", obs_clip=cfg.obs_clip, action_clip=1.0,
+                             action_mode=am, plant_config=self.plant.replace(
+                                 termination={"early_termination": False}).to_dict(),
+                             name=name or cfg.preset, seed=None)
+        lins = [m for m in self.agent.actor_mean if isinstance(m, nn.Linear)]
+        return pf.Policy(spec=spec,
+                         weights=tuple(l.weight.detach().cpu().float().clone() for l in lins),
+                         biases=tuple(l.bias.detach().cpu().float().clone() for l in lins),
+                         obs_mean=torch.tensor(self.obs_rms.mean, dtype=torch.float32),
+                         obs_std=torch.tensor(self.obs_rms.std, dtype=torch.float32))
