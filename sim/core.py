@@ -33,6 +33,15 @@ _STREAMS = {"x": 1, "y": 2, "z": 3, "vx": 4, "vy": 5, "vz": 6, "pitch": 7, "yaw"
             "turb": 30, "noise": 40}
 N_STATE = 14
 _DEG = math.pi / 180.0
+# Every per-environment array of the plant: (holder, attribute, environment axis). Everything else in a
+# RocketCore is configuration. snapshot/restore copy exactly these, so a restored environment continues
+# bit for bit as the one it was taken from would have.
+_ENV_STATE = tuple(("core", a, 1) for a in ("Y", "delta", "turb", "_Y_term")) + tuple(
+    ("core", a, 0) for a in ("thrust_centre", "thrust_outer", "stage2", "axial_load", "mdot", "time_s", "steps",
+                             "seeds", "episode_ids", "reason", "done", "applied", "_applied_prev", "_pending",
+                             "f2_sum", "terminal_obs", "terminal_mass_kg", "_obs")) + tuple(
+    ("p", a, 0) for a in ("thrust_scale", "isp_scale", "drag_scale", "cp_offset_m", "wind_x_mps", "wind_z_mps")) + tuple(
+    ("baseline", a, 0) for a in ("int_vy", "int_vx", "int_vz", "tilt_x", "tilt_z", "mass_kg", "last_action"))
 
 
 @dataclass
@@ -326,6 +335,35 @@ class RocketCore:
                               for k in range(OBS_DIM)], axis=1)
             obs += np.where(self.done[:, None], 0.0, noise * sig)
         return obs
+
+    # ------------------------------------------------------------------------- snapshot / restore
+    def _holder(self, name: str):
+        return {"core": self, "p": self.p, "baseline": self.baseline}[name]
+
+    def snapshot(self, env_indices: np.ndarray) -> dict[str, np.ndarray]:
+        """Copies of the whole state of environments env_indices (plant, dispersions, wind, built-in
+        baseline), with the environment as the first axis of every array."""
+        idx = np.asarray(env_indices, dtype=np.int64)
+        out = {}
+        for holder, attr, axis in _ENV_STATE:
+            arr = getattr(self._holder(holder), attr)
+            out[f"{holder}.{attr}"] = np.moveaxis(arr, axis, 0)[idx].copy()
+        return out
+
+    def restore(self, env_indices: np.ndarray, snap: dict[str, np.ndarray]) -> None:
+        """Put snapshot rows (one per index, in order) into environments env_indices: they continue exactly
+        as the environments the snapshot was taken from (same core configuration required)."""
+        idx = np.asarray(env_indices, dtype=np.int64)
+        for holder, attr, axis in _ENV_STATE:
+            key = f"{holder}.{attr}"
+            if key not in snap:
+                raise ValueError(f"snapshot: missing {key!r}")
+            rows = snap[key]
+            arr = getattr(self._holder(holder), attr)
+            view = np.moveaxis(arr, axis, 0)
+            if rows.shape != (idx.size, *view.shape[1:]):
+                raise ValueError(f"snapshot: {key} has shape {rows.shape}, expected {(idx.size, *view.shape[1:])}")
+            view[idx] = rows
 
     # ------------------------------------------------------------------------------ episode results
     def episode_results(self, env_indices: np.ndarray | None = None) -> dict[str, np.ndarray]:

@@ -80,3 +80,31 @@ def test_vector_env_reset_without_seed_continues_with_new_episodes():
     np.testing.assert_array_equal(third, first)
     with pytest.raises(RuntimeError, match="reset"):
         sim.env.RocketLandingVectorEnv(num_envs=2).step(np.zeros((2, 4)))
+
+
+def test_snapshot_restored_into_another_core_continues_bit_for_bit():
+    import numpy as np
+    from sim.config import PlantConfig
+    from sim.core import RocketCore
+
+    cfg = PlantConfig()
+    a = RocketCore(cfg, 6)
+    a.reset(seed=4)
+    mask = np.ones(6, bool)
+    for _ in range(37):
+        a.step(np.zeros((6, 4)), use_baseline=mask)
+    snap = a.snapshot(np.array([4, 1]))
+    b = RocketCore(cfg, 3)
+    b.reset(seed=9)
+    b.restore(np.array([0, 2]), snap)
+    rng = np.random.default_rng(0)
+    for k in range(80):
+        act = rng.uniform(-1, 1, (6, 4))
+        guide = k < 20                       # the built-in baseline first (its state was restored too)
+        a.step(act, use_baseline=mask if guide else None)
+        act_b = np.zeros((3, 4))
+        act_b[0], act_b[2] = act[4], act[1]
+        b.step(act_b, use_baseline=np.ones(3, bool) if guide else None)
+    np.testing.assert_array_equal(b.Y[:, [0, 2]], a.Y[:, [4, 1]])
+    np.testing.assert_array_equal(b.observation()[[0, 2]], a.observation()[[4, 1]])
+    np.testing.assert_array_equal(b.f2_sum[[0, 2]], a.f2_sum[[4, 1]])

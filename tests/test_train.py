@@ -118,7 +118,7 @@ def test_success_gated_beta_moves_in_training_when_p_passes():
 
 # ------------------------------------------------------------------------ guide steps excluded
 def test_guide_steps_never_enter_the_batch():
-    tr = Trainer(tiny(guide_horizon_max_s=30.0))
+    tr = Trainer(tiny(guide_horizon_max_s=30.0, guide_fleet=False))
     tr.guide_steps[:8] = 10**6          # these environments are flown by the guide throughout
     tr.guide_steps[8:] = 0              # these by the policy from the first step
     buf, _ = tr.rollout()
@@ -129,7 +129,7 @@ def test_guide_steps_never_enter_the_batch():
 
 
 def test_all_guided_rollout_gives_an_empty_batch_and_no_update():
-    tr = Trainer(tiny())
+    tr = Trainer(tiny(guide_fleet=False))
     tr.guide_steps[:] = 10**6
     before = [p.detach().clone() for p in tr.agent.parameters()]
     buf, log = tr.rollout()
@@ -141,7 +141,7 @@ def test_all_guided_rollout_gives_an_empty_batch_and_no_update():
 def test_guide_flies_like_the_plain_baseline_until_the_handover():
     from sim.core import RocketCore
 
-    tr = Trainer(tiny())
+    tr = Trainer(tiny(guide_fleet=False))
     tr.guide_steps[:] = 10**6
     ref = RocketCore(tr.plant, tr.cfg.num_envs)
     ref.reset(tr.plant_seed, np.arange(tr.cfg.num_envs))
@@ -149,6 +149,42 @@ def test_guide_flies_like_the_plain_baseline_until_the_handover():
     for _ in range(tr.cfg.rollout_steps):
         ref.step(np.zeros((tr.cfg.num_envs, 4)), use_baseline=np.ones(tr.cfg.num_envs, bool))
     np.testing.assert_array_equal(tr.core.Y, ref.Y)
+
+
+@pytest.mark.parametrize("handover", ["time", "time_to_go"])
+def test_guide_fleet_hands_over_the_state_the_guide_reaches(handover):
+    # Each training episode starts from a fleet snapshot: it must be the state the plain baseline reaches
+    # after the recorded number of guide steps from the same initial state (seed, episode id).
+    from sim.core import RocketCore
+
+    tr = Trainer(tiny(handover=handover, fleet_envs=8, snapshots_per_flight=4))
+    core = tr.core
+    n = tr.cfg.num_envs
+    assert (tr.guide_steps == core.steps).all()                  # the policy flies from the first step
+    ref = RocketCore(tr.plant, n)
+    ref.reset(int(core.seeds[0]), core.episode_ids.copy())
+    seen = np.zeros(n, bool)
+    for k in range(int(core.steps.max()) + 1):
+        at = np.flatnonzero(core.steps == k)
+        if at.size:
+            snap = ref.snapshot(at)
+            np.testing.assert_array_equal(snap["core.Y"], core.Y[:, at].T)
+            np.testing.assert_array_equal(snap["baseline.int_vx"], core.baseline.int_vx[at])
+            np.testing.assert_array_equal(snap["core.applied"], core.applied[at])
+            seen[at] = True
+        ref.step(np.zeros((n, 4)), use_baseline=np.ones(n, bool))
+    assert seen.all()
+    if handover == "time_to_go":
+        # At β = 1 the policy gets the last τ <= handover_min_s of the guide's planned time to go.
+        ttg = core.baseline.time_to_go(core.observation()[:, 1])
+        assert (ttg <= tr.cfg.handover_min_s + 1e-9).all()
+
+
+def test_guide_fleet_batch_has_only_policy_steps_and_counts_the_guide_steps():
+    tr = Trainer(tiny(fleet_envs=8))
+    buf, _ = tr.rollout()
+    assert buf["valid"].all()
+    assert tr.global_step > tr.cfg.num_envs * tr.cfg.rollout_steps     # guide steps are plant steps too
 
 
 # ------------------------------------------------------------------------- incremental actions
@@ -188,12 +224,14 @@ def _metrics(path) -> list[dict]:
 def test_resume_reproduces_the_uninterrupted_run(tmp_path):
     common = ["--preset", "ppo-rajs", "--seed", "3", "--no-progress",
               *[x for k, v in TINY.items() for x in ("--set", f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}")]]
-    per_iter = TINY["num_envs"] * TINY["rollout_steps"]
-    assert train_main([*common, "--steps", str(6 * per_iter), "--out", str(tmp_path / "a")]) == 0
-    assert train_main([*common, "--steps", str(3 * per_iter), "--out", str(tmp_path / "b")]) == 0
-    assert train_main(["--resume", str(tmp_path / "b"), "--steps", str(6 * per_iter), "--no-progress"]) == 0
+    # Plant steps per iteration vary with the guide fleet's work, so the runs are sized in steps: b stops
+    # at one of a's iteration boundaries (it is the same run), then resumes to a's total.
+    assert train_main([*common, "--steps", "2500", "--out", str(tmp_path / "a")]) == 0
+    assert train_main([*common, "--steps", "900", "--out", str(tmp_path / "b")]) == 0
+    first = len(_metrics(tmp_path / "b" / "metrics.csv"))
+    assert train_main(["--resume", str(tmp_path / "b"), "--steps", "2500", "--no-progress"]) == 0
     a, b = _metrics(tmp_path / "a" / "metrics.csv"), _metrics(tmp_path / "b" / "metrics.csv")
-    assert len(a) == len(b) == 6
+    assert 1 <= first < len(a) - 1 and len(a) == len(b)
     assert a == b
     pa, pb = pf.load(tmp_path / "a" / "policy.pt"), pf.load(tmp_path / "b" / "policy.pt")
     assert all(torch.equal(x, y) for x, y in zip(pa.weights, pb.weights))
@@ -255,14 +293,15 @@ def test_cli_smoke_run_writes_an_inspectable_run_folder_and_the_policy_flies(tmp
     from train.eval_cli import main as eval_main
 
     out = tmp_path / "run"
-    rc = train_main(["--preset", "ppo-rajs", "--steps", "256", "--out", str(out), "--no-progress",
-                     "--set", "num_envs=32", "--set", "rollout_steps=4", "--set", "hidden=[16,16]"])
+    rc = train_main(["--preset", "ppo-rajs", "--steps", "1500", "--out", str(out), "--no-progress",
+                     "--set", "num_envs=32", "--set", "rollout_steps=4", "--set", "hidden=[16,16]",
+                     "--set", "fleet_envs=16"])
     assert rc == 0
     assert {p.name for p in out.iterdir()} >= {"config.json", "metrics.csv", "checkpoint.pt", "policy.pt"}
     cfg = json.loads((out / "config.json").read_text())
-    assert cfg["train_config"]["preset"] == "ppo-rajs" and cfg["steps"] == 256
+    assert cfg["train_config"]["preset"] == "ppo-rajs" and cfg["steps"] == 1500
     rows = list(csv.DictReader(open(out / "metrics.csv")))
-    assert len(rows) == 2 and int(rows[-1]["global_step"]) == 256
+    assert len(rows) >= 2 and int(rows[-1]["global_step"]) >= 1500 > int(rows[-2]["global_step"])
     assert {"charts/success_rate", "losses/approx_kl", "losses/clipfrac", "losses/explained_variance",
             "losses/entropy", "charts/SPS", "charts/beta", "charts/f2"} <= set(rows[0])
     capsys.readouterr()

@@ -32,6 +32,11 @@ def _array_holders(tr: Trainer) -> dict[str, object]:
     holders = {"core": tr.core, "core.p": tr.core.p, "core.baseline": tr.core.baseline}
     if tr.guide is not None:
         holders["guide"] = tr.guide
+    if tr.fleet is not None:
+        holders.update({"fleet": tr.fleet, "fleet.core": tr.fleet.core, "fleet.core.p": tr.fleet.core.p,
+                        "fleet.core.baseline": tr.fleet.core.baseline})
+        if tr.fleet.guide is not None:
+            holders["fleet.guide"] = tr.fleet.guide
     return holders
 
 
@@ -42,10 +47,14 @@ def _arrays(tr: Trainer) -> dict[str, torch.Tensor]:
             if isinstance(v, np.ndarray):
                 out[f"{prefix}.{name}"] = torch.from_numpy(np.ascontiguousarray(v).copy())
     out["trainer.guide_steps"] = torch.from_numpy(tr.guide_steps.copy())
+    out["trainer.handover_tau"] = torch.from_numpy(tr.handover_tau.copy())
     out["trainer.pending_obs"] = torch.from_numpy(np.ascontiguousarray(tr.pending_obs, dtype=np.float64))
     out["trainer.obs_rms.mean"] = torch.from_numpy(tr.obs_rms.mean.copy())
     out["trainer.obs_rms.var"] = torch.from_numpy(tr.obs_rms.var.copy())
     out["trainer.window"] = torch.tensor(tr.window, dtype=torch.float64)
+    if tr.fleet is not None:
+        for k, v in tr.fleet.queue.items():
+            out[f"queue.{k}"] = torch.from_numpy(np.ascontiguousarray(v).copy())
     return out
 
 
@@ -56,6 +65,8 @@ def save(tr: Trainer, path: str | Path) -> None:
         "plant_config": tr.plant.to_dict(), "iteration": tr.iteration, "global_step": tr.global_step,
         "beta": tr.beta, "kl_coef": tr.kl_coef, "next_episode": tr.next_episode,
         "obs_rms_count": tr.obs_rms.count, "numpy_rng": tr.rng.bit_generator.state,
+        "fleet_next_episode": tr.fleet.next_episode if tr.fleet is not None else None,
+        "fleet_counters": [tr.fleet.guide_only, tr.fleet.steps_flown] if tr.fleet is not None else None,
     }
     blob = {"format": FORMAT, "metadata": json.dumps(meta, sort_keys=True), "agent": tr.agent.state_dict(),
             "optimizer": tr.optimizer.state_dict(), "torch_generator": tr.gen.get_state(), "arrays": _arrays(tr)}
@@ -110,20 +121,32 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
         tr.gen.set_state(blob["torch_generator"])
         arrays = blob["arrays"]
         fresh = _arrays(tr)
+        stored_queue = {k for k in arrays if k.startswith("queue.")}
+        fresh_queue = {k for k in fresh if k.startswith("queue.")}
+        if tr.fleet is not None and stored_queue and fresh_queue and stored_queue != fresh_queue:
+            raise ValueError("snapshot queue arrays do not match this plant's state")
+        fresh.update({k: arrays[k] for k in stored_queue})      # the queue's length varies
+        for k in fresh_queue - stored_queue:
+            del fresh[k]
         if set(arrays) != set(fresh):
             missing = sorted(set(fresh) - set(arrays)) or sorted(set(arrays) - set(fresh))
             raise ValueError(f"state arrays do not match this trainer (e.g. {missing[0]!r})")
         for name, t in arrays.items():
             want = fresh[name]
-            resizable = name in ("trainer.pending_obs", "trainer.window")
+            resizable = name in ("trainer.pending_obs", "trainer.window") or name.startswith("queue.")
             if t.dtype != want.dtype or (not resizable and t.shape != want.shape):
                 raise ValueError(f"{name}: shape {tuple(t.shape)} {t.dtype}, expected {tuple(want.shape)} {want.dtype}")
         holders = _array_holders(tr)
         for name, t in arrays.items():
             prefix, attr = name.rsplit(".", 1)
-            if prefix in holders:
+            if prefix in holders and not name.startswith("queue."):
                 setattr(holders[prefix], attr, t.numpy().copy())
+        if tr.fleet is not None:
+            tr.fleet.queue = {k[len("queue."):]: arrays[k].numpy().copy() for k in stored_queue}
+            tr.fleet.next_episode = int(meta["fleet_next_episode"])
+            tr.fleet.guide_only, tr.fleet.steps_flown = (int(v) for v in meta["fleet_counters"])
         tr.guide_steps = arrays["trainer.guide_steps"].numpy().copy()
+        tr.handover_tau = arrays["trainer.handover_tau"].numpy().copy()
         tr.pending_obs = arrays["trainer.pending_obs"].numpy().copy()
         tr.obs_rms = RunningMeanStd(arrays["trainer.obs_rms.mean"].numpy().copy(),
                                     arrays["trainer.obs_rms.var"].numpy().copy(), float(meta["obs_rms_count"]))

@@ -30,6 +30,7 @@ GUIDES = ("none", "baseline", "policy")
 ANNEALS = ("none", "success", "ramp")
 KL_MODES = ("early_stop", "adaptive_penalty")
 REWARDS = ("terminal", "track")
+HANDOVERS = ("time", "time_to_go")
 
 
 class TrainConfigError(ValueError):
@@ -91,6 +92,20 @@ class TrainConfig:
     guide_horizon_max_s: float = 30.0
     """H̄ in seconds of flight: H ~ U(0, H̄·β) per episode. Flights here last 25-28 s, so H̄ = 30 s lets the
     curriculum start at touchdown; the paper's 18 leaves the policy at least the last 8 s (docs/training.md)."""
+    guide_fleet: bool = True
+    """Fly the guide in a separate fleet that leaves snapshots_per_flight handover snapshots per flight, and
+    start the training episodes from them (same handover distribution, K-fold fewer guide steps); False:
+    every training episode flies its own guide prefix (Algorithm 1 literally)."""
+    fleet_envs: int = 256
+    """Environments of the guide fleet."""
+    snapshots_per_flight: int = 8
+    """K: handover points drawn per guide flight."""
+    handover: str = "time"
+    """When the policy takes over. "time" (the paper's): after H ~ U(0, H̄·β) seconds of flight. "time_to_go"
+    (a reverse curriculum): once the guide's planned time to go falls to τ ~ U(0, τ̄), τ̄ = handover_min_s +
+    (H̄ − handover_min_s)·(1 − β), so at β = 1 the policy flies only the last seconds and at β = 0 all of it."""
+    handover_min_s: float = 2.0
+    """τ̄ at β = 1 for handover = "time_to_go" (seconds of flight left to the policy at most)."""
     anneal: str = "success"
     """How β falls: "none" (JSRL), "success" (paper: β ← max(β − α·I(P ≥ P_thresh), 0) per iteration)
     or "ramp" (the paper's alternative: β = clip(1 − steps/anneal_ramp_steps, 0, 1))."""
@@ -130,6 +145,7 @@ class TrainConfig:
         if self.preset not in PRESETS:
             bad("preset", f"must be one of {PRESETS}, got {self.preset!r}")
         for name in ("num_envs", "rollout_steps", "update_epochs", "minibatch_size", "success_window",
+                     "fleet_envs", "snapshots_per_flight",
                      "anneal_ramp_steps", "torch_threads"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -146,7 +162,7 @@ class TrainConfig:
             if not getattr(self, name) > 0:
                 bad(name, f"must be > 0, got {getattr(self, name)}")
         for name in ("ent_coef", "vf_coef", "kl_coef_init", "smooth_coef", "track_coef", "guide_horizon_max_s",
-                     "anneal_step", "checkpoint_minutes"):
+                     "anneal_step", "checkpoint_minutes", "handover_min_s"):
             if getattr(self, name) < 0:
                 bad(name, f"must be >= 0, got {getattr(self, name)}")
         if not 0 <= self.success_threshold <= 1:
@@ -154,7 +170,7 @@ class TrainConfig:
         if not self.hidden or not all(isinstance(h, int) and not isinstance(h, bool) and 1 <= h <= 4096
                                       for h in self.hidden):
             bad("hidden", f"need one or more layer sizes in [1, 4096], got {self.hidden!r}")
-        for name, allowed in (("guide", GUIDES), ("anneal", ANNEALS), ("kl_mode", KL_MODES),
+        for name, allowed in (("guide", GUIDES), ("anneal", ANNEALS), ("kl_mode", KL_MODES), ("handover", HANDOVERS),
                               ("reward", REWARDS), ("action_mode", ("absolute", "incremental"))):
             if getattr(self, name) not in allowed:
                 bad(name, f"must be one of {allowed}, got {getattr(self, name)!r}")
@@ -201,7 +217,7 @@ def preset(name: str, **overrides: Any) -> TrainConfig:
         # The paper's table as written, in RLlib's reading (see TrainConfig.update_epochs / kl_mode).
         base = dict(num_envs=1000, rollout_steps=20, update_epochs=30, minibatch_size=128,
                     kl_mode="adaptive_penalty", target_kl=0.01, ent_coef=0.007, init_std=1.0,
-                    privileged_critic=False, guide="baseline", guide_horizon_max_s=18.0, anneal="success",
+                    privileged_critic=False, guide="baseline", guide_fleet=False, guide_horizon_max_s=18.0, anneal="success",
                     success_threshold=0.3, anneal_step=1.0 / 1500.0)
     elif name == "ppo":
         base = dict(guide="none", anneal="none")
@@ -213,9 +229,12 @@ def preset(name: str, **overrides: Any) -> TrainConfig:
         # The paper's success-gated anneal, gated at the guide's own success rate (the baseline
         # succeeds 0.107 here, so the paper's P_thresh = 0.3 asks a policy to beat its guide threefold
         # from mid-flight handovers before β moves at all), with a larger step α to fit this budget.
-        base = dict(guide="baseline", anneal="success", success_threshold=0.1, anneal_step=1.0 / 500.0)
+        # Handover on the guide's time to go (a reverse curriculum: at β = 1 the policy flies the last
+        # ≤ 2 s, at β = 0 all of it), from guide-fleet snapshots (16 per guide flight).
+        base = dict(guide="baseline", anneal="success", success_threshold=0.1, anneal_step=1.0 / 500.0,
+                    handover="time_to_go", snapshots_per_flight=16)
     elif name == "ppo-rajs-s":
         base = dict(guide="policy", anneal="success", success_threshold=0.3, anneal_step=1.0 / 500.0,
-                    action_mode="incremental", smooth_coef=0.01)
+                    handover="time_to_go", snapshots_per_flight=16, action_mode="incremental", smooth_coef=0.01)
     base.update(overrides)
     return TrainConfig(preset=name, **base)

@@ -161,6 +161,9 @@ def anneal_beta(beta: float, cfg: TrainConfig, success_rate: float | None, globa
     return float(max(beta, 0.0))
 
 
+NOT_YET = np.iinfo(np.int64).max      # handover step of an episode whose time-to-go handover is still ahead
+
+
 def sample_guide_steps(rng: np.random.Generator, n: int, beta: float, cfg: TrainConfig,
                        control_period_s: float) -> np.ndarray:
     """H ~ U(0, H̄·β) seconds per episode, as whole control steps (the guide flies steps 0..H−1)."""
@@ -168,6 +171,21 @@ def sample_guide_steps(rng: np.random.Generator, n: int, beta: float, cfg: Train
         return np.zeros(n, dtype=np.int64)
     h_s = rng.uniform(0.0, cfg.guide_horizon_max_s * beta, n)
     return np.floor(h_s / control_period_s).astype(np.int64)
+
+
+def handover_window_s(beta: float, cfg: TrainConfig) -> float:
+    """τ̄ of the time-to-go handover: handover_min_s at β = 1, H̄ at β → 0, unbounded at β = 0 (no guide)."""
+    if beta <= 0.0:
+        return math.inf
+    return cfg.handover_min_s + (cfg.guide_horizon_max_s - cfg.handover_min_s) * (1.0 - beta)
+
+
+def sample_handover_tau(rng: np.random.Generator, n: int, beta: float, cfg: TrainConfig) -> np.ndarray:
+    """τ ~ U(0, τ̄(β)) per episode: the policy takes over once the guide's planned time to go is <= τ."""
+    w = handover_window_s(beta, cfg)
+    if math.isinf(w) or cfg.guide == "none":
+        return np.full(n, np.inf)
+    return rng.uniform(0.0, w, n)
 
 
 # ---------------------------------------------------------------------------------- trainer
@@ -182,6 +200,91 @@ class EpisodeLog:
     guided_s: list = field(default_factory=list)
     reasons: list = field(default_factory=list)
     guide_only: int = 0
+
+
+class GuideFleet:
+    """Jump-start states without flying a guide prefix for every training episode.
+
+    G environments fly the guide from fresh initial states. Each guide flight draws K handover points
+    (H ~ U(0, H̄·β), or the time-to-go τ ~ U(0, τ̄(β))) and leaves a snapshot of its whole plant state at
+    each; a training environment then starts its episode from one snapshot, and the exploration policy
+    flies it from there. The guide and the plant are deterministic, so the state after H guide steps from
+    initial state i is the same whether the guide flies it once or K times: each episode's handover state
+    has exactly RAJS's distribution, K episodes share an initial state, and the guide's plant steps per
+    training episode fall K-fold. Handover points a flight never reaches (it ended first) are the fully
+    guided episodes of Algorithm 1: dropped, counted, never in P.
+    """
+
+    def __init__(self, trainer: "Trainer") -> None:
+        cfg = trainer.cfg
+        self.tr = trainer
+        self.g = max(1, cfg.fleet_envs)
+        self.k = cfg.snapshots_per_flight
+        self.core = RocketCore(trainer.plant, self.g)
+        self.seed = TRAIN_SEED_OFFSET + cfg.seed
+        self.next_episode = 0
+        self.targets = np.zeros((self.g, self.k), dtype=np.int64)     # handover step per point (time)
+        self.taus = np.zeros((self.g, self.k))                        # handover time to go per point
+        self.pending = np.zeros((self.g, self.k), dtype=bool)         # points not yet emitted
+        self.guide = PolicyController(pf.load(cfg.guide_policy), self.g) if cfg.guide == "policy" else None
+        self.queue: dict[str, np.ndarray] = {}
+        self.guide_only = 0
+        self.steps_flown = 0
+        self._start(np.arange(self.g))
+
+    def _start(self, idx: np.ndarray) -> None:
+        tr, cfg = self.tr, self.tr.cfg
+        ids = np.arange(self.next_episode, self.next_episode + idx.size)
+        self.next_episode += idx.size
+        self.core.reset(self.seed, ids, env_indices=idx)
+        m = idx.size * self.k
+        if cfg.handover == "time_to_go":
+            self.taus[idx] = sample_handover_tau(tr.rng, m, tr.beta, cfg).reshape(idx.size, self.k)
+        else:
+            self.targets[idx] = sample_guide_steps(tr.rng, m, tr.beta, cfg,
+                                                   tr.plant.timing.control_period_s).reshape(idx.size, self.k)
+        self.pending[idx] = True
+        if self.guide is not None:
+            self.guide.reset(idx)
+
+    def __len__(self) -> int:
+        return 0 if not self.queue else next(iter(self.queue.values())).shape[0]
+
+    def _push(self, snap: dict[str, np.ndarray]) -> None:
+        self.queue = snap if not self.queue else {k: np.concatenate([self.queue[k], v]) for k, v in snap.items()}
+
+    def pop(self, m: int) -> dict[str, np.ndarray]:
+        """m snapshots, oldest first; flies the guide fleet on until there are that many."""
+        while len(self) < m:
+            self.fly()
+        out = {k: v[:m] for k, v in self.queue.items()}
+        self.queue = {k: v[m:] for k, v in self.queue.items()}
+        return out
+
+    def fly(self) -> None:
+        """One control period of the fleet: emit the snapshots that are due, then step the guide."""
+        core, cfg = self.core, self.tr.cfg
+        obs = core.observation()
+        if cfg.handover == "time_to_go":
+            due = self.pending & (core.baseline.time_to_go(obs[:, 1])[:, None] <= self.taus)
+        else:
+            due = self.pending & (self.targets == core.steps[:, None])
+        rows, _ = np.nonzero(due)
+        if rows.size:
+            self._push(core.snapshot(rows))
+            self.pending &= ~due
+        g = self.g
+        if self.guide is not None:
+            _, _, term, trunc, _ = core.step(self.guide.act(obs, applied=core.applied))
+        else:
+            _, _, term, trunc, _ = core.step(np.zeros((g, ACTION_DIM)), use_baseline=np.ones(g, dtype=bool))
+        self.steps_flown += g
+        # A flight whose points are all emitted, or that ended, makes way for a fresh initial state.
+        over = (term | trunc) | ~self.pending.any(axis=1)
+        if over.any():
+            idx = np.flatnonzero(over)
+            self.guide_only += int(self.pending[idx].sum())
+            self._start(idx)
 
 
 class Trainer:
@@ -211,15 +314,19 @@ class Trainer:
         self.window: list[float] = []                              # moving success of policy-flown episodes
         self.pending_obs: np.ndarray = np.zeros((0, self.obs_dim))
         self.guide = None
-        if cfg.guide == "policy":
-            gp = pf.load(cfg.guide_policy)
-            self.guide = PolicyController(gp, cfg.num_envs)
+        self.use_fleet = cfg.guide != "none" and cfg.guide_fleet
+        if cfg.guide == "policy" and not self.use_fleet:
+            self.guide = PolicyController(pf.load(cfg.guide_policy), cfg.num_envs)
         n = cfg.num_envs
         self.plant_seed = TRAIN_SEED_OFFSET + cfg.seed
         self.core = RocketCore(self.plant, n)
         self.core.reset(self.plant_seed, np.arange(n))
-        self.next_episode = n
-        self.guide_steps = sample_guide_steps(self.rng, n, self.beta, cfg, self.plant.timing.control_period_s)
+        # Episode ids of the training core's own fresh episodes live above the guide fleet's.
+        self.next_episode = 2**40 + n
+        self.guide_steps = np.zeros(n, dtype=np.int64)     # the step at which the policy takes over
+        self.handover_tau = np.full(n, np.inf)
+        self.fleet = GuideFleet(self) if self.use_fleet else None
+        self._start_episodes(np.arange(n))
         self.track_ref = BaselineController(self.plant, 1) if cfg.reward == "track" else None
 
     # -------------------------------------------------------------------------- inputs
@@ -260,6 +367,9 @@ class Trainer:
             x_raw = self._policy_input(obs)
             xn = self._normalize(x_raw)
             xc = self._critic_input(xn)
+            if cfg.handover == "time_to_go" and cfg.guide != "none":
+                due = (self.guide_steps == NOT_YET) & (core.baseline.time_to_go(obs[:, 1]) <= self.handover_tau)
+                self.guide_steps[due] = core.steps[due]
             flying = core.steps >= self.guide_steps                  # the exploration policy's turn
             with torch.inference_mode():
                 xt = torch.as_tensor(xn, dtype=torch.float32, device=self.device)
@@ -306,28 +416,46 @@ class Trainer:
         buf["next_value"] = next_value
         self.pending_obs = np.concatenate(raw_inputs) if raw_inputs else np.zeros((0, self.obs_dim))
         self.global_step += T * n
+        if self.fleet is not None:                        # the guide's plant steps count too
+            self.global_step += self.fleet.steps_flown
+            self.fleet.steps_flown = 0
+            log.guide_only += self.fleet.guide_only
+            self.fleet.guide_only = 0
         return buf, log
 
     def _finish(self, idx: np.ndarray, log: EpisodeLog, reward: np.ndarray) -> None:
         """Record the episodes that ended in environments idx, then start new ones there."""
         core, cfg = self.core, self.cfg
         res = core.episode_results(idx)
-        flown = core.steps[idx] > self.guide_steps[idx]              # the policy flew at least one step
+        flown = (self.guide_steps[idx] != NOT_YET) & (core.steps[idx] > self.guide_steps[idx])   # policy flew a step
         log.guide_only += int((~flown).sum())
         for k in np.flatnonzero(flown):
             log.success.append(float(res["success"][k]))
             log.reward.append(float(reward[idx[k]]))
             log.length_s.append(float(res["time_s"][k]))
             log.f2.append(float(res["f2"][k]))
-            log.guided_s.append(float(self.guide_steps[idx[k]] * self.plant.timing.control_period_s))
+            log.guided_s.append(float(min(self.guide_steps[idx[k]], core.steps[idx[k]]) * self.plant.timing.control_period_s))
             log.reasons.append(int(res["reason"][k]))
         self.window.extend(float(s) for s in res["success"][flown])
         self.window = self.window[-cfg.success_window:]
-        ids = np.arange(self.next_episode, self.next_episode + idx.size)
-        self.next_episode += idx.size
-        core.reset(self.plant_seed, ids, env_indices=idx)
-        self.guide_steps[idx] = sample_guide_steps(self.rng, idx.size, self.beta, cfg,
-                                                   self.plant.timing.control_period_s)
+        if self.fleet is None:
+            ids = np.arange(self.next_episode, self.next_episode + idx.size)
+            self.next_episode += idx.size
+            core.reset(self.plant_seed, ids, env_indices=idx)
+        self._start_episodes(idx)
+
+    def _start_episodes(self, idx: np.ndarray) -> None:
+        """Draw the guide horizon (or the time-to-go handover τ) of the episodes starting in idx."""
+        cfg = self.cfg
+        if self.fleet is not None:                       # start from the guide fleet's handover states
+            self.core.restore(idx, self.fleet.pop(idx.size))
+            self.guide_steps[idx] = self.core.steps[idx]
+        elif cfg.handover == "time_to_go" and cfg.guide != "none":
+            self.handover_tau[idx] = sample_handover_tau(self.rng, idx.size, self.beta, cfg)
+            self.guide_steps[idx] = NOT_YET
+        else:
+            self.guide_steps[idx] = sample_guide_steps(self.rng, idx.size, self.beta, cfg,
+                                                       self.plant.timing.control_period_s)
         if self.guide is not None:
             self.guide.reset(idx)
 
@@ -418,6 +546,7 @@ class Trainer:
     def iterate(self) -> dict[str, float]:
         """One rollout + update + β step; returns the iteration's metrics (CleanRL names)."""
         t0 = time.perf_counter()
+        step0 = self.global_step
         self.obs_rms.update(self.pending_obs)          # stats of the previous rollout, frozen for this one
         buf, log = self.rollout()
         t1 = time.perf_counter()
@@ -428,7 +557,9 @@ class Trainer:
         self.beta = anneal_beta(self.beta, self.cfg, p, self.global_step) if self.cfg.guide != "none" else 0.0
         m = {
             "iteration": self.iteration, "global_step": self.global_step,
-            "charts/beta": self.beta, "charts/guide_horizon_s": self.cfg.guide_horizon_max_s * self.beta,
+            "charts/beta": self.beta,
+            "charts/guide_horizon_s": (self.cfg.guide_horizon_max_s * self.beta if self.cfg.handover == "time"
+                                       else handover_window_s(self.beta, self.cfg)),
             "charts/success_rate": p if p is not None else float("nan"),
             "charts/episodes": len(log.success), "charts/guide_only_episodes": log.guide_only,
             "charts/episode_success": float(np.mean(log.success)) if log.success else float("nan"),
@@ -441,7 +572,7 @@ class Trainer:
             if log.reasons else float("nan"),
             "charts/learning_rate": self.optimizer.param_groups[0]["lr"],
             "time/rollout_s": t1 - t0, "time/update_s": t2 - t1,
-            "charts/SPS": self.cfg.batch_steps / max(t2 - t0, 1e-9),
+            "charts/SPS": (self.global_step - step0) / max(t2 - t0, 1e-9),
         }
         m.update(stats)
         return m
