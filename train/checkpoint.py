@@ -97,16 +97,18 @@ def read_metadata(path: str | Path) -> tuple[dict, dict]:
     return meta, blob
 
 
-def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu") -> Trainer:
+def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu",
+         runtime: dict | None = None) -> Trainer:
     """A Trainer restored from a checkpoint. Refuses (CheckpointError naming the file) a corrupt or truncated
     file, another preset than `expect_preset`, a plant configuration other than this code's, and any tensor
-    whose name, shape or dtype does not match a freshly built trainer of the stored configuration."""
+    whose name, shape or dtype does not match a freshly built trainer of the stored configuration.
+    runtime: overrides of fields that do not change the computation (torch threads, checkpoint interval)."""
     from sim.config import PlantConfig
 
     path = Path(path)
     meta, blob = read_metadata(path)
     try:
-        cfg = TrainConfig.from_dict(meta["train_config"])
+        cfg = TrainConfig.from_dict({**meta["train_config"], **(runtime or {})})
     except (KeyError, TypeError, TrainConfigError) as e:
         raise CheckpointError(f"{path}: invalid training configuration: {e}") from None
     if expect_preset is not None and cfg.preset != expect_preset:

@@ -40,6 +40,10 @@ METRIC_KEYS = ("iteration", "global_step", "charts/success_rate", "charts/beta",
                "time/wall_s")
 
 
+# Fields that change how fast a run goes, not what it computes: a resumed run may set them.
+RUNTIME_FIELDS = {"torch_threads", "checkpoint_minutes"}
+
+
 class UsageError(ValueError):
     pass
 
@@ -124,8 +128,13 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.resume:
-            if args.out or args.guide or args.set:
-                raise UsageError("--resume: continues the run as configured; --out, --guide and --set are refused")
+            if args.out or args.guide:
+                raise UsageError("--resume: continues the run as configured; --out and --guide are refused")
+            runtime = _parse_sets(args.set)
+            bad = sorted(set(runtime) - RUNTIME_FIELDS)
+            if bad:
+                raise UsageError(f"--set {bad[0]}: a resumed run keeps its configuration; only "
+                                 f"{sorted(RUNTIME_FIELDS)} may change")
             run = Path(args.resume)
             if not (run / CHECKPOINT).is_file():
                 raise UsageError(f"--resume: {run / CHECKPOINT} does not exist")
@@ -134,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
             total = args.steps if args.steps is not None else int(saved.get("steps", 0))
             if args.preset and args.preset != meta["train_config"]["preset"]:
                 raise UsageError(f"--preset: the run in {run} is {meta['train_config']['preset']!r}, not {args.preset!r}")
-            trainer = ckpt.load(run / CHECKPOINT, device=args.device)
+            trainer = ckpt.load(run / CHECKPOINT, device=args.device, runtime=runtime)
             cfg = trainer.cfg
         else:
             if not args.preset:

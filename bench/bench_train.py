@@ -1,0 +1,133 @@
+"""Training throughput: rajs's PPO beside Stable-Baselines3's PPO on the same Gymnasium vector env.
+
+Both train the same (256, 256) tanh actor and critic on the same plant (`RocketLanding-v0`'s batched vector
+env, kinematic early termination on), with the same number of environments, rollout length, epochs and
+minibatch size, for the same number of iterations; plant steps per second are reported with updates
+included, and ours split into sampling (plant + policy forward) and update. SB3 is installed by this
+benchmark only (into the running venv, if missing); it is not a dependency of rajs.
+
+    python bench/bench_train.py --iterations 8
+
+Run it on an idle machine: it is a timing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+
+def ensure_sb3() -> None:
+    if importlib.util.find_spec("stable_baselines3") is None:
+        print("installing stable-baselines3 for this benchmark only ...", flush=True)
+        subprocess.check_call([sys.executable, "-m", "pip", "install", "-q", "--disable-pip-version-check",
+                               "stable-baselines3", "torch==2.13.0"])
+
+
+def make_sb3_vecenv(num_envs: int, config):
+    """SB3's VecEnv interface over our Gymnasium vector env (same-step autoreset, final obs in infos)."""
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+    from sim.env import RocketLandingVectorEnv
+
+    class Adapter(VecEnv):
+        def __init__(self):
+            self.venv = RocketLandingVectorEnv(num_envs, config=config)
+            super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
+            self._actions = None
+
+        def reset(self):
+            obs, _ = self.venv.reset(seed=12345)
+            return obs.astype(np.float32)
+
+        def step_async(self, actions):
+            self._actions = np.asarray(actions, dtype=np.float64)
+
+        def step_wait(self):
+            obs, rew, term, trunc, info = self.venv.step(self._actions)
+            done = term | trunc
+            infos = [{} for _ in range(self.num_envs)]
+            for i in np.flatnonzero(done):
+                infos[i]["terminal_observation"] = info["final_obs"][i].astype(np.float32)
+                infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+            return obs.astype(np.float32), rew.astype(np.float32), done, infos
+
+        def close(self):
+            pass
+
+        def get_attr(self, attr_name, indices=None):
+            return [getattr(self.venv, attr_name, None)] * self.num_envs
+
+        def set_attr(self, attr_name, value, indices=None):
+            pass
+
+        def env_method(self, method_name, *args, indices=None, **kwargs):
+            return [None] * self.num_envs
+
+        def env_is_wrapped(self, wrapper_class, indices=None):
+            return [False] * self.num_envs
+
+        def seed(self, seed=None):
+            return [None] * self.num_envs
+
+    return Adapter()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--iterations", type=int, default=8, help="PPO iterations per trainer (default 8)")
+    ap.add_argument("--num-envs", type=int, default=1024, help="environments (default 1024)")
+    ap.add_argument("--rollout-steps", type=int, default=20, help="steps per env per iteration (default 20)")
+    ap.add_argument("--epochs", type=int, default=4, help="epochs per iteration (default 4)")
+    ap.add_argument("--minibatch", type=int, default=1024, help="minibatch size (default 1024)")
+    ap.add_argument("--threads", type=int, default=2, help="torch threads for both (default 2)")
+    a = ap.parse_args()
+    import torch
+    from torch import nn
+    from sim.config import PlantConfig
+    from train.config import preset
+    from train.ppo import Trainer
+
+    torch.set_num_threads(a.threads)
+    steps = a.iterations * a.num_envs * a.rollout_steps
+    print(f"PPO, (256, 256) tanh actor and critic, {a.num_envs} envs x {a.rollout_steps} steps, {a.epochs} epochs, "
+          f"minibatch {a.minibatch}, {a.iterations} iterations ({steps:,} plant steps), {a.threads} torch threads")
+
+    results = {}
+    for name in ("ppo", "ppo-rajs"):
+        cfg = preset(name, num_envs=a.num_envs, rollout_steps=a.rollout_steps, update_epochs=a.epochs,
+                     minibatch_size=a.minibatch, torch_threads=a.threads, target_kl=1e9)  # no early stop: equal work
+        tr = Trainer(cfg)
+        tr.iterate()                                          # warm-up (and the guide fleet's first fill)
+        s0, roll, upd = tr.global_step, 0.0, 0.0
+        t0 = time.perf_counter()
+        for _ in range(a.iterations):
+            m = tr.iterate()
+            roll += m["time/rollout_s"]
+            upd += m["time/update_s"]
+        wall = time.perf_counter() - t0
+        results[name] = (tr.global_step - s0) / wall
+        print(f"rajs {name:<9} {results[name]:>10,.0f} plant steps/s  (sampling {roll:.1f} s = "
+              f"{100 * roll / wall:.0f} %, update {upd:.1f} s = {100 * upd / wall:.0f} %)", flush=True)
+
+    ensure_sb3()
+    from stable_baselines3 import PPO
+    env = make_sb3_vecenv(a.num_envs, PlantConfig().replace(termination={"early_termination": True}))
+    model = PPO("MlpPolicy", env, n_steps=a.rollout_steps, batch_size=a.minibatch, n_epochs=a.epochs,
+                learning_rate=3e-4, gamma=0.995, gae_lambda=0.97, ent_coef=0.0, device="cpu", verbose=0,
+                policy_kwargs=dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.Tanh), seed=0)
+    model.learn(total_timesteps=a.num_envs * a.rollout_steps)          # warm-up iteration
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps, reset_num_timesteps=False)
+    sb3 = steps / (time.perf_counter() - t0)
+    print(f"SB3 PPO         {sb3:>10,.0f} plant steps/s")
+    for name, sps in results.items():
+        print(f"ratio rajs {name} / SB3: {sps / sb3:.2f}x")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,101 @@
+"""Learning curves from run folders (paper Fig. 3 / Fig. 4 style): success rate and F2 against plant steps.
+
+    python -m train.plot RUN [RUN ...] --label NAME [--label NAME ...] -o docs/figures/learning_curves.png
+
+Each RUN is a rajs-train run folder (its metrics.csv) or a metrics CSV. The success rate is the moving
+success of episodes the exploration policy flew (`charts/success_rate`, the P that gates β); β is drawn
+dashed on a second axis where a run has a guide.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+from pathlib import Path
+
+
+def read_metrics(path: str | Path) -> dict[str, list[float]]:
+    p = Path(path)
+    if p.is_dir():
+        p = p / "metrics.csv"
+    if not p.is_file():
+        raise FileNotFoundError(f"{p}: no metrics.csv")
+    cols: dict[str, list[float]] = {}
+    with open(p, newline="") as f:
+        for row in csv.DictReader(f):
+            for k, v in row.items():
+                cols.setdefault(k, []).append(float(v) if v not in ("", None) else math.nan)
+    if not cols.get("global_step"):
+        raise ValueError(f"{p}: no rows")
+    return cols
+
+
+def plot(runs: list[str], labels: list[str], out: str, f2: bool = False) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sim.atomic import atomic_write
+
+    n_ax = 2 if f2 else 1
+    fig, axes = plt.subplots(1, n_ax, figsize=(6.4 * n_ax, 4.2), squeeze=False)
+    ax = axes[0, 0]
+    for run, label in zip(runs, labels):
+        m = read_metrics(run)
+        x = [s / 1e6 for s in m["global_step"]]
+        line, = ax.plot(x, m["charts/success_rate"], label=label)
+        if any(b > 0 for b in m.get("charts/beta", [])):
+            ax2 = getattr(ax, "_beta_axis", None) or ax.twinx()
+            ax._beta_axis = ax2
+            ax2.plot(x, m["charts/beta"], ls="--", lw=0.8, color=line.get_color())
+            ax2.set_ylabel("β (dashed)")
+            ax2.set_ylim(0, 1.05)
+        if f2:
+            axes[0, 1].plot(x, m["charts/f2"], label=label)
+    ax.set_xlabel("plant steps (millions, guide steps included)")
+    ax.set_ylabel("success rate of policy-flown episodes (moving, 1000)")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left")
+    if f2:
+        axes[0, 1].set_xlabel("plant steps (millions)")
+        axes[0, 1].set_ylabel("F2 (mean second-order fluctuation)")
+        axes[0, 1].grid(alpha=0.3)
+        axes[0, 1].legend()
+    fig.tight_layout()
+
+    def write(fh):
+        fig.savefig(fh, format="png", dpi=110)
+
+    atomic_write(out, write, suffix=".png")
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m train.plot", description=__doc__.splitlines()[0])
+    p.add_argument("runs", nargs="+", help="run folders or metrics CSV files")
+    p.add_argument("--label", action="append", default=[], help="legend label per run (default: folder name)")
+    p.add_argument("--f2", action="store_true", help="add an F2 panel (paper Fig. 4)")
+    p.add_argument("-o", "--output", required=True, help="PNG file to write")
+    a = p.parse_args(argv)
+    labels = a.label or [Path(r).name for r in a.runs]
+    if len(labels) != len(a.runs):
+        print("python -m train.plot: error: --label: give one per run or none", file=sys.stderr)
+        return 2
+    out = Path(a.output)
+    if out.is_dir() or not out.parent.is_dir():
+        print(f"python -m train.plot: error: -o: {out} is a directory or its folder does not exist", file=sys.stderr)
+        return 2
+    try:
+        plot(a.runs, labels, str(out), f2=a.f2)
+    except (FileNotFoundError, ValueError, KeyError) as e:
+        print(f"python -m train.plot: error: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
