@@ -178,7 +178,7 @@ def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = 
         "tile": TILE, "model_desc": model.description, "model_lines": model.lines, "net_desc": net_desc,
         "command": model.command, "in_dim": graph.in_dim, "out_dim": graph.out_dim,
         "input_lines": input_lines, "output_lines": output_lines, "call_period": model.call_period,
-        "tanh_abs": f"{ta.MAX_ABS_ERROR:.1e}", "tanh_ulp": f"{ta.MAX_ULP_ERROR:.1f}",
+        "tanh_abs": f"{ta.MAX_ABS_ERROR:.3g}", "tanh_ulp": f"{ta.MAX_ULP_ERROR:.3g}",
         "max_width": graph.max_width, "tensors": tensors, "ops": ops, "kernel_widths": sorted(widths, reverse=True),
         "uses_tanh": uses_tanh, "tiny": ta.c_literal(ta.TINY), "clamp": ta.c_literal(ta.CLAMP),
         "alpha": [ta.c_literal(a) for a in ta.ALPHA], "beta": [ta.c_literal(b) for b in ta.BETA],

@@ -14,7 +14,7 @@ import torch
 from export.graph import Binary, Clip, Dense, Graph, Unary
 from export import tanh_approx as ta
 
-OK, ERR_NONFINITE_INPUT, ERR_NONFINITE_OUTPUT = 0, 1, 2
+OK, ERR_NONFINITE_INPUT, ERR_NONFINITE_OUTPUT, ERR_INVALID_STATE = 0, 1, 2, 3
 
 
 def _f(v: float) -> torch.Tensor:
@@ -137,11 +137,18 @@ class Controller:
         return np.where(fin.all(axis=1), OK, ERR_NONFINITE_INPUT).astype(np.int32)
 
     def step(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mirror of NAME_step for every row. The state is checked first: a row whose applied command
+        holds a non-finite value or one outside [-1, 1] is reset and returns ERR_INVALID_STATE."""
         obs = np.ascontiguousarray(obs, dtype=np.float32)
+        self.applied = np.ascontiguousarray(self.applied, dtype=np.float32)
+        with np.errstate(invalid="ignore"):
+            valid = (np.isfinite(self.applied) & (self.applied >= -1.0) & (self.applied <= 1.0)).all(axis=1)
+        self.applied[~valid] = self.reset_action
         ok = np.isfinite(obs).all(axis=1)
         x = np.concatenate([obs, self.applied], axis=1) if self.incremental else obs
         y, rc = forward(self.graph, x)
-        rc = np.where(ok, rc, ERR_NONFINITE_INPUT).astype(np.int32)
+        rc = np.where(ok, rc, ERR_NONFINITE_INPUT)
+        rc = np.where(valid, rc, ERR_INVALID_STATE).astype(np.int32)
         good = rc == OK
         if self.incremental:
             a = torch.from_numpy(self.applied)

@@ -351,3 +351,41 @@ def read_model(model: onnx.ModelProto, sha256: str | None = None) -> Graph:
     out_dim = _vector_shape(tuple(shape), f"output {g.output[0].name!r}")
     return Graph(tuple(ops), in_dim, out_dim, int(opset), f"{model.producer_name} {model.producer_version}".strip(),
                  sha256)
+
+
+def canonical_sha256(graph: Graph) -> str:
+    """sha256 of the network the graph computes, independent of how the ONNX bytes were written: input
+    and output widths, then per op its kind, operator, shapes, float32 tensors (raw bytes, C order) and
+    scalar attributes. Node names, producer, opset and serialization order of unused fields are left out,
+    so two exporters (or exporter versions) that write the same network give the same digest."""
+    h = hashlib.sha256()
+
+    def put(tag: str, value: object) -> None:
+        h.update(f"{tag}={value!r};".encode())
+
+    put("in_dim", graph.in_dim)
+    put("out_dim", graph.out_dim)
+    for op in graph.ops:
+        put("kind", type(op).__name__)
+        if isinstance(op, Dense):
+            arrays = {"weight": op.weight, "bias": op.bias}
+        elif isinstance(op, Binary):
+            arrays = {"const": op.const}
+            put("op", op.op)
+            put("const_first", bool(op.const_first))
+        elif isinstance(op, Unary):
+            arrays = {}
+            put("op", op.op)
+            put("alpha", float(np.float32(op.alpha)).hex())
+        else:
+            arrays = {}
+            put("lo", None if op.lo is None else float(np.float32(op.lo)).hex())
+            put("hi", None if op.hi is None else float(np.float32(op.hi)).hex())
+        for name, arr in arrays.items():
+            if arr is None:
+                put(name, None)
+                continue
+            a = np.ascontiguousarray(arr, dtype="<f4")      # little-endian float32 on any host
+            put(name + ".shape", tuple(int(d) for d in a.shape))
+            h.update(a.tobytes())
+    return h.hexdigest()

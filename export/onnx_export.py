@@ -2,25 +2,47 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
+import logging
 import os
-import tempfile
 import warnings
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import onnx
 import torch
 
+from sim.atomic import atomic_write
 from train.policy import Policy
+
+# torch.onnx's registry logs one "torchvision is not installed. Skipping torchvision::..." warning per
+# torchvision op on every export; irrelevant to an MLP policy.
+_QUIET_LOGGERS = ("torch.onnx._internal.exporter._registration",)
+
+
+@contextlib.contextmanager
+def _quiet_exporter() -> Iterator[None]:
+    """Silence the exporter's Python warnings and its registry's torchvision notices, for one export."""
+    loggers = [logging.getLogger(n) for n in _QUIET_LOGGERS]
+    levels = [lg.level for lg in loggers]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for lg in loggers:
+            lg.setLevel(logging.ERROR)
+        try:
+            yield
+        finally:
+            for lg, lv in zip(loggers, levels):
+                lg.setLevel(lv)
 
 
 def to_onnx(policy: Policy, dynamo: bool = True) -> onnx.ModelProto:
     """Export with torch's default (dynamo) exporter, or the legacy one; static batch-1 shapes."""
     module = policy.module().eval()
     x = torch.zeros(1, policy.spec.obs_dim, dtype=torch.float32)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+    with _quiet_exporter():
         if dynamo:
             prog = torch.onnx.export(module, (x,), dynamo=True, input_names=["obs"], output_names=["action"],
                                      external_data=False, optimize=True, verbose=False)
@@ -40,18 +62,10 @@ def to_onnx(policy: Policy, dynamo: bool = True) -> onnx.ModelProto:
 
 
 def save(model: onnx.ModelProto, path: str | os.PathLike[str]) -> None:
-    """One file, no sidecar, written atomically."""
-    path = Path(path)
+    """One file, no sidecar, written atomically with the usual file mode (sim.atomic.atomic_write)."""
     data = model.SerializeToString()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(os.fspath(path), lambda f: f.write(data), suffix=".onnx")
 
 
 def ort_run(model: onnx.ModelProto, x: np.ndarray) -> np.ndarray:

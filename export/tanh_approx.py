@@ -19,9 +19,11 @@ ALPHA = tuple(float(np.float32(v)) for v in (   # x^1, x^3, ..., x^13
 BETA = tuple(float(np.float32(v)) for v in (    # x^0, x^2, x^4, x^6
     4.89352518554385e-03, 2.26843463243900e-03, 1.18534705686654e-04, 1.19825839466702e-06))
 
-# Measured by accuracy() (tests/test_export_ops.py checks these still hold); quoted in the generated header.
-MAX_ABS_ERROR = 4.0e-07
-MAX_ULP_ERROR = 6.7
+# Over all 2^32 float32 inputs (python bench/bench_tanh_exhaustive.py, 630 s here): max abs error
+# 4.102e-7, 6.88 ULP, exactly odd, not monotonic. accuracy() samples (tests/test_export_ops.py checks it
+# stays within these); quoted in the generated header.
+MAX_ABS_ERROR = 4.11e-07
+MAX_ULP_ERROR = 6.88
 
 
 def c_literal(v: float) -> str:

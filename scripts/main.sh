@@ -1,16 +1,63 @@
 #!/usr/bin/env bash
-# The main job: set up, evaluate the PID baseline (Table III shape), export the default policy to C
-# with its Cortex-A53 budget estimate, and run the exported self-test under qemu.
+# The main job: set up, evaluate the PID baseline (Table III shape) three ways, export the default policy
+# to ONNX and C with its Cortex-A53 budget estimate, build the C just exported for aarch64 and run its
+# self-test under qemu, then summarise what the numbers mean. Everything it writes goes to runs/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+EPISODES="${EPISODES:-10000}"
+step=0
+banner() {
+  step=$((step + 1))
+  printf '\n==== step %d: %s\n' "$step" "$1"
+}
+
+banner "set up (Debian cross tools, .venv, the project)"
 bash scripts/setup.sh
 . .venv/bin/activate
 mkdir -p runs
-rajs-eval --policy baseline --episodes 10000 --seed 0 --json runs/baseline.json --no-progress
-rajs-eval --policy baseline --episodes 10000 --seed 0 --no-wind --json runs/baseline_no_wind.json --no-progress
-rajs-eval --policy baseline-ff --episodes 10000 --seed 0 --json runs/baseline_ff.json --no-progress
+
+banner "evaluate the PID baseline, nominal plant with wind ($EPISODES episodes, seed 0) -> runs/baseline.json"
+rajs-eval --policy baseline --episodes "$EPISODES" --seed 0 --json runs/baseline.json --no-progress
+banner "evaluate the PID baseline with the wind off (same episodes otherwise) -> runs/baseline_no_wind.json"
+rajs-eval --policy baseline --episodes "$EPISODES" --seed 0 --no-wind --json runs/baseline_no_wind.json --no-progress
+banner "evaluate the baseline with nominal-aerodynamics feed-forward, told the true wind -> runs/baseline_ff.json"
+rajs-eval --policy baseline-ff --episodes "$EPISODES" --seed 0 --json runs/baseline_ff.json --no-progress
+
+banner "export the default policy (policies/untrained.pt, an UNTRAINED network) to ONNX -> runs/untrained.onnx"
 rajs-export onnx --policy policies/untrained.pt -o runs/untrained.onnx
+banner "export the same policy to C with the Cortex-A53 budget check -> runs/c/"
+rm -rf runs/c
 rajs-export c --policy policies/untrained.pt -o runs/c
-cmake -S embedded_c -B runs/embedded_c_build -DCMAKE_TOOLCHAIN_FILE="$PWD/embedded_c/cmake/aarch64-linux-gnu.cmake" >/dev/null
+
+banner "cross-build runs/c/ (the C just exported) for aarch64 and run its self-test and bench smoke test under qemu"
+rm -rf runs/embedded_c_build
+cmake -S embedded_c -B runs/embedded_c_build -DRAJS_GENERATED_DIR="$PWD/runs/c" \
+  -DCMAKE_TOOLCHAIN_FILE="$PWD/embedded_c/cmake/aarch64-linux-gnu.cmake" >/dev/null
 cmake --build runs/embedded_c_build -j2 >/dev/null
 (cd runs/embedded_c_build && ctest --output-on-failure)
+
+banner "summary"
+python - <<'EOF'
+import json
+
+runs = [("PID baseline, wind U(0, 15) m/s", "runs/baseline.json", "8 %"),
+        ("PID baseline, wind off", "runs/baseline_no_wind.json", "-"),
+        ("baseline + nominal-aero feed-forward, told the wind", "runs/baseline_ff.json", "-")]
+print(f"{'controller':<52} {'success':>8} {'landing':>8}   paper's success")
+for name, path, paper in runs:
+    s = json.load(open(path))
+    print(f"{name:<52} {s['success_rate']:>8.4f} {s['landing_rate']:>8.4f}   {paper}")
+print("""
+success: the episode touched down with every Table I terminal tolerance met (|x|, |z| <= 5 m;
+  |vx|, |vz| <= 1 m/s; -1 <= vy <= 0 m/s; pitch within 3 deg of vertical, |yaw| <= 3 deg;
+  |pitch rate|, |yaw rate| <= 1.5 deg/s). The paper reports 8 % for its PID baseline.
+landing: touchdown at any speed (the base reached the ground), whether or not the tolerances were met.
+satisfaction (per constraint, within landings): the fraction of landings within that Table I tolerance.
+p99 error (per constraint, within landings): the 99th percentile of |state - target| at touchdown, in
+  the constraint's unit (vy: the touchdown speed |vy|).
+The exported network (policies/untrained.pt) is UNTRAINED: runs/c demonstrates the exporter, the budget
+  check and the bit-exact self-test, not a controller; train one with rajs-train and export its policy.pt.
+Files: statistics runs/baseline.json, runs/baseline_no_wind.json, runs/baseline_ff.json;
+  ONNX runs/untrained.onnx; C runs/c/ (with rajs_policy_manifest.json); build runs/embedded_c_build/.""")
+EOF

@@ -11,8 +11,13 @@ Attitude: cascade angle → rate → angular acceleration, capped at the gimbal 
 the axial load, mapped to body-axis gimbal channels through the roll angle. Roll: PD while the outer
 engines burn.
 
-The wind is unobserved; `wind_feedforward=True` gives the privileged variant that is told the true
-mean wind and cancels the nominal aerodynamic lateral force and moment it predicts.
+The wind is unobserved. `wind_feedforward=True` (rajs-eval's `baseline-ff`) is the baseline with
+nominal-aerodynamics feed-forward, told the true wind: it cancels the nominal aerodynamic lateral force
+and moment it predicts from the air-relative velocity. It gains as much with the wind off, so what it
+gains comes from feeding forward the nominal aerodynamics, not from knowing the wind.
+
+The stage flag is latched as the plant latches it: set once the measured vy reaches the switch
+speed, cleared only by reset().
 """
 
 from __future__ import annotations
@@ -83,6 +88,7 @@ class BaselineController:
         self.tilt_z = np.zeros(num_envs)
         self.mass_kg = np.full(num_envs, config.initial.mass_kg[0])
         self.last_action = np.zeros((num_envs, 4))
+        self.stage2 = np.zeros(num_envs, dtype=bool)   # latched: the outer engines are off
         g, e = self.gains, config.engine
         self._v_sw = e.switch_vy_mps
         self._y_sw = g.gate_altitude_m + (e.switch_vy_mps**2 - g.gate_vy_mps**2) / (2 * g.a2_ref_mps2)
@@ -93,7 +99,7 @@ class BaselineController:
 
     @property
     def privileged(self) -> bool:
-        """True for the feed-forward variant, which is told the true wind."""
+        """True for the feed-forward variant, which is told the true wind (for its aerodynamics feed-forward)."""
         return self.wind_feedforward
 
     def reset(self, env_indices: np.ndarray | None = None) -> None:
@@ -102,6 +108,7 @@ class BaselineController:
             arr[idx] = 0.0
         self.mass_kg[idx] = self.config.initial.mass_kg[0]
         self.last_action[idx] = np.array([0.0, 0.0, 0.0, -1.0])
+        self.stage2[idx] = False
 
     def vy_reference(self, y_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(vy_ref m/s, planned deceleration m/s²) of the descent profile at altitude y.
@@ -147,7 +154,8 @@ class BaselineController:
         pitch, yaw, roll = obs[:, 6] * _DEG, obs[:, 7] * _DEG, obs[:, 8] * _DEG
         pitch_rate, yaw_rate, roll_rate = obs[:, 9] * _DEG, obs[:, 10] * _DEG, obs[:, 11] * _DEG
         n_axial = np.maximum(obs[:, 12], 1.0)
-        stage2 = vy >= self._v_sw
+        self.stage2 |= vy >= self._v_sw      # latched, as the plant's flag (the switch is one-way)
+        stage2 = self.stage2
         n_engines = np.where(stage2, 1.0, 3.0)
         floor = e.throttle_floor
 

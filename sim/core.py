@@ -41,7 +41,8 @@ _ENV_STATE = tuple(("core", a, 1) for a in ("Y", "delta", "turb", "_Y_term")) + 
                              "seeds", "episode_ids", "reason", "done", "applied", "_applied_prev", "_pending",
                              "f2_sum", "terminal_obs", "terminal_mass_kg", "_obs")) + tuple(
     ("p", a, 0) for a in ("thrust_scale", "isp_scale", "drag_scale", "cp_offset_m", "wind_x_mps", "wind_z_mps")) + tuple(
-    ("baseline", a, 0) for a in ("int_vy", "int_vx", "int_vz", "tilt_x", "tilt_z", "mass_kg", "last_action"))
+    ("baseline", a, 0) for a in ("int_vy", "int_vx", "int_vz", "tilt_x", "tilt_z", "mass_kg", "last_action",
+                                    "stage2"))
 
 
 @dataclass
@@ -387,7 +388,7 @@ class RocketCore:
 
     @property
     def wind_mps(self) -> np.ndarray:
-        """(N, 2) true mean wind (x, z), for analysis and the privileged baseline only."""
+        """(N, 2) true mean wind (x, z), for analysis and the feed-forward baseline (baseline-ff) only."""
         return np.stack([self.p.wind_x_mps, self.p.wind_z_mps], axis=1)
 
     # ----------------------------------------------------------------------------------- internals

@@ -32,6 +32,7 @@ def baseline_factory(config: PlantConfig, n: int) -> None:
 
 
 def privileged_baseline_factory(config: PlantConfig, n: int) -> BaselineController:
+    """rajs-eval's baseline-ff: the baseline with nominal-aerodynamics feed-forward, told the true wind."""
     return BaselineController(config, n, wind_feedforward=True)
 
 
@@ -91,11 +92,12 @@ def format_table(stats: dict, title: str) -> str:
     units = {"x": "m", "z": "m", "vx": "m/s", "vy": "m/s", "vz": "m/s", "pitch": "deg", "yaw": "deg",
              "pitch_rate": "deg/s", "yaw_rate": "deg/s"}
     lines = [title, f"  episodes       {stats['episodes']}",
-             f"  success rate   {stats['success_rate']:.4f}",
-             f"  landing rate   {stats['landing_rate']:.4f}",
+             f"  success rate   {stats['success_rate']:.4f}   (touchdown with every Table I tolerance met)",
+             f"  landing rate   {stats['landing_rate']:.4f}   (touchdown at any speed)",
              "  termination (fraction of all episodes)"]
     lines += [f"    {k:<18} {v:.4f}" for k, v in stats["termination"].items()]
-    lines.append("  within landings        satisfaction   p99 error")
+    lines.append("  within landings        satisfaction   p99 error   (satisfaction: fraction within the Table I "
+                 "tolerance; p99: 99th percentile of |error|)")
     for name, c in stats["constraints"].items():
         if c["satisfaction_rate"] is None:
             lines.append(f"    {name:<12} {'-':>12}   {'-':>9}")

@@ -110,3 +110,47 @@ def test_handover_matches_golden(handover: str, tmp_path: Path) -> None:
         assert got[1].tolist() == [1.0, -1.0, 0.0, 1.0]
     else:
         assert (got == np.array(am.reset_action, np.float32)).all()
+
+
+@pytest.mark.parametrize("mode", ["incremental", "absolute"])
+def test_invalid_state_is_reset_and_matches_golden(mode: str, tmp_path: Path) -> None:
+    """A state never reset or corrupted (NaN, +-Inf, outside [-1, 1], random bits): NAME_step resets it,
+    returns ERR_INVALID_STATE with the reset command (finite, in [-1, 1]), and the golden Controller
+    does the same bit for bit; the next step flies normally from the reset state."""
+    spec = P.PolicySpec(hidden=(8,), action_mode=P.ActionMode(mode=mode), seed=2)
+    pol = P.untrained(spec, 2)
+    g = G.read_model(onnx_export.to_onnx(pol, dynamo=False))
+    am = spec.action_mode
+    lib = host_lib(g, tmp_path, step=cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover))
+    rng = np.random.default_rng(5)
+    applied = np.concatenate([
+        np.array([[np.nan, 0, 0, 0], [0, np.inf, 0, 0], [0, 0, -np.inf, 0], [0, 0, 0, 1.0000001],
+                  [-1.5, 0, 0, 0], [3e38, 0, 0, 0.5], [1, -1, 0, -0.0], [0, 0, 0, 0.5]], np.float32),
+        rng.integers(0, 2**32, size=(8, 4), dtype=np.uint64).astype(np.uint32).view(np.float32),
+    ])
+    n = len(applied)
+    with np.errstate(invalid="ignore"):
+        valid = (np.isfinite(applied) & (np.abs(applied) <= 1)).all(axis=1)
+    assert valid[6] and valid[7] and not valid[:6].any() and (~valid[8:]).sum() >= 4
+    states = lib.new_states(n)
+    lib.ffi.memmove(states, applied.tobytes(), applied.nbytes)        # what an unreset state might hold
+    assert np.array_equal(lib.applied(states, n).view(np.uint32), applied.view(np.uint32))
+    obs = (pol.obs_mean.numpy()[:13] + pol.obs_std.numpy()[:13] * rng.normal(size=(n, 13))).astype(np.float32)
+    obs[0, 3] = np.nan          # bad state and bad observation: the state is checked first
+    obs[7, 3] = np.inf          # good state, bad observation: the command is held
+    cmd, rc = lib.step(states, obs, np.ones(n, bool))
+    ref = golden.Controller(g, am.incremental, am.k, np.array(am.reset_action), n)
+    ref.applied = applied.copy()
+    gcmd, grc = ref.step(obs)
+    reset = np.array(am.reset_action, np.float32)
+    assert rc.tolist() == grc.tolist()
+    assert (rc[~valid] == golden.ERR_INVALID_STATE).all() and rc[7] == golden.ERR_NONFINITE_INPUT and rc[6] == 0
+    assert np.array_equal(cmd.view(np.uint32), gcmd.view(np.uint32))
+    assert (cmd[~valid] == reset).all() and np.array_equal(cmd[7], applied[7])
+    assert np.isfinite(cmd).all() and np.abs(cmd).max() <= 1.0
+    assert np.array_equal(lib.applied(states, n).view(np.uint32), ref.applied.view(np.uint32))
+    obs[0, 3] = obs[7, 3] = 0.0
+    cmd2, rc2 = lib.step(states, obs, np.ones(n, bool))
+    gcmd2, grc2 = ref.step(obs)
+    assert (rc2 == 0).all() and (grc2 == 0).all()
+    assert np.array_equal(cmd2.view(np.uint32), gcmd2.view(np.uint32))

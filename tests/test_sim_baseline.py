@@ -96,3 +96,22 @@ def test_feed_forward_variant_uses_the_wind_and_only_it_is_told():
     assert np.abs(with_wind[:, :2] - calm[:, :2]).max() > 1e-3
     with pytest.raises(ValueError, match="wind"):
         ff.act(obs, applied=core.applied)
+
+
+def test_stage_flag_is_latched_like_the_plants():
+    """Once the measured vy reaches the switch speed the baseline stays in stage 2 (one engine: no roll
+    command from the outer engines) even if vy falls back below it; reset() clears the latch."""
+    cfg = PlantConfig()
+    v_sw = cfg.engine.switch_vy_mps
+    obs = RocketCore(cfg, 1).reset(seed=3)
+    obs[:, 8] = 5.0                                  # a roll angle, so stage 1 commands roll
+    fast, slow = obs.copy(), obs.copy()
+    fast[:, 4] = v_sw - 5.0                          # faster than the switch speed: stage 1
+    slow[:, 4] = v_sw + 1.0                          # the switch speed reached: stage 2
+    ctl = BaselineController(cfg, 1)
+    assert ctl.act(fast)[0, 2] != 0.0 and not ctl.stage2[0]
+    ctl.act(slow)
+    assert ctl.stage2[0]
+    assert ctl.act(fast)[0, 2] == 0.0 and ctl.stage2[0]      # latched: vy back below v_sw changes nothing
+    ctl.reset(np.array([0]))
+    assert not ctl.stage2[0] and ctl.act(fast)[0, 2] != 0.0

@@ -20,7 +20,8 @@ from train.config import TrainConfig, TrainConfigError, preset
 from train.ppo import (RunningMeanStd, Trainer, adapt_kl_coef, anneal_beta, clipped_surrogate, gae,
                        sample_guide_steps)
 
-TINY = dict(num_envs=16, rollout_steps=8, hidden=(16, 16), minibatch_size=32, update_epochs=2, torch_threads=1)
+TINY = dict(num_envs=16, rollout_steps=8, hidden=(16, 16), minibatch_size=32, update_epochs=2, torch_threads=1,
+            fleet_envs=8)
 
 
 def tiny(name: str = "ppo-rajs", **kw) -> TrainConfig:
@@ -293,15 +294,15 @@ def test_cli_smoke_run_writes_an_inspectable_run_folder_and_the_policy_flies(tmp
     from train.eval_cli import main as eval_main
 
     out = tmp_path / "run"
-    rc = train_main(["--preset", "ppo-rajs", "--steps", "1500", "--out", str(out), "--no-progress",
+    rc = train_main(["--preset", "ppo-rajs", "--steps", "6000", "--out", str(out), "--no-progress",
                      "--set", "num_envs=32", "--set", "rollout_steps=4", "--set", "hidden=[16,16]",
                      "--set", "fleet_envs=16"])
     assert rc == 0
     assert {p.name for p in out.iterdir()} >= {"config.json", "metrics.csv", "checkpoint.pt", "policy.pt"}
     cfg = json.loads((out / "config.json").read_text())
-    assert cfg["train_config"]["preset"] == "ppo-rajs" and cfg["steps"] == 1500
+    assert cfg["train_config"]["preset"] == "ppo-rajs" and cfg["steps"] == 6000
     rows = list(csv.DictReader(open(out / "metrics.csv")))
-    assert len(rows) >= 2 and int(rows[-1]["global_step"]) >= 1500 > int(rows[-2]["global_step"])
+    assert len(rows) >= 2 and int(rows[-1]["global_step"]) >= 6000 > int(rows[-2]["global_step"])
     assert {"charts/success_rate", "losses/approx_kl", "losses/clipfrac", "losses/explained_variance",
             "losses/entropy", "charts/SPS", "charts/beta", "charts/f2"} <= set(rows[0])
     capsys.readouterr()
@@ -383,3 +384,35 @@ def test_tracking_reward_penalises_leaving_the_reference():
     off = on_ref.copy()
     off[:, 4] += 10.0
     assert (tr._tracking_penalty(off) < 0).all()
+
+
+def test_resume_accepts_only_runtime_overrides(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["--preset", "ppo", "--steps", "64", "--out", str(out), "--no-progress",
+            "--set", "num_envs=8", "--set", "rollout_steps=4", "--set", "hidden=[8,8]"]
+    assert train_main(args) == 0
+    assert train_main(["--resume", str(out), "--set", "learning_rate=0.1", "--no-progress"]) == 2
+    assert "learning_rate" in capsys.readouterr().err
+    assert train_main(["--resume", str(out), "--steps", "96", "--set", "torch_threads=1", "--no-progress"]) == 0
+    assert json.loads((out / "config.json").read_text())["steps"] == 96
+
+
+def test_cascading_jump_start_smoke_with_a_policy_guide(tmp_path):
+    # ppo-rajs-s: a policy file guides (here a tiny ppo-rajs policy trained for one iteration, so the
+    # handover is by time: it rarely lives to a small time to go), the new
+    # policy is incremental with the smoothness loss; the run trains and writes an incremental policy.
+    first = Trainer(tiny("ppo-rajs"))
+    first.iterate()
+    guide = tmp_path / "guide.pt"
+    pf.save(first.policy(), guide)
+    out = tmp_path / "s"
+    rc = train_main(["--preset", "ppo-rajs-s", "--guide", str(guide), "--steps", "600", "--out", str(out),
+                     "--no-progress", "--set", 'handover="time"', *[x for k, v in TINY.items()
+                                        for x in ("--set", f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}")]])
+    assert rc == 0
+    pol = pf.load(out / "policy.pt")
+    assert pol.spec.action_mode.incremental and pol.spec.obs_dim == 17
+    rows = list(csv.DictReader(open(out / "metrics.csv")))
+    assert float(rows[-1]["losses/smoothness"]) > 0
+    back = ckpt.load(out / "checkpoint.pt")
+    assert back.fleet is not None and back.fleet.guide is not None

@@ -15,7 +15,6 @@ import math
 import os
 import re
 import sys
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -247,6 +246,8 @@ def load(path: str | os.PathLike[str], plant_config: dict[str, Any] | None = Non
     plant_config: if given (PlantConfig.to_dict()), the policy must have been made for exactly that plant.
     """
     path = Path(path)
+    if path.is_dir():
+        raise PolicyFileError(f"{path}: is a directory, not a policy file")
     if not path.is_file():
         raise PolicyFileError(f"{path}: no such policy file")
     try:
@@ -278,24 +279,49 @@ def load(path: str | os.PathLike[str], plant_config: dict[str, Any] | None = Non
     return policy
 
 
+PROG = "python -m train.policy"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description="Create a seeded untrained policy file.",
+                                epilog="Exit status: 0 on success, 2 on a usage or input error (nothing written).")
+    p.add_argument("--hidden", type=int, nargs="+", default=[256, 256], metavar="N",
+                   help="hidden layer sizes, each in [1, 4096] (default: 256 256)")
+    p.add_argument("--activation", choices=ACTIVATIONS, default="tanh",
+                   help="activation between the hidden layers (default: tanh)")
+    p.add_argument("--action-mode", choices=("incremental", "absolute"), default="incremental",
+                   help="incremental: the network outputs da and a' = clip(a + k*da, -1, 1), seeing a; "
+                        "absolute: it outputs the command (default: incremental)")
+    p.add_argument("--k", type=float, default=0.4,
+                   help="incremental step gain k, in (0, 2] (default: 0.4)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the weight initialisation; same seed, same bits (default: 0)")
+    p.add_argument("-o", "--output", required=True, metavar="FILE",
+                   help="policy file to write, atomically; missing directories are created (required)")
+    return p
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m train.policy", description="Create a seeded untrained policy file.")
-    p.add_argument("--hidden", type=int, nargs="+", default=[256, 256])
-    p.add_argument("--activation", choices=ACTIVATIONS, default="tanh")
-    p.add_argument("--action-mode", choices=("incremental", "absolute"), default="incremental")
-    p.add_argument("--k", type=float, default=0.4)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("-o", "--output", required=True)
-    a = p.parse_args(argv)
+    prog = PROG
+    a = build_parser().parse_args(argv)
     try:
+        from sim.atomic import OutputPathError, check_output_file
+        try:
+            check_output_file(a.output, create_parents=True)
+        except OutputPathError as e:
+            raise ValueError(f"-o: {e}") from None
         from sim.config import PlantConfig
         spec = PolicySpec(hidden=tuple(a.hidden), activation=a.activation,
                           action_mode=ActionMode(mode=a.action_mode, k=a.k),
                           plant_config=PlantConfig().to_dict(), seed=a.seed)
     except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
-    save(untrained(spec, a.seed), a.output)
+    try:
+        save(untrained(spec, a.seed), a.output)
+    except OSError as e:
+        print(f"{prog}: error: -o: {a.output}: cannot write: {e.strerror or e}", file=sys.stderr)
+        return 1
     print(f"wrote {a.output}: sizes {spec.layer_sizes}, {spec.activation}, {spec.action_mode.mode}, seed {a.seed}")
     return 0
 

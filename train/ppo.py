@@ -255,8 +255,15 @@ class GuideFleet:
 
     def pop(self, m: int) -> dict[str, np.ndarray]:
         """m snapshots, oldest first; flies the guide fleet on until there are that many."""
+        idle = 0
         while len(self) < m:
+            before = len(self)
             self.fly()
+            idle = idle + 1 if len(self) == before else 0
+            if idle > 5000:      # 500 s of flight time without one handover point reached
+                raise RuntimeError("guide fleet: the guide's flights end before any handover point (a guide "
+                                   "that crashes or is cut by the early termination before its time to go "
+                                   "falls to τ); use a better guide or handover = 'time'")
         out = {k: v[:m] for k, v in self.queue.items()}
         self.queue = {k: v[m:] for k, v in self.queue.items()}
         return out
@@ -386,7 +393,7 @@ class Trainer:
             use_baseline = np.zeros(n, dtype=bool)
             if cfg.guide == "baseline":
                 use_baseline = ~flying
-            elif cfg.guide == "policy":
+            elif self.guide is not None:              # a policy guide flying its prefix in this core
                 g = self.guide.act(obs, applied=core.applied)
                 cmd = np.where(flying[:, None], cmd, g)
             _, reward, terminated, truncated, info = core.step(cmd, use_baseline=use_baseline)

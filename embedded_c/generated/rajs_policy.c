@@ -9257,6 +9257,18 @@ int rajs_policy_step(rajs_policy_state *s, const float obs[RAJS_POLICY_OBS_DIM],
     float in[RAJS_POLICY_IN_DIM];
     float net[RAJS_POLICY_OUT_DIM];
     int j, rc;
+    /* The state is not trusted: a state never reset, or corrupted, holds anything. An applied command
+     * that is non-finite or outside [-1, 1] resets the state, and cmd[] gets the reset command. */
+    for (j = 0; j < RAJS_POLICY_CMD_DIM; ++j) {
+        const float a = s->applied[j];
+        if (!rajs_policy_finite(a) || a < -1.0f || a > 1.0f) {
+            rajs_policy_reset(s);
+            for (j = 0; j < RAJS_POLICY_CMD_DIM; ++j) {
+                cmd[j] = s->applied[j];
+            }
+            return RAJS_POLICY_ERR_INVALID_STATE;
+        }
+    }
     for (j = 0; j < RAJS_POLICY_OBS_DIM; ++j) {
         if (!rajs_policy_finite(obs[j])) {
             for (j = 0; j < RAJS_POLICY_CMD_DIM; ++j) {

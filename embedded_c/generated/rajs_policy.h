@@ -37,7 +37,7 @@
  * Evaluation contract (bit-exact against the rajs golden reference, see docs/export.md):
  *   every dense output j: acc = bias[j] (or +0.0f); then acc = acc + w[j][i]*x[i] for i = 0..n-1 in
  *   index order, each product and sum rounded to float32 (no FMA contraction, no reassociation);
- *   own tanh (rational, +,-,*,/ only; max error 4.0e-07 abs / 6.7 ULP); sigmoid(x) =
+ *   own tanh (rational, +,-,*,/ only; max error 4.11e-07 abs / 6.88 ULP); sigmoid(x) =
  *   0.5f*tanh(0.5f*x) + 0.5f. The source refuses -ffast-math, -ffinite-math-only and (gcc) the
  *   reassociating/reciprocal flags by #error, and disables FP contraction itself. Unsupported: clang
  *   -ffp-contract=fast (overrides the pragmas undetectably: build with -ffp-contract=off), and clang
@@ -71,9 +71,14 @@ int rajs_policy_forward(const float in[RAJS_POLICY_IN_DIM], float out[RAJS_POLIC
  * a' = clip(a + k*da, -1, 1) (k*da rounded, then the sum rounded, then clipped).
  * On a non-finite observation (or RAJS_POLICY_ERR_NONFINITE_OUTPUT) the last applied command is held
  * (da = 0), cmd[] holds it and the error code is returned.
+ * The state is checked first: if an applied value is NaN, +-Inf or outside [-1, 1] (a state never
+ * reset, or corrupted), the state is reset, cmd[] = the reset command and RAJS_POLICY_ERR_INVALID_STATE
+ * is returned without evaluating the network. So cmd[] is always finite and in [-1, 1].
  */
 #define RAJS_POLICY_OBS_DIM 13
 #define RAJS_POLICY_CMD_DIM 4
+/* The state held an applied command that is non-finite or outside [-1, 1]: it was reset (see above). */
+#define RAJS_POLICY_ERR_INVALID_STATE 3
 
 typedef struct {
     float applied[RAJS_POLICY_CMD_DIM]; /* the command currently applied */
