@@ -18,6 +18,7 @@ import torch
 from sim.atomic import atomic_write
 
 from .config import TrainConfig, TrainConfigError
+from .policy import read_blob
 from .ppo import RunningMeanStd, Trainer
 
 FORMAT = "rajs-train-checkpoint"
@@ -76,18 +77,7 @@ def save(tr: Trainer, path: str | Path) -> None:
 def read_metadata(path: str | Path) -> tuple[dict, dict]:
     """(metadata, blob) of a checkpoint file, refusing anything that is not one."""
     path = Path(path)
-    if path.is_dir():
-        raise CheckpointError(f"{path}: is a directory, not a checkpoint file")
-    if not path.is_file():
-        raise CheckpointError(f"{path}: no such checkpoint file")
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:   # truncated or corrupt zip, refused pickle: torch raises many types
-        first = str(e).splitlines()[0] if str(e) else ""
-        raise CheckpointError(f"{path}: not a readable checkpoint (corrupt or truncated?): "
-                              f"{type(e).__name__}: {first}") from None
-    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-        raise CheckpointError(f"{path}: not a {FORMAT} file (missing format marker)")
+    blob = read_blob(path, "checkpoint file", FORMAT, CheckpointError)
     try:
         meta = json.loads(blob["metadata"])
     except (KeyError, TypeError, json.JSONDecodeError) as e:

@@ -240,23 +240,30 @@ def save(policy: Policy, path: str | os.PathLike[str]) -> None:
     atomic_write(str(path), lambda f: torch.save(blob, f), suffix=".pt")
 
 
+def read_blob(path: Path, what: str, fmt: str, error: type[Exception]) -> dict:
+    """torch.load(weights_only=True) of a rajs file carrying the format marker `fmt`, or `error` naming
+    the file and the problem (a directory, missing, truncated or corrupt, refused pickle, no marker)."""
+    if path.is_dir():
+        raise error(f"{path}: is a directory, not a {what}")
+    if not path.is_file():
+        raise error(f"{path}: no such {what}")
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises many types for truncated/corrupt zips and refused pickles
+        raise error(f"{path}: not a readable {what} (corrupt or truncated?): "
+                    f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}") from None
+    if not isinstance(blob, dict) or blob.get("format") != fmt:
+        raise error(f"{path}: not a {fmt} file (missing format marker)")
+    return blob
+
+
 def load(path: str | os.PathLike[str], plant_config: dict[str, Any] | None = None) -> Policy:
     """Load and validate; refuse anything wrong with a PolicyFileError naming the file and the problem.
 
     plant_config: if given (PlantConfig.to_dict()), the policy must have been made for exactly that plant.
     """
     path = Path(path)
-    if path.is_dir():
-        raise PolicyFileError(f"{path}: is a directory, not a policy file")
-    if not path.is_file():
-        raise PolicyFileError(f"{path}: no such policy file")
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises many types for truncated/corrupt zips and refused pickles
-        raise PolicyFileError(f"{path}: not a readable policy file (corrupt or truncated?): "
-                              f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}") from None
-    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-        raise PolicyFileError(f"{path}: not a {FORMAT} file (missing format marker)")
+    blob = read_blob(path, "policy file", FORMAT, PolicyFileError)
     try:
         meta = json.loads(blob["metadata"])
         if meta.get("version") != VERSION:
