@@ -24,6 +24,9 @@ rajs-eval --policy baseline --episodes "$EPISODES" --seed 0 --no-wind --json run
 banner "evaluate the baseline with nominal-aerodynamics feed-forward, told the true wind -> runs/baseline_ff.json"
 rajs-eval --policy baseline-ff --episodes "$EPISODES" --seed 0 --json runs/baseline_ff.json --no-progress
 
+banner "evaluate the PPO-RAJS policy trained so far (policies/ppo-rajs.pt; NOT converged, see docs/training.md) -> runs/ppo_rajs.json"
+rajs-eval --policy policies/ppo-rajs.pt --episodes "$EPISODES" --seed 0 --json runs/ppo_rajs.json --no-progress
+
 banner "export the default policy (policies/untrained.pt, an UNTRAINED network) to ONNX -> runs/untrained.onnx"
 rajs-export onnx --policy policies/untrained.pt -o runs/untrained.onnx
 banner "export the same policy to C with the Cortex-A53 budget check -> runs/c/"
@@ -43,7 +46,8 @@ import json
 
 runs = [("PID baseline, wind U(0, 15) m/s", "runs/baseline.json", "8 %"),
         ("PID baseline, wind off", "runs/baseline_no_wind.json", "-"),
-        ("baseline + nominal-aero feed-forward, told the wind", "runs/baseline_ff.json", "-")]
+        ("baseline + nominal-aero feed-forward, told the wind", "runs/baseline_ff.json", "-"),
+        ("PPO-RAJS so far (38 M steps, beta 0.69; not converged)", "runs/ppo_rajs.json", "97.4 % (PPO-RAJS-S)")]
 print(f"{'controller':<52} {'success':>8} {'landing':>8}   paper's success")
 for name, path, paper in runs:
     s = json.load(open(path))
@@ -58,6 +62,8 @@ p99 error (per constraint, within landings): the 99th percentile of |state - tar
   the constraint's unit (vy: the touchdown speed |vy|).
 The exported network (policies/untrained.pt) is UNTRAINED: runs/c demonstrates the exporter, the budget
   check and the bit-exact self-test, not a controller; train one with rajs-train and export its policy.pt.
-Files: statistics runs/baseline.json, runs/baseline_no_wind.json, runs/baseline_ff.json;
+PPO-RAJS: trained only on the last 3-10 s of descents so far (the run resumes next session), so it
+  crashes from Table I's initial states; docs/training.md has where it stands and why.
+Files: statistics runs/baseline.json, runs/baseline_no_wind.json, runs/baseline_ff.json, runs/ppo_rajs.json;
   ONNX runs/untrained.onnx; C runs/c/ (with rajs_policy_manifest.json); build runs/embedded_c_build/.""")
 EOF

@@ -416,3 +416,15 @@ def test_cascading_jump_start_smoke_with_a_policy_guide(tmp_path):
     assert float(rows[-1]["losses/smoothness"]) > 0
     back = ckpt.load(out / "checkpoint.pt")
     assert back.fleet is not None and back.fleet.guide is not None
+
+
+def test_plot_draws_learning_curves_from_run_folders(tmp_path):
+    from train.plot import main as plot_main
+
+    out = tmp_path / "run"
+    assert train_main(["--preset", "ppo", "--steps", "64", "--out", str(out), "--no-progress",
+                       "--set", "num_envs=8", "--set", "rollout_steps=4", "--set", "hidden=[8,8]"]) == 0
+    png = tmp_path / "curve.png"
+    assert plot_main([str(out), "--f2", "--max-steps", "1e9", "-o", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert plot_main([str(tmp_path / "missing"), "-o", str(png)]) == 2

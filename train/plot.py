@@ -32,7 +32,7 @@ def read_metrics(path: str | Path) -> dict[str, list[float]]:
     return cols
 
 
-def plot(runs: list[str], labels: list[str], out: str, f2: bool = False) -> None:
+def plot(runs: list[str], labels: list[str], out: str, f2: bool = False, max_steps: float | None = None) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -44,6 +44,9 @@ def plot(runs: list[str], labels: list[str], out: str, f2: bool = False) -> None
     ax = axes[0, 0]
     for run, label in zip(runs, labels):
         m = read_metrics(run)
+        if max_steps is not None:
+            keep = sum(1 for s in m["global_step"] if s <= max_steps)
+            m = {k: v[:keep] for k, v in m.items()}
         x = [s / 1e6 for s in m["global_step"]]
         line, = ax.plot(x, m["charts/success_rate"], label=label)
         if any(b > 0 for b in m.get("charts/beta", [])):
@@ -78,6 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("runs", nargs="+", help="run folders or metrics CSV files")
     p.add_argument("--label", action="append", default=[], help="legend label per run (default: folder name)")
     p.add_argument("--f2", action="store_true", help="add an F2 panel (paper Fig. 4)")
+    p.add_argument("--max-steps", type=float, help="draw each run up to this many plant steps (default: all)")
     p.add_argument("-o", "--output", required=True, help="PNG file to write")
     a = p.parse_args(argv)
     labels = a.label or [Path(r).name for r in a.runs]
@@ -89,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"python -m train.plot: error: -o: {out} is a directory or its folder does not exist", file=sys.stderr)
         return 2
     try:
-        plot(a.runs, labels, str(out), f2=a.f2)
+        plot(a.runs, labels, str(out), f2=a.f2, max_steps=a.max_steps)
     except (FileNotFoundError, ValueError, KeyError) as e:
         print(f"python -m train.plot: error: {e}", file=sys.stderr)
         return 2
