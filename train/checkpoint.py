@@ -49,7 +49,8 @@ def _arrays(tr: Trainer) -> dict[str, torch.Tensor]:
                 out[f"{prefix}.{name}"] = torch.from_numpy(np.ascontiguousarray(v).copy())
     out["trainer.guide_steps"] = torch.from_numpy(tr.guide_steps.copy())
     out["trainer.handover_tau"] = torch.from_numpy(tr.handover_tau.copy())
-    out["trainer.pending_obs"] = torch.from_numpy(np.ascontiguousarray(tr.pending_obs, dtype=np.float64))
+    out["trainer.pending.mean"] = torch.from_numpy(np.asarray(tr.pending[0], dtype=np.float64).copy())
+    out["trainer.pending.var"] = torch.from_numpy(np.asarray(tr.pending[1], dtype=np.float64).copy())
     out["trainer.obs_rms.mean"] = torch.from_numpy(tr.obs_rms.mean.copy())
     out["trainer.obs_rms.var"] = torch.from_numpy(tr.obs_rms.var.copy())
     out["trainer.window"] = torch.tensor(tr.window, dtype=torch.float64)
@@ -65,7 +66,7 @@ def save(tr: Trainer, path: str | Path) -> None:
         "format": FORMAT, "version": VERSION, "train_config": tr.cfg.to_dict(),
         "plant_config": tr.plant.to_dict(), "iteration": tr.iteration, "global_step": tr.global_step,
         "beta": tr.beta, "kl_coef": tr.kl_coef, "next_episode": tr.next_episode,
-        "obs_rms_count": tr.obs_rms.count, "numpy_rng": tr.rng.bit_generator.state,
+        "obs_rms_count": tr.obs_rms.count, "pending_count": tr.pending[2], "numpy_rng": tr.rng.bit_generator.state,
         "fleet_next_episode": tr.fleet.next_episode if tr.fleet is not None else None,
         "fleet_counters": [tr.fleet.guide_only, tr.fleet.steps_flown] if tr.fleet is not None else None,
     }
@@ -125,7 +126,7 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
             raise ValueError(f"state arrays do not match this trainer (e.g. {missing[0]!r})")
         for name, t in arrays.items():
             want = fresh[name]
-            resizable = name in ("trainer.pending_obs", "trainer.window") or name.startswith("queue.")
+            resizable = name == "trainer.window" or name.startswith("queue.")
             if t.dtype != want.dtype or (not resizable and t.shape != want.shape):
                 raise ValueError(f"{name}: shape {tuple(t.shape)} {t.dtype}, expected {tuple(want.shape)} {want.dtype}")
         holders = _array_holders(tr)
@@ -139,7 +140,8 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
             tr.fleet.guide_only, tr.fleet.steps_flown = (int(v) for v in meta["fleet_counters"])
         tr.guide_steps = arrays["trainer.guide_steps"].numpy().copy()
         tr.handover_tau = arrays["trainer.handover_tau"].numpy().copy()
-        tr.pending_obs = arrays["trainer.pending_obs"].numpy().copy()
+        tr.pending = (arrays["trainer.pending.mean"].numpy().copy(), arrays["trainer.pending.var"].numpy().copy(),
+                      int(meta["pending_count"]))
         tr.obs_rms = RunningMeanStd(arrays["trainer.obs_rms.mean"].numpy().copy(),
                                     arrays["trainer.obs_rms.var"].numpy().copy(), float(meta["obs_rms_count"]))
         tr.window = [float(v) for v in arrays["trainer.window"].tolist()]

@@ -89,6 +89,13 @@ def gaussian_kl(mean0: torch.Tensor, logstd0: torch.Tensor, mean1: torch.Tensor,
 
 
 # ----------------------------------------------------------------------- observation normalizer
+def moments(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """(mean, variance, count) over the rows of x: all a RunningMeanStd needs of a batch."""
+    if x.shape[0] == 0:
+        return np.zeros(x.shape[1]), np.zeros(x.shape[1]), 0
+    return x.mean(axis=0), x.var(axis=0), int(x.shape[0])
+
+
 @dataclass
 class RunningMeanStd:
     """Running mean and variance (parallel algorithm of Chan et al.), float64, as gymnasium's."""
@@ -102,9 +109,12 @@ class RunningMeanStd:
         return cls(np.zeros(dim), np.ones(dim))
 
     def update(self, x: np.ndarray) -> None:
-        if x.shape[0] == 0:
+        self.update_from_moments(*moments(x))
+
+    def update_from_moments(self, b_mean: np.ndarray, b_var: np.ndarray, b_n: int) -> None:
+        """Merge a batch given by its mean, variance and size (what update(x) merges)."""
+        if b_n == 0:
             return
-        b_mean, b_var, b_n = x.mean(axis=0), x.var(axis=0), x.shape[0]
         delta, tot = b_mean - self.mean, self.count + b_n
         m2 = self.var * self.count + b_var * b_n + delta**2 * self.count * b_n / tot
         self.mean, self.var, self.count = self.mean + delta * b_n / tot, m2 / tot, tot
@@ -319,7 +329,8 @@ class Trainer:
         self.global_step = 0
         self.iteration = 0
         self.window: list[float] = []                              # moving success of policy-flown episodes
-        self.pending_obs: np.ndarray = np.zeros((0, self.obs_dim))
+        # Moments of the last rollout's policy inputs, merged into obs_rms at the next iteration's start.
+        self.pending = moments(np.zeros((0, self.obs_dim)))
         self.guide = None
         self.use_fleet = cfg.guide != "none" and cfg.guide_fleet
         if cfg.guide == "policy" and not self.use_fleet:
@@ -421,7 +432,7 @@ class Trainer:
             next_value = agent.value(torch.as_tensor(self._critic_input(xn), dtype=torch.float32,
                                                      device=self.device)).cpu().numpy()
         buf["next_value"] = next_value
-        self.pending_obs = np.concatenate(raw_inputs) if raw_inputs else np.zeros((0, self.obs_dim))
+        self.pending = moments(np.concatenate(raw_inputs) if raw_inputs else np.zeros((0, self.obs_dim)))
         self.global_step += T * n
         if self.fleet is not None:                        # the guide's plant steps count too
             self.global_step += self.fleet.steps_flown
@@ -554,7 +565,7 @@ class Trainer:
         """One rollout + update + β step; returns the iteration's metrics (CleanRL names)."""
         t0 = time.perf_counter()
         step0 = self.global_step
-        self.obs_rms.update(self.pending_obs)          # stats of the previous rollout, frozen for this one
+        self.obs_rms.update_from_moments(*self.pending)   # stats of the previous rollout, frozen for this one
         buf, log = self.rollout()
         t1 = time.perf_counter()
         stats = self.update(buf)
