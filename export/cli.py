@@ -92,6 +92,18 @@ def _model_info(policy_path: str | None, policy: object | None, graph: object, p
         command=f"rajs-export c --policy POLICY.pt -o DIR --prefix {prefix}")
 
 
+def _plant_section(policy: object | None) -> dict | None:
+    """What `rajs-eval c:DIR / pil:DIR` checks against the plant it flies (None for an ONNX export)."""
+    if policy is None:
+        return None
+    from sim.terminal import ACTION_DIM, OBS_DIM
+    pc = policy.spec.plant_config  # type: ignore[attr-defined]
+    timing = pc.get("timing", {}) if isinstance(pc, dict) else {}
+    return {"control_period_s": timing.get("control_period_s") if isinstance(timing, dict) else None,
+            "obs_dim": OBS_DIM, "cmd_dim": ACTION_DIM,
+            "config_sha256": hashlib.sha256(json.dumps(pc, sort_keys=True).encode()).hexdigest()}
+
+
 def _estimate_line(est: object, budget_ms: float) -> str | None:
     from export import budget
     if est.ms_low is None and est.ms_high is None:  # type: ignore[attr-defined]
@@ -195,6 +207,7 @@ def cmd_c(a: argparse.Namespace) -> int:
                                         np.asarray(getattr(o, "bias", None) if getattr(o, "bias", None) is not None
                                                    else np.zeros(0)).size for o in g.ops)),
                   "ops": [getattr(o, "op", type(o).__name__) for o in g.ops]},
+        "plant": _plant_section(policy),
         "tile": cgen.TILE, "weights_sha256": cgen.weights_digest(g),
         "estimate_a53": {**est.to_dict(), "clock_hz": budget.CLOCK_HZ, "cpi_range": list(budget.CPI_RANGE),
                          "budget_ms": a.budget_ms},

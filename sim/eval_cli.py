@@ -9,9 +9,10 @@ import time
 
 from tqdm import tqdm
 
-from .atomic import OutputPathError, atomic_write, check_output_file
+from .atomic import OutputPathError, atomic_write, check_output_dir, check_output_file
 from .config import ConfigError, PlantConfig
-from .evaluate import baseline_factory, format_table, privileged_baseline_factory, run_episodes, table_iii
+from .evaluate import baseline_factory, format_table, privileged_baseline_factory
+from . import shard
 
 POLICIES = {
     "baseline": (baseline_factory, "PID baseline (reference trajectories + PID), wind unobserved"),
@@ -28,8 +29,10 @@ def build_parser() -> argparse.ArgumentParser:
                "turbulence, no sensor noise, no delay, no dispersions, no early termination, 0.1 s control period.")
     p.add_argument("--policy", default="baseline", metavar="NAME|FILE",
                    help="controller to fly: 'baseline' (PID baseline, wind unobserved), 'baseline-ff' (baseline "
-                        "with nominal-aerodynamics feed-forward, told the true wind) or a policy file "
-                        "(default: baseline)")
+                        "with nominal-aerodynamics feed-forward, told the true wind), a policy file, 'c:DIR' "
+                        "(the C that rajs-export c wrote to DIR, on this host), 'pil:DIR' (its aarch64 build "
+                        "under qemu, over a pipe each control period) or 'golden:FILE' (the torch golden "
+                        "reference of a policy file's C) (default: baseline)")
     p.add_argument("--episodes", type=int, default=1000, metavar="N",
                    help="episodes to fly, ids 0..N-1 (default: 1000)")
     p.add_argument("--seed", type=int, default=0, metavar="S",
@@ -39,7 +42,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write the statistics as JSON to FILE, atomically; its directory must exist "
                         "(default: none)")
     p.add_argument("--batch-size", type=int, default=4096, metavar="N",
-                   help="environments stepped at once; changes speed and memory, not results (default: 4096)")
+                   help="environments stepped at once (episode ids are flown in chunks of N); changes speed and "
+                        "memory, not results (default: 4096)")
+    p.add_argument("--workers", type=int, default=None, metavar="K",
+                   help="fly the chunks in K local processes; same results as 1 (default: 1)")
+    p.add_argument("--ray", metavar="ADDRESS",
+                   help="fly the chunks as Ray tasks: 'local' starts a cluster on this machine, 'auto' or "
+                        "'ray://host:port' joins one (needs pip install 'rajs[ray]'); same results as "
+                        "--workers 1; conflicts with --workers (default: no Ray)")
+    p.add_argument("--plots", metavar="DIR",
+                   help="write the figures (trajectories, terminal errors, success by initial state; with "
+                        "--compare also the actions) as PNG into DIR, created if missing (default: none)")
+    p.add_argument("--compare", metavar="NAME|FILE",
+                   help="with --plots: a second controller whose commands are drawn beside the first's from "
+                        "episode 0's initial state (paper Fig. 6) (default: none)")
     p.add_argument("--no-wind", action="store_true",
                    help="disable the mean wind; conflicts with --wind-max, --shear, --turbulence (default: wind on)")
     p.add_argument("--wind-max", type=float, metavar="MPS",
@@ -63,6 +79,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def check_conflicts(args: argparse.Namespace) -> None:
     """Flags that would be silently ignored together are refused (ValueError)."""
+    if args.ray is not None and args.workers is not None:
+        raise ValueError("--ray conflicts with --workers (Ray schedules the chunks on the cluster's CPUs)")
+    if args.compare is not None and args.plots is None:
+        raise ValueError("--compare needs --plots DIR (it only draws a figure)")
     if args.no_wind:
         given = [f for f, on in (("--wind-max", args.wind_max is not None), ("--shear", args.shear),
                                  ("--turbulence", args.turbulence)) if on]
@@ -121,48 +141,94 @@ def write_json_atomic(path: str, data: dict) -> None:
     atomic_write(path, lambda f: f.write((json.dumps(data, indent=2) + "\n").encode()), suffix=".json")
 
 
+def _resolve(name: str, cfg: PlantConfig, resolve, flag: str):
+    if name in POLICIES:
+        return POLICIES[name]
+    resolved = resolve(name, cfg) if resolve is not None else None
+    if resolved is None:
+        raise ValueError(f"{flag}: unknown policy {name!r}; choose from {sorted(POLICIES)}"
+                         + (" or a policy file" if resolve is not None else ""))
+    return resolved
+
+
 def main(argv: list[str] | None = None, resolve=None) -> int:
     """resolve(name, config) -> (factory, description) or None: how a caller above sim/ (train/, which
-    owns the policy file) adds controllers named by a path; sim/ itself knows only the baselines."""
+    owns the policy file, export/, which owns the C) adds controllers named by a path. It must be a
+    module-level function: --workers and --ray send it to other processes by name."""
     args = build_parser().parse_args(argv)
     try:
         check_conflicts(args)
-        if args.json:
-            try:
-                check_output_file(args.json)
-            except OutputPathError as e:
-                raise ValueError(f"--json: {e}") from None
-        cfg = config_from_args(args)
-        resolved = resolve(args.policy, cfg) if resolve is not None and args.policy not in POLICIES else None
-        if args.policy not in POLICIES and resolved is None:
-            raise ValueError(f"--policy: unknown policy {args.policy!r}; choose from {sorted(POLICIES)}"
-                             + (" or a policy file" if resolve is not None else ""))
         if args.episodes < 1:
             raise ValueError(f"--episodes: must be >= 1, got {args.episodes}")
         if args.seed < 0:
             raise ValueError(f"--seed: must be >= 0, got {args.seed}")
         if args.batch_size < 1:
             raise ValueError(f"--batch-size: must be >= 1, got {args.batch_size}")
-    except (ValueError, ConfigError) as exc:
+        workers = 1 if args.workers is None else args.workers
+        if workers < 1:
+            raise ValueError(f"--workers: must be >= 1, got {workers}")
+        if args.json:
+            try:
+                check_output_file(args.json)
+            except OutputPathError as e:
+                raise ValueError(f"--json: {e}") from None
+        if args.plots:
+            try:
+                check_output_dir(args.plots)
+            except OutputPathError as e:
+                raise ValueError(f"--plots: {e}") from None
+        cfg = config_from_args(args)
+        factory, description = _resolve(args.policy, cfg, resolve, "--policy")
+        compare = _resolve(args.compare, cfg, resolve, "--compare") if args.compare else None
+        if args.ray is not None:
+            shard.ray_connect(args.ray)
+    except (ValueError, ConfigError, shard.RayUnavailable) as exc:
         print(f"rajs-eval: error: {exc}", file=sys.stderr)
         return 2
-    factory, description = resolved if resolved is not None else POLICIES[args.policy]
     t0 = time.perf_counter()
-    with tqdm(total=args.episodes, unit="ep", disable=args.no_progress, file=sys.stderr) as bar:
-        results = run_episodes(cfg, factory, args.episodes, args.seed, args.batch_size, progress=bar.update)
-    stats = table_iii(results)
+    work = shard.chunks(cfg, args.policy, resolve, args.seed, args.episodes, args.batch_size)
+    where = f"Ray cluster {args.ray}" if args.ray is not None else f"{workers} local process" + "es" * (workers > 1)
+    try:
+        with tqdm(total=args.episodes, unit="ep", disable=args.no_progress, file=sys.stderr,
+                  desc=f"{args.policy} on {where}") as bar:
+            if args.ray is not None:
+                acc = shard.run_ray(work, progress=bar.update)
+            else:
+                acc = shard.run_local(work, workers, progress=bar.update)
+    except RuntimeError as exc:          # e.g. a crashed or hung PIL process: not a policy failure
+        print(f"rajs-eval: error: {args.policy}: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if args.ray is not None:
+            shard.ray_disconnect()
+    elapsed = time.perf_counter() - t0
+    stats = acc.to_dict()
     stats["policy"] = args.policy
     stats["seed"] = args.seed
     stats["wind"] = cfg.wind.enabled
     stats["plant"] = plant_options(cfg)
+    if "loop_round_trip" in stats:
+        lp = stats["loop_round_trip"]
+        description += (f"\n  round trip per exchange ({lp['rows_per_exchange']} controllers): mean "
+                        f"{lp['mean_ms']:.3f} ms, max {lp['max_ms']:.3f} ms over {lp['exchanges']} exchanges")
     print(format_table(stats, f"{args.policy}: {description}\n  plant: {stats['plant']}\n"
-                              f"  seed {args.seed}, {time.perf_counter() - t0:.1f} s"))
+                              f"  seed {args.seed}, {elapsed:.1f} s on {where} "
+                              f"({args.episodes / elapsed:,.0f} episodes/s)"))
     if args.json:
         try:
             write_json_atomic(args.json, stats)
         except OSError as e:
             print(f"rajs-eval: error: --json: {args.json}: cannot write: {e.strerror or e}", file=sys.stderr)
             return 1
+    if args.plots:
+        from .eval_plots import write_all
+        try:
+            paths = write_all(args.plots, cfg, acc, args.policy, factory, args.seed,
+                              (args.compare, compare[0]) if compare else None)
+        except OSError as e:
+            print(f"rajs-eval: error: --plots: {args.plots}: cannot write: {e.strerror or e}", file=sys.stderr)
+            return 1
+        print("wrote " + ", ".join(paths))
     return 0
 
 

@@ -9,7 +9,7 @@ import numpy as np
 from .baseline import BaselineController
 from .config import PlantConfig
 from .core import RocketCore
-from .terminal import CONSTRAINED_NAMES, Reason
+from .stats import EvalStats
 
 
 class Policy(Protocol):
@@ -36,72 +36,89 @@ def privileged_baseline_factory(config: PlantConfig, n: int) -> BaselineControll
     return BaselineController(config, n, wind_feedforward=True)
 
 
+def fly(core: RocketCore, policy: "Policy | None", on_step: Callable[[np.ndarray], None] | None = None) -> None:
+    """Step `core` until every episode has ended, with `policy` (None: the plant's built-in baseline).
+    on_step(applied) sees the command each step applied (for recording trajectories and actions)."""
+    n = core.num_envs
+    obs = core.observation()
+    builtin = np.ones(n, dtype=bool) if policy is None else None
+    zeros = np.zeros((n, 4))
+    while not core.done.all():
+        if policy is None:
+            obs, *_ = core.step(zeros, use_baseline=builtin)
+        else:
+            # The wind is unobserved: only a policy that declares itself privileged is told it.
+            wind = core.wind_mps if getattr(policy, "privileged", False) else None
+            obs, *_ = core.step(policy.act(obs, applied=core.applied, wind=wind))
+        if on_step is not None:
+            on_step(core.applied)
+
+
 def run_episodes(config: PlantConfig, factory: PolicyFactory, episodes: int, seed: int,
-                 batch_size: int = 4096, progress: Callable[[int], None] | None = None) -> dict[str, np.ndarray]:
-    """Fly episodes (seed, 0..episodes−1) in chunks; returns per-episode results concatenated."""
+                 batch_size: int = 4096, progress: Callable[[int], None] | None = None,
+                 first_episode: int = 0, on_policy: Callable[[object], None] | None = None) -> dict[str, np.ndarray]:
+    """Fly episodes (seed, first_episode .. first_episode+episodes−1) in chunks; returns per-episode
+    results concatenated, with each episode's initial observation as `initial_obs`. A controller with a
+    close() (a PIL process) is closed after its chunk, also on an error; on_policy(controller) sees
+    each chunk's controller after its flight (for its timing)."""
     if episodes < 1:
         raise ValueError(f"episodes: must be >= 1, got {episodes}")
     if batch_size < 1:
         raise ValueError(f"batch_size: must be >= 1, got {batch_size}")
     parts: list[dict[str, np.ndarray]] = []
-    for start in range(0, episodes, batch_size):
-        n = min(batch_size, episodes - start)
+    for start in range(first_episode, first_episode + episodes, batch_size):
+        n = min(batch_size, first_episode + episodes - start)
         core = RocketCore(config, n)
-        obs = core.reset(seed, np.arange(start, start + n))
+        initial = core.reset(seed, np.arange(start, start + n)).copy()
         policy = factory(config, n)
-        builtin = np.ones(n, dtype=bool) if policy is None else None
-        zeros = np.zeros((n, 4))
-        while not core.done.all():
-            if policy is None:
-                obs, *_ = core.step(zeros, use_baseline=builtin)
-            else:
-                # The wind is unobserved: only a policy that declares itself privileged is told it.
-                wind = core.wind_mps if getattr(policy, "privileged", False) else None
-                obs, *_ = core.step(policy.act(obs, applied=core.applied, wind=wind))
-        parts.append(core.episode_results(np.arange(n)))
+        try:
+            fly(core, policy)
+        finally:
+            close = getattr(policy, "close", None)
+            if close is not None:
+                close()
+        if on_policy is not None:
+            on_policy(policy)
+        res = core.episode_results(np.arange(n))
+        res["initial_obs"] = initial
+        parts.append(res)
         if progress is not None:
             progress(n)
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
 def table_iii(results: dict[str, np.ndarray]) -> dict:
-    """Statistics shaped like Table III: rates over all episodes, constraints within landings."""
-    n = results["reason"].size
-    landed = results["landed"]
-    termination = {r.name.lower(): float((results["reason"] == r).mean()) for r in Reason if r != Reason.RUNNING}
-    constraints = {}
-    for k, name in enumerate(CONSTRAINED_NAMES):
-        if landed.any():
-            e = results["normalized_error"][landed, k]
-            p = results["physical_error"][landed, k]
-            constraints[name] = {"satisfaction_rate": float((e <= 1.0).mean()),
-                                 "p99_error": float(np.percentile(p, 99))}
-        else:
-            constraints[name] = {"satisfaction_rate": None, "p99_error": None}
-    return {
-        "episodes": int(n),
-        "success_rate": float(results["success"].mean()),
-        "landing_rate": float(landed.mean()),
-        "termination": termination,
-        "constraints": constraints,
-        "f2": float(results["f2"].mean()),
-    }
+    """Statistics shaped like Table III (sim.stats.EvalStats): rates over all episodes with 95 % Wilson
+    intervals, constraints within landings."""
+    return EvalStats.from_results(results).to_dict()
+
+
+def _ci(ci) -> str:
+    return f"[{ci[0]:.4f}, {ci[1]:.4f}]" if ci else ""
 
 
 def format_table(stats: dict, title: str) -> str:
     units = {"x": "m", "z": "m", "vx": "m/s", "vy": "m/s", "vz": "m/s", "pitch": "deg", "yaw": "deg",
              "pitch_rate": "deg/s", "yaw_rate": "deg/s"}
-    lines = [title, f"  episodes       {stats['episodes']}",
-             f"  success rate   {stats['success_rate']:.4f}   (touchdown with every Table I tolerance met)",
-             f"  landing rate   {stats['landing_rate']:.4f}   (touchdown at any speed)",
+    lines = [title, f"  episodes       {stats['episodes']}          95 % Wilson interval",
+             f"  success rate   {stats['success_rate']:.4f}   {_ci(stats['success_rate_ci95'])}   "
+             "(touchdown with every Table I tolerance met)",
+             f"  landing rate   {stats['landing_rate']:.4f}   {_ci(stats['landing_rate_ci95'])}   "
+             "(touchdown at any speed)",
              "  termination (fraction of all episodes)"]
-    lines += [f"    {k:<18} {v:.4f}" for k, v in stats["termination"].items()]
-    lines.append("  within landings        satisfaction   p99 error   (satisfaction: fraction within the Table I "
-                 "tolerance; p99: 99th percentile of |error|)")
+    lines += [f"    {k:<18} {v:.4f}   {_ci(stats['termination_ci95'][k])}" for k, v in stats["termination"].items()]
+    lines.append("  within landings        satisfaction   95 % interval      p99 error   (satisfaction: fraction "
+                 "within the Table I tolerance; p99: 99th percentile of |error|, ±0.5 %)")
     for name, c in stats["constraints"].items():
         if c["satisfaction_rate"] is None:
-            lines.append(f"    {name:<12} {'-':>12}   {'-':>9}")
+            lines.append(f"    {name:<12} {'-':>12}   {'-':>16}   {'-':>9}")
         else:
-            lines.append(f"    {name:<12} {c['satisfaction_rate']:>12.4f}   {c['p99_error']:>9.4f} {units[name]}")
+            lines.append(f"    {name:<12} {c['satisfaction_rate']:>12.4f}   {_ci(c['satisfaction_rate_ci95']):>16}"
+                         f"   {c['p99_error']:>9.4f} {units[name]}")
     lines.append(f"  F2 (mean second-order fluctuation)  {stats['f2']:.5f}")
+    rows = [r for r in stats["by_start"]["radius"] if r["episodes"]]
+    if rows:
+        lines.append("  success by initial horizontal distance |r0|: " + ", ".join(
+            f"{r['r0_m'][0]:g}-{'' if r['r0_m'][1] is None else format(r['r0_m'][1], 'g')} m "
+            f"{r['success_rate']:.3f}" for r in rows))
     return "\n".join(lines)

@@ -15,22 +15,23 @@ from .atomic import atomic_write
 from .config import PlantConfig
 from .core import RocketCore
 from .eval_cli import POLICIES
+from .evaluate import PolicyFactory, fly
 
 
-def record(config: PlantConfig, policy: str, episodes: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(T, N, 13) observations (frozen after the end), (N,) success, (N,) steps flown."""
-    factory, _ = POLICIES[policy]
+def record(config: PlantConfig, policy: "str | PolicyFactory", episodes: int, seed: int,
+           actions: list | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(T, N, 13) observations (frozen after the end), (N,) success, (N,) steps flown; the applied
+    commands of every step are appended to `actions` if given."""
+    factory = POLICIES[policy][0] if isinstance(policy, str) else policy
     core = RocketCore(config, episodes)
-    obs = core.reset(seed)
-    ctl = factory(config, episodes)
-    frames = [obs.copy()]
-    while not core.done.all():
-        if ctl is None:
-            obs, *_ = core.step(np.zeros((episodes, 4)), use_baseline=np.ones(episodes, bool))
-        else:
-            wind = core.wind_mps if getattr(ctl, "privileged", False) else None
-            obs, *_ = core.step(ctl.act(obs, applied=core.applied, wind=wind))
-        frames.append(obs.copy())
+    frames = [core.reset(seed).copy()]
+
+    def on_step(applied: np.ndarray) -> None:
+        frames.append(core.observation().copy())
+        if actions is not None:
+            actions.append(applied.copy())
+
+    fly(core, factory(config, episodes), on_step)
     res = core.episode_results(np.arange(episodes))
     return np.array(frames), res["success"], core.steps.copy()
 

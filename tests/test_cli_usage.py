@@ -12,7 +12,8 @@ import pytest
 
 from export import cli as export_cli
 from sim import atomic, eval_cli as sim_eval_cli
-from train import eval_cli, policy as P
+from export import eval_cli
+from train import policy as P
 from tests.export_helpers import DEFAULT_POLICY
 
 
@@ -118,7 +119,9 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     """Any evaluation, policy load or export fails the test: the path check must come first."""
     from export import onnx_export
     from train import policy
-    monkeypatch.setattr(sim_eval_cli, "run_episodes", _must_not_run)
+    from sim import shard
+    monkeypatch.setattr(shard, "run_local", _must_not_run)
+    monkeypatch.setattr(shard, "run_ray", _must_not_run)
     monkeypatch.setattr(onnx_export, "to_onnx", _must_not_run)
     monkeypatch.setattr(policy, "load", _must_not_run)
     monkeypatch.setattr(policy, "untrained", _must_not_run)
@@ -237,7 +240,9 @@ def test_eval_checks_json_before_loading_a_policy_file(tmp_path: Path, monkeypat
                                                        capsys: pytest.CaptureFixture[str]) -> None:
     from train import controller
     monkeypatch.setattr(controller, "policy_factory", _must_not_run)
-    monkeypatch.setattr(sim_eval_cli, "run_episodes", _must_not_run)
+    from sim import shard
+    monkeypatch.setattr(shard, "run_local", _must_not_run)
+    monkeypatch.setattr(shard, "run_ray", _must_not_run)
     assert eval_cli.main(["--policy", str(DEFAULT_POLICY), "--episodes", "2", "--json", str(tmp_path)]) == 2
     _one_line_error(capsys.readouterr().err, "rajs-eval", "--json", str(tmp_path), "is a directory")
     assert list(tmp_path.iterdir()) == []

@@ -291,7 +291,7 @@ def test_non_finite_loss_stops_naming_the_iteration():
 
 # ----------------------------------------------------------------------------------- CLI
 def test_cli_smoke_run_writes_an_inspectable_run_folder_and_the_policy_flies(tmp_path, capsys):
-    from train.eval_cli import main as eval_main
+    from export.eval_cli import main as eval_main
 
     out = tmp_path / "run"
     rc = train_main(["--preset", "ppo-rajs", "--steps", "6000", "--out", str(out), "--no-progress",
@@ -338,7 +338,7 @@ def test_cli_refuses_a_non_empty_out_and_a_file(tmp_path, capsys):
 
 
 def test_rajs_eval_says_a_directory_is_not_a_policy_file(tmp_path, capsys):
-    from train.eval_cli import main as eval_main
+    from export.eval_cli import main as eval_main
 
     assert eval_main(["--policy", str(tmp_path), "--episodes", "1", "--no-progress"]) == 2
     assert "is a directory" in capsys.readouterr().err
@@ -428,3 +428,24 @@ def test_plot_draws_learning_curves_from_run_folders(tmp_path):
     assert plot_main([str(out), "--f2", "--max-steps", "1e9", "-o", str(png)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert plot_main([str(tmp_path / "missing"), "-o", str(png)]) == 2
+
+
+def test_landing_shaping_adds_the_bonus_and_the_constraint_sum_on_landings_only():
+    from sim.terminal import Reason
+    tr = Trainer(tiny("ppo-rajs", success_bonus=2.0, constraint_reward=0.5))
+    core = tr.core
+    idx = np.array([0, 1, 2])
+    target = np.zeros(13)
+    target[4], target[6] = -0.5, 90.0                     # every constrained state on target
+    tilted = target.copy()
+    tilted[6] = 90.0 + 2 * 3.0                            # pitch off by two tolerances: landed, no success
+    core.terminal_obs[idx] = np.stack([target, tilted, target])
+    core.reason[idx] = [Reason.LANDED, Reason.LANDED, Reason.FUEL_EXHAUSTION]
+    core.done[idx] = True
+    extra = tr._landing_shaping(idx)
+    b, p = tr.plant.reward.b, tr.plant.reward.p
+    # the on-target landing: vy's normalized error is 0 at its centre, so Σ log(1 + p·e) = 0
+    assert extra[0] == pytest.approx(2.0 + 0.5 * b)
+    assert extra[1] == pytest.approx(0.5 * (b - math.log1p(p * 2.0)))
+    assert extra[2] == 0.0 and (extra[3:] == 0.0).all()
+    assert (Trainer(tiny("ppo-rajs"))._landing_shaping(idx) == 0.0).all()      # the paper's reward: no terms

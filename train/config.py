@@ -127,6 +127,14 @@ class TrainConfig:
     """"terminal" (the paper's: zero until the end, log-proximity on landings) or "track" (PPO-Track)."""
     track_coef: float = 0.05
     """Weight per second of flight of the quadratic tracking penalty (reward = "track")."""
+    success_bonus: float = 0.0
+    """Added to the terminal reward of a successful landing (0: the paper's reward). A deviation: the
+    paper's log(1 + p·max e) changes by < 0.1 between 1 and 2 tolerances, so crossing into success
+    carries almost no signal; docs/training.md gives the evidence."""
+    constraint_reward: float = 0.0
+    """Weight w of w·max(b − Σ_i log(1 + p·e_i), 0) added on landings (0: the paper's reward). The sum over
+    the nine constraints sees every constraint, where max e sees only the worst one (a landing tilted 5°
+    scores like an upright one while a lateral error dominates); it is zero unless all are near tolerance."""
     early_termination: bool = True
     """End episodes from which success is kinematically impossible (y <= y_min(vy))."""
     torch_threads: int = 2
@@ -162,6 +170,7 @@ class TrainConfig:
             if not getattr(self, name) > 0:
                 bad(name, f"must be > 0, got {getattr(self, name)}")
         for name in ("ent_coef", "vf_coef", "kl_coef_init", "smooth_coef", "track_coef", "guide_horizon_max_s",
+                     "success_bonus", "constraint_reward",
                      "anneal_step", "checkpoint_minutes", "handover_min_s"):
             if getattr(self, name) < 0:
                 bad(name, f"must be >= 0, got {getattr(self, name)}")

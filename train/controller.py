@@ -14,6 +14,14 @@ import torch
 from . import policy as pf
 
 
+# torch's CPU matmul picks other kernels for very small batches, and their rounding differs in the last
+# bit (measured here: batches of 1-10 rows differ from the same rows inside a larger batch, 11 and more
+# agree). The forward is therefore always run on at least MIN_ROWS rows, padded with zeros, so that an
+# episode's commands do not depend on how many other episodes share its batch (rajs-eval's split
+# invariance; tests/test_eval_scale.py).
+MIN_ROWS = 64
+
+
 class PolicyController:
     """Batched sim policy (the `sim.evaluate.Policy` protocol) over a policy file."""
 
@@ -35,8 +43,11 @@ class PolicyController:
     def network(self, obs: np.ndarray, applied: np.ndarray) -> np.ndarray:
         """The network's clipped output for (N, 13) observations and (N, 4) applied commands."""
         x = np.concatenate([obs, applied], axis=1) if self.incremental else obs
+        n = x.shape[0]
+        if n < MIN_ROWS:
+            x = np.concatenate([x, np.zeros((MIN_ROWS - n, x.shape[1]))])
         with torch.inference_mode():
-            return self.module(torch.as_tensor(x, dtype=torch.float32)).double().numpy()
+            return self.module(torch.as_tensor(x, dtype=torch.float32)).double().numpy()[:n]
 
     def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
         """Commands (N, 4). `applied` (the plant's applied command) replaces the held one if given, so a

@@ -410,6 +410,8 @@ class Trainer:
             _, reward, terminated, truncated, info = core.step(cmd, use_baseline=use_baseline)
             if self.track_ref is not None:
                 reward = reward + np.where(flying, self._tracking_penalty(obs), 0.0)
+            if (cfg.success_bonus or cfg.constraint_reward) and terminated.any():
+                reward = reward + self._landing_shaping(np.flatnonzero(terminated))
             ended = terminated | truncated
             boot = np.zeros(n)
             if truncated.any():
@@ -440,6 +442,16 @@ class Trainer:
             log.guide_only += self.fleet.guide_only
             self.fleet.guide_only = 0
         return buf, log
+
+    def _landing_shaping(self, idx: np.ndarray) -> np.ndarray:
+        """The optional terms added on landings (zero by default, see TrainConfig.success_bonus and
+        constraint_reward): bonus·I(success) + w·max(b − Σ_i log(1 + p·e_i), 0), as an (N,) array."""
+        cfg, rew = self.cfg, self.plant.reward
+        res = self.core.episode_results(idx)
+        near = np.maximum(rew.b - np.log1p(rew.p * res["normalized_error"]).sum(axis=1), 0.0)
+        extra = np.zeros(self.core.num_envs)
+        extra[idx] = np.where(res["landed"], cfg.success_bonus * res["success"] + cfg.constraint_reward * near, 0.0)
+        return extra
 
     def _finish(self, idx: np.ndarray, log: EpisodeLog, reward: np.ndarray) -> None:
         """Record the episodes that ended in environments idx, then start new ones there."""

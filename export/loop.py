@@ -1,0 +1,303 @@
+"""Controllers in the loop for `rajs-eval`: the generated C flying the plant.
+
+- `c:DIR`      the folder `rajs-export c` wrote, built for this host and called through cffi (software
+               in the loop): each control period the plant's observation goes in as float32, the C step
+               function (NAME_step, which applies the increments of an incremental policy itself) returns
+               the command.
+- `pil:DIR`    the same folder cross-compiled for aarch64 (`-mcpu=cortex-a53`, static) and run under
+               `qemu-aarch64 -cpu cortex-a53` as a separate process; every control period the plant sends
+               the observations over a pipe and waits for the commands (the harness is
+               templates/harness_pil.c.j2). Our stand-in for the paper's hardware-in-the-loop test. Each
+               exchange must be answered within one control period, or the run stops with "hung"
+               (and a dead process with its exit status), reported as a PIL failure, not a policy one.
+               Rows are sent in exchanges of at most PIL_ROWS controllers, each a vehicle of its own.
+- `golden:FILE` the torch golden reference (`export.golden`) of a policy file's graph: the specification
+               the C is checked against, flying the plant, so that C and PIL episodes can be compared
+               with it bit for bit.
+
+This module sits in export/, the top of the import chain (sim ← train ← export), because it needs all
+three: the plant's evaluation (sim), the policy file (train) and the C (export).
+"""
+
+from __future__ import annotations
+
+import atexit
+import functools
+import hashlib
+import json
+import os
+import selectors
+import shutil
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from export import cbuild
+
+PIL_ROWS = 64                  # controllers per exchange with the PIL process (each answered in one period)
+PIL_MAX_ROWS = 8192            # controllers one PIL process holds (the harness's state array)
+PIL_START_S = 10.0             # allowance for qemu's start-up before the first reply
+
+
+class LoopError(ValueError):
+    """A controller folder or file that cannot fly the plant; the message names it and the problem."""
+
+
+class PILError(RuntimeError):
+    """The PIL process crashed, hung or answered garbage (a PIL failure, not a policy failure)."""
+
+
+@dataclass(frozen=True)
+class CFolder:
+    path: Path
+    prefix: str
+    manifest: dict
+    digest: str                       # of the .c and .h, for build caching
+
+
+def read_folder(spec: str, config) -> CFolder:
+    """Validate a `rajs-export c` folder for flying `config`'s plant (LoopError names what is wrong)."""
+    kind, _, name = spec.partition(":")
+    d = Path(name)
+    if not name or not d.is_dir():
+        raise LoopError(f"--policy {kind}:DIR: {name or '(empty)'} is not a directory")
+    manifests = sorted(d.glob("*_manifest.json"))
+    if len(manifests) != 1:
+        raise LoopError(f"--policy {kind}:{name}: expected one NAME_manifest.json (the folder `rajs-export c` "
+                        f"writes), found {len(manifests)}")
+    try:
+        manifest = json.loads(manifests[0].read_text())
+        prefix = manifest["prefix"]
+        files = manifest["files"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise LoopError(f"--policy {kind}:{name}: {manifests[0].name} is not a rajs-export manifest ({e})") from None
+    h = hashlib.sha256()
+    for fname in (f"{prefix}.c", f"{prefix}.h"):
+        p = d / fname
+        if not p.is_file():
+            raise LoopError(f"--policy {kind}:{name}: {fname} is missing")
+        text = p.read_text()
+        if files.get(fname) != hashlib.sha256(text.encode()).hexdigest():
+            raise LoopError(f"--policy {kind}:{name}: {fname} does not match its manifest (edited after the export?)")
+        h.update(text.encode())
+    if f"{prefix}_step(" not in (d / f"{prefix}.h").read_text():
+        raise LoopError(f"--policy {kind}:{name}: the C has no step function (exported from an ONNX graph); "
+                        f"export it from the policy file: rajs-export c --policy FILE -o DIR")
+    plant = manifest.get("plant") or {}
+    period = plant.get("control_period_s")
+    if period is not None and abs(period - config.timing.control_period_s) > 1e-12:
+        raise LoopError(f"--policy {kind}:{name}: exported for a {period:g} s control period, the plant runs at "
+                        f"{config.timing.control_period_s:g} s")
+    if plant.get("obs_dim") not in (None, 13) or plant.get("cmd_dim") not in (None, 4):
+        raise LoopError(f"--policy {kind}:{name}: made for another plant (observations {plant.get('obs_dim')}, "
+                        f"commands {plant.get('cmd_dim')}; this plant has 13 and 4)")
+    return CFolder(d.resolve(), prefix, manifest, h.hexdigest())
+
+
+def _scratch() -> Path:
+    d = Path(tempfile.mkdtemp(prefix="rajs-loop-"))
+    atexit.register(shutil.rmtree, d, True)
+    return d
+
+
+@functools.lru_cache(maxsize=8)
+def _host_lib(path: str, prefix: str, digest: str) -> cbuild.HostLib:
+    so = cbuild.build_shared(Path(path), prefix, _scratch() / f"lib{prefix}.so", step=True)
+    return cbuild.HostLib(so, prefix, 0, 0, step=True)
+
+
+@functools.lru_cache(maxsize=8)
+def _pil_exe(path: str, prefix: str, digest: str) -> str:
+    cc = cbuild.a53_gcc("-O2")
+    out = _scratch() / f"{prefix}_pil"
+    obj = out.with_suffix(".policy.o")
+    cbuild.compile_object(cc, Path(path) / f"{prefix}.c", obj, cbuild.STRICT)
+    main = out.parent / f"{prefix}_pil_main.c"
+    main.write_text(cbuild._render_harness("harness_pil.c.j2", prefix, True))
+    cbuild.run([*cc.cmd, *cc.flags, "-static", "-I", path, str(main), str(obj), "-o", str(out)])
+    return str(out)
+
+
+class CController:
+    """The generated step function on this host (cffi): one NAME_state per environment."""
+
+    privileged = False
+
+    def __init__(self, lib: cbuild.HostLib, n: int) -> None:
+        self.lib, self.n = lib, n
+        self.states = lib.new_states(n)
+        lib.reset(self.states, np.ones(n, bool))
+        self.active = np.ones(n, dtype=bool)
+
+    def reset(self, env_indices: np.ndarray | None = None) -> None:
+        mask = np.zeros(self.n, bool)
+        mask[slice(None) if env_indices is None else env_indices] = True
+        self.lib.reset(self.states, mask)
+
+    def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
+        cmd, _ = self.lib.step(self.states, np.asarray(obs, np.float32), self.active)
+        return cmd.astype(np.float64)
+
+
+class PILController:
+    """The aarch64 build under qemu as a separate process, one exchange per PIL_ROWS rows per period."""
+
+    privileged = False
+
+    def __init__(self, exe: str, n: int, period_s: float, timeout_s: float | None = None) -> None:
+        self.n, self.period_s = n, period_s
+        self.timeout_s = period_s if timeout_s is None else timeout_s
+        if n > PIL_MAX_ROWS:
+            raise ValueError(f"a PIL process serves at most {PIL_MAX_ROWS} controllers (--batch-size)")
+        self.proc = self._start(exe)
+        self.ops = np.full(n, 2, np.uint8)                                  # reset on the first step
+        self.round_trips: list[float] = []
+        self.steps = 0
+        self.started = False
+
+    @staticmethod
+    def _start(exe: str) -> subprocess.Popen:
+        return subprocess.Popen([*cbuild.qemu_cmd(), exe], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, bufsize=0)
+
+    def reset(self, env_indices: np.ndarray | None = None) -> None:
+        self.ops[slice(None) if env_indices is None else env_indices] = 2
+
+    def _fail(self, proc: subprocess.Popen, what: str) -> PILError:
+        code = proc.poll()
+        err = b""
+        if code is not None and proc.stderr is not None:
+            err = proc.stderr.read() or b""
+        detail = f"exited with status {code}" if code is not None else what
+        self.close()
+        tail = err.decode(errors="replace").strip().splitlines()
+        return PILError(f"PIL process {detail} at control step {self.steps}" + (f": {tail[-1]}" if tail else ""))
+
+    def _read(self, proc: subprocess.Popen, size: int, deadline: float) -> bytes:
+        buf = bytearray()
+        fd = proc.stdout.fileno()
+        with selectors.DefaultSelector() as sel:
+            sel.register(fd, selectors.EVENT_READ)
+            while len(buf) < size:
+                left = deadline - time.perf_counter()
+                if left <= 0 or not sel.select(left):
+                    raise self._fail(proc, f"hung: no reply within {deadline - self._sent:.3f} s")
+                chunk = os.read(fd, size - len(buf))
+                if not chunk:
+                    raise self._fail(proc, "closed its output")
+                buf += chunk
+        return bytes(buf)
+
+    def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
+        obs32 = np.ascontiguousarray(obs, dtype=np.float32)
+        cmd = np.zeros((self.n, 4), np.float64)
+        proc = self.proc
+        for a in range(0, self.n, PIL_ROWS):
+            b = min(a + PIL_ROWS, self.n)
+            rows = b - a
+            msg = np.array([a, rows], np.int32).tobytes() + self.ops[a:b].tobytes() + obs32[a:b].tobytes()
+            self._sent = time.perf_counter()
+            try:
+                proc.stdin.write(msg)
+            except (BrokenPipeError, OSError):
+                raise self._fail(proc, "closed its input") from None
+            allowance = 0.0 if self.started else PIL_START_S
+            reply = self._read(proc, rows * 16 + rows * 4, self._sent + self.timeout_s + allowance)
+            if self.started:
+                self.round_trips.append(time.perf_counter() - self._sent)
+            self.started = True
+            cmd[a:b] = np.frombuffer(reply[:rows * 16], np.float32).reshape(rows, 4)
+        self.ops[:] = 1
+        self.steps += 1
+        return cmd
+
+    def timing(self) -> dict:
+        rt = np.array(self.round_trips)
+        return {"exchanges": int(rt.size), "total_s": float(rt.sum()), "max_s": float(rt.max()) if rt.size else 0.0,
+                "rows_per_exchange": min(PIL_ROWS, self.n)}
+
+    def close(self) -> None:
+        proc = self.proc
+        if proc.poll() is None:
+            try:
+                proc.stdin.write(np.zeros(2, np.int32).tobytes())
+                proc.stdin.close()
+                proc.wait(timeout=2)
+            except (OSError, ValueError, subprocess.TimeoutExpired):
+                proc.kill()
+                proc.wait()
+        for f in (proc.stdin, proc.stdout, proc.stderr):
+            try:
+                f.close()
+            except OSError:
+                pass
+
+
+class GoldenLoop:
+    """The torch golden reference of a policy file's graph, with the C step function's semantics."""
+
+    privileged = False
+
+    def __init__(self, graph, action_mode, n: int) -> None:
+        from export import golden
+        self.ref = golden.Controller(graph, action_mode.incremental, action_mode.k,
+                                     np.array(action_mode.reset_action), n, handover_mode=action_mode.handover)
+
+    def reset(self, env_indices: np.ndarray | None = None) -> None:
+        mask = None
+        if env_indices is not None:
+            mask = np.zeros(self.ref.applied.shape[0], bool)
+            mask[env_indices] = True
+        self.ref.reset(mask)
+
+    def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
+        cmd, _ = self.ref.step(np.asarray(obs, np.float32))
+        return cmd.astype(np.float64)
+
+
+@functools.lru_cache(maxsize=8)
+def _golden_graph(path: str, mtime_ns: int):
+    from export import graph as G, onnx_export
+    from train import policy as pf
+    policy = pf.load(path)
+    return G.read_model(onnx_export.to_onnx(policy, dynamo=False)), policy.spec
+
+
+def resolve(name: str, config):
+    """rajs-eval's controllers above train/: c:DIR, pil:DIR, golden:FILE; everything else is train's."""
+    if name.startswith(("c:", "pil:")):
+        folder = read_folder(name, config)
+        tag = name.partition(":")[0]
+        try:
+            if tag == "c":
+                lib = _host_lib(str(folder.path), folder.prefix, folder.digest)
+                return ((lambda cfg, n: CController(lib, n)),
+                        f"generated C in {folder.path} on this host (cffi), prefix {folder.prefix}")
+            missing = [t for t in ("aarch64-linux-gnu-gcc", "qemu-aarch64") if shutil.which(t) is None]
+            if missing:
+                raise LoopError(f"--policy {name}: needs {' and '.join(missing)} (scripts/setup.sh installs them)")
+            exe = _pil_exe(str(folder.path), folder.prefix, folder.digest)
+        except cbuild.BuildError as e:
+            first = (str(e).strip().splitlines() or ["build failed"])[0]
+            raise LoopError(f"--policy {name}: the C failed to build: {first}") from None
+        period = config.timing.control_period_s
+        return ((lambda cfg, n: PILController(exe, n, period)),
+                f"generated C in {folder.path}, aarch64 build under qemu-aarch64 -cpu cortex-a53, one pipe "
+                f"exchange per control period (deadline {period:g} s)")
+    if name.startswith("golden:"):
+        path = name.partition(":")[2]
+        if not os.path.isfile(path):
+            raise LoopError(f"--policy golden:FILE: {path or '(empty)'} is not a policy file")
+        from train import policy as pf
+        try:
+            graph, spec = _golden_graph(os.path.abspath(path), os.stat(path).st_mtime_ns)
+        except pf.PolicyFileError as e:
+            raise LoopError(f"--policy {name}: {e}") from None
+        return ((lambda cfg, n: GoldenLoop(graph, spec.action_mode, n)),
+                f"torch golden reference of {path} (the C's specification), wind unobserved")
+    from train.eval_cli import resolve as train_resolve
+    return train_resolve(name, config)
