@@ -1,10 +1,16 @@
-"""Cortex-A53 latency and footprint estimates for the generated C, bracketing the truth by two methods.
+"""Cortex-A53 latency and footprint estimates for the generated C, over the whole forward.
 
-Lower bound: llvm-mca -mcpu=cortex-a53 over the aarch64 gcc -O2 assembly of each dense kernel's inner
-loop, times its trip count (assumes every load hits L1, which 279 KiB of weights cannot).
-Upper estimate: aarch64 instructions executed per forward, counted under qemu-aarch64 from its
-translation-block log (-d in_asm,exec,nochain: each executed block, times its instruction count),
-times a cycles-per-instruction range; both converted at the clock below.
+Both methods start from the same measurement: the aarch64 gcc -O2 build of the real generated code runs
+one forward under qemu-aarch64, whose translation-block log (-d in_asm,exec,nochain) gives every
+executed block in order; the blocks inside the generated functions (NAME_forward, its dense kernels,
+the inlined activations: input checks, every layer, output checks) expand into the executed
+instruction stream (`forward_trace`).
+- Lower bound: llvm-mca -mcpu=cortex-a53 over that whole stream, once through. It models the A53's
+  in-order dual issue, latencies and pipes, but every load as an L1 hit: the weights (279 KiB) do not
+  fit the A53's 32 KiB L1 data cache, so the real forward is slower by the cost of streaming them.
+- Upper estimate: the stream's instruction count times a cycles-per-instruction range (CPI_RANGE).
+Both at CLOCK_HZ. The step function (NAME_step) adds its clip and increment of 4 commands to a
+forward; the figures here are the forward's.
 """
 
 from __future__ import annotations
@@ -29,13 +35,12 @@ A53_CC = "aarch64-linux-gnu-gcc"
 
 @dataclass(frozen=True)
 class Estimate:
-    mca_cycles: float | None          # lower bound, dense kernels only
-    qemu_insns: int | None            # executed instructions per forward
+    mca_cycles: float | None          # lower bound: llvm-mca over the whole forward's executed stream
+    qemu_insns: int | None            # executed instructions per forward (the same stream's length)
     cycles_low: float | None
     cycles_high: float | None
     ms_low: float | None
     ms_high: float | None
-    kernel_cycles_per_iter: dict[str, float]
     skipped: tuple[str, ...]          # why a method could not run
 
     def to_dict(self) -> dict[str, Any]:
@@ -56,7 +61,8 @@ class Footprint:
 
 
 def tools_missing() -> list[str]:
-    return [t for t in (A53_CC, "llvm-mca", "qemu-aarch64") if shutil.which(t) is None]
+    return [t for t in (A53_CC, "aarch64-linux-gnu-objdump", "aarch64-linux-gnu-nm", "llvm-mca", "qemu-aarch64")
+            if shutil.which(t) is None]
 
 
 def _functions(asm: str) -> dict[str, list[str]]:
@@ -72,108 +78,98 @@ def _functions(asm: str) -> dict[str, list[str]]:
     return funcs
 
 
-def innermost_loop(lines: list[str]) -> list[str]:
-    """The shortest label..backward-branch span: the inner loop of a kernel."""
-    labels = {}
-    best: tuple[int, int] | None = None
-    for i, line in enumerate(lines):
-        m = re.match(r"^(\.L\w+):", line)
-        if m:
-            labels[m.group(1)] = i
+def _symbol_ranges(exe: Path, prefix: str) -> list[tuple[int, int]]:
+    """Address ranges [start, end) of the generated code's functions in a static executable."""
+    out = cbuild.run(["aarch64-linux-gnu-nm", "-S", "--defined-only", str(exe)]).stdout
+    ranges = []
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[3].startswith(f"{prefix}_") and parts[2].lower() == "t":
+            start, size = int(parts[0], 16), int(parts[1], 16)
+            ranges.append((start, start + size))
+    return ranges
+
+
+def _disassembly(exe: Path) -> dict[int, str]:
+    """address -> instruction text (GNU syntax) that llvm-mca reads; branch and literal targets become
+    a local label (their timing does not depend on where they point)."""
+    out = cbuild.run(["aarch64-linux-gnu-objdump", "-d", "--no-show-raw-insn", str(exe)]).stdout
+    insns = {}
+    for line in out.splitlines():
+        m = re.match(r"^\s+([0-9a-f]+):\s+(\S+)\s*(.*)$", line)
+        if not m:
             continue
-        m = re.match(r"^\s+(b(?:\.?[a-z]{2})?|cbnz|cbz|tbnz|tbz)\s+.*?(\.L\w+)\s*$", line)
-        if m and m.group(2) in labels:
-            start = labels[m.group(2)]
-            if best is None or i - start < best[1] - best[0]:
-                best = (start, i)
-    if best is None:
-        return []
-    body = [ln for ln in lines[best[0] + 1: best[1] + 1]
-            if ln.strip() and not ln.strip().startswith(".") and not re.match(r"^\.L\w+:", ln)]
-    return body
+        op, args = m.group(2), m.group(3).split("//")[0].strip()
+        if "<" in args:
+            args = re.sub(r"(#?0x)?[0-9a-f]+ <[^>]*>", "L0", args)
+        insns[int(m.group(1), 16)] = f"{op}\t{args}" if args else op
+    return insns
 
 
-def mca_cycles_per_iter(body: list[str], iterations: int = 200) -> float:
-    p = subprocess.run(["llvm-mca", "-mtriple=aarch64-linux-gnu", "-mcpu=cortex-a53", f"-iterations={iterations}"],
-                       input="\n".join(body) + "\n", capture_output=True, text=True, check=True)
-    m = re.search(r"Total Cycles:\s+(\d+)", p.stdout)
-    if not m:
-        raise RuntimeError(f"llvm-mca: no cycle count in output:\n{p.stdout[:400]}")
-    return int(m.group(1)) / iterations
-
-
-def mca_estimate(src_dir: Path, prefix: str, graph: Graph, work: Path) -> tuple[float, dict[str, float]]:
-    asm_path = work / "a53.s"
-    cbuild.run([A53_CC, *cbuild.A53, "-O2", "-S", str(src_dir / f"{prefix}.c"), "-o", str(asm_path)])
-    per_width: dict[int, float] = {}
-    for name, lines in _functions(asm_path.read_text()).items():
-        m = re.match(rf"^{re.escape(prefix)}_dense(\d+)(\..*)?$", name)
-        if m:
-            body = innermost_loop(lines)
-            if not body:
-                raise RuntimeError(f"{name}: no inner loop found in the assembly")
-            w = int(m.group(1))
-            per_width[w] = max(per_width.get(w, 0.0), mca_cycles_per_iter(body))
-    from export.cgen import TILE
-    total = 0.0
-    for op in graph.ops:
-        if isinstance(op, Dense):
-            full, rem = divmod(op.n_out, TILE)
-            total += full * op.n_in * per_width[TILE] if full else 0.0
-            total += op.n_in * per_width[rem] if rem else 0.0
-    return total, {f"dense{w}": c for w, c in sorted(per_width.items())}
-
-
-def _count_log(log: str) -> int:
-    sizes: dict[int, int] = {}
-    cur_start, cur_n = None, 0
-    for line in log.splitlines():
+def forward_trace(src_dir: Path, prefix: str, in_dim: int, work: Path, cc: "cbuild.Compiler | None" = None
+                  ) -> list[str]:
+    """The instructions one forward executes, in execution order, from qemu's translation-block log:
+    every executed block that lies in the generated code (NAME_forward and its kernels), expanded
+    into its instructions. The input is all zeros (the forward has no data-dependent branches except
+    the input and output checks, which pass)."""
+    exe = cbuild.build_vecrun(src_dir, prefix, work / "trace_a53", cc or cbuild.a53_gcc("-O2"))
+    vec = work / "zero.bin"
+    np.zeros((1, in_dim), np.float32).tofile(vec)
+    log = work / "trace.log"
+    cbuild.run([*cbuild.qemu_cmd(), "-d", "in_asm,exec,nochain", "-D", str(log), str(exe), "--repeat", "1",
+                str(vec)], timeout=300)
+    text = log.read_text(errors="replace")
+    blocks: dict[int, list[int]] = {}
+    cur: list[int] | None = None
+    for line in text.splitlines():
         if line.startswith("IN:"):
-            cur_start, cur_n = None, 0
+            cur = None
             continue
         m = re.match(r"^0x([0-9a-f]+):\s+[0-9a-f]{8}\s", line)
         if m:
-            if cur_start is None:
-                cur_start = int(m.group(1), 16)
-            cur_n += 1
-            sizes[cur_start] = cur_n
-    total = 0
-    for m in re.finditer(r"^Trace \d+: 0x[0-9a-f]+ \[[0-9a-f]+/([0-9a-f]+)/", log, re.M):
-        total += sizes.get(int(m.group(1), 16), 0)
-    return total
+            addr = int(m.group(1), 16)
+            if cur is None:
+                cur = blocks.setdefault(addr, [])
+                cur.clear()
+            cur.append(addr)
+    ranges = _symbol_ranges(exe, prefix)
+    dis = _disassembly(exe)
+    trace: list[str] = []
+    for m in re.finditer(r"^Trace \d+: 0x[0-9a-f]+ \[[0-9a-f]+/([0-9a-f]+)/", text, re.M):
+        start = int(m.group(1), 16)
+        if any(a <= start < b for a, b in ranges):
+            trace.extend(dis[a] for a in blocks.get(start, ()))
+    return trace
 
 
-def qemu_insns(src_dir: Path, prefix: str, in_dim: int, work: Path) -> int:
-    """Executed instructions per forward: count(R=3) − count(R=1), halved (start-up cancels)."""
-    exe = cbuild.build_vecrun(src_dir, prefix, work / "vecrun_a53", cbuild.a53_gcc("-O2"))
-    vec = work / "one.bin"
-    np.zeros((1, in_dim), np.float32).tofile(vec)
-    counts = []
-    for reps in (1, 3):
-        log = work / f"qemu{reps}.log"
-        cbuild.run([*cbuild.qemu_cmd(), "-d", "in_asm,exec,nochain", "-D", str(log), str(exe), "--repeat",
-                    str(reps), str(vec)], timeout=300)
-        counts.append(_count_log(log.read_text(errors="replace")))
-    return (counts[1] - counts[0]) // 2
+def trace_mca_cycles(trace: list[str]) -> int:
+    """llvm-mca (Cortex-A53 model) over a whole executed instruction stream, once through."""
+    p = subprocess.run(["llvm-mca", "-mtriple=aarch64-linux-gnu", "-mcpu=cortex-a53", "-iterations=1"],
+                       input="L0:\n" + "\n".join(trace) + "\n", capture_output=True, text=True)
+    m = re.search(r"Total Cycles:\s+(\d+)", p.stdout)
+    if p.returncode != 0 or not m:
+        raise RuntimeError(f"llvm-mca failed on the trace: {(p.stderr or p.stdout)[:400]}")
+    return int(m.group(1))
 
 
-def estimate(src_dir: Path, prefix: str, graph: Graph) -> Estimate:
+def estimate(src_dir: Path, prefix: str, graph: Graph, cc: "cbuild.Compiler | None" = None) -> Estimate:
     skipped = []
-    mca, per_iter, insns = None, {}, None
-    with tempfile.TemporaryDirectory() as td:
-        work = Path(td)
-        if shutil.which(A53_CC) and shutil.which("llvm-mca"):
-            mca, per_iter = mca_estimate(src_dir, prefix, graph, work)
+    mca, insns = None, None
+    tools = ("aarch64-linux-gnu-objdump", "aarch64-linux-gnu-nm", "qemu-aarch64")
+    if shutil.which(A53_CC) and all(shutil.which(t) for t in tools):
+        with tempfile.TemporaryDirectory() as td:
+            trace = forward_trace(src_dir, prefix, graph.in_dim, Path(td), cc)
+        insns = len(trace)
+        if shutil.which("llvm-mca"):
+            mca = trace_mca_cycles(trace)
         else:
-            skipped.append(f"llvm-mca lower bound: needs {A53_CC} and llvm-mca")
-        if shutil.which(A53_CC) and shutil.which("qemu-aarch64"):
-            insns = qemu_insns(src_dir, prefix, graph.in_dim, work)
-        else:
-            skipped.append(f"qemu instruction count: needs {A53_CC} and qemu-aarch64")
+            skipped.append("llvm-mca lower bound: needs llvm-mca")
+    else:
+        skipped.append(f"qemu trace of the forward: needs {A53_CC}, {', '.join(tools)}")
     lo = mca if mca is not None else (insns * CPI_RANGE[0] if insns is not None else None)
     hi = insns * CPI_RANGE[1] if insns is not None else None
     ms = (lambda c: None if c is None else c / CLOCK_HZ * 1e3)
-    return Estimate(mca, insns, lo, hi, ms(lo), ms(hi), per_iter, tuple(skipped))
+    return Estimate(mca, insns, lo, hi, ms(lo), ms(hi), tuple(skipped))
 
 
 def footprint(src_dir: Path, prefix: str) -> Footprint | None:

@@ -16,6 +16,7 @@ from export.graph import Binary, Clip, Dense, Graph, Unary
 EXPORTER_VERSION = "0.1.0"
 FORMAT_VERSION = 1
 TILE = 16          # outputs per register tile: 4 NEON q-registers of accumulators on the A53
+UNROLL = 8         # inputs per inner-loop iteration of the dense kernel (docs/export.md: tilings compared)
 
 
 @dataclass(frozen=True)
@@ -180,7 +181,7 @@ def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = 
         "input_lines": input_lines, "output_lines": output_lines, "call_period": model.call_period,
         "tanh_abs": f"{ta.MAX_ABS_ERROR:.3g}", "tanh_ulp": f"{ta.MAX_ULP_ERROR:.3g}",
         "max_width": graph.max_width, "tensors": tensors, "ops": ops, "kernel_widths": sorted(widths, reverse=True),
-        "uses_tanh": uses_tanh, "tiny": ta.c_literal(ta.TINY), "clamp": ta.c_literal(ta.CLAMP),
+        "unroll": UNROLL, "uses_tanh": uses_tanh, "tiny": ta.c_literal(ta.TINY), "clamp": ta.c_literal(ta.CLAMP),
         "alpha": [ta.c_literal(a) for a in ta.ALPHA], "beta": [ta.c_literal(b) for b in ta.BETA],
         "step": None,
     }

@@ -112,9 +112,9 @@ def _estimate_line(est: object, budget_ms: float) -> str | None:
     hi = f"{est.ms_high:.4f}" if est.ms_high is not None else "?"  # type: ignore[attr-defined]
     how = []
     if est.mca_cycles is not None:  # type: ignore[attr-defined]
-        how.append(f"llvm-mca dense-loop lower bound {est.mca_cycles:.0f} cycles")  # type: ignore[attr-defined]
+        how.append(f"lower bound: llvm-mca over the whole forward, {est.mca_cycles:.0f} cycles, L1 hits")  # type: ignore[attr-defined]
     if est.qemu_insns is not None:  # type: ignore[attr-defined]
-        how.append(f"qemu {est.qemu_insns} instructions x CPI {budget.CPI_RANGE[0]:g}..{budget.CPI_RANGE[1]:g}")  # type: ignore[attr-defined]
+        how.append(f"upper: qemu {est.qemu_insns} instructions x CPI {budget.CPI_RANGE[0]:g}..{budget.CPI_RANGE[1]:g}")  # type: ignore[attr-defined]
     return (f"Cortex-A53 @ {budget.CLOCK_HZ / 1e9:g} GHz estimate: {lo} .. {hi} ms per forward "
             f"({'; '.join(how)}); budget {budget_ms:g} ms")
 

@@ -100,7 +100,7 @@ def test_onnx_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
     # --onnx has no step function: its stack is printed without a "None B (step)"; cycles are whole numbers.
     assert "None" not in out, out
     assert re.search(r"stack \d+ B \(forward\)\n", out) and "(step)" not in out, out
-    m = re.search(r"lower bound ([0-9.]+) cycles", out)
+    m = re.search(r"lower bound: llvm-mca over the whole forward, ([0-9.]+) cycles", out)
     assert m and m.group(1).isdigit(), out
 
 
@@ -240,3 +240,26 @@ def test_cmake_cross_build_and_ctest_under_qemu(tmp_path: Path) -> None:
     subprocess.run(["cmake", "--build", str(b2), "-j", "2", "--target", "rajs_selftest"], check=True, capture_output=True)
     p = subprocess.run(["ctest", "-R", "selftest"], cwd=b2, capture_output=True, text=True)
     assert p.returncode != 0
+
+
+@pytest.mark.parametrize("target", ["host", "aarch64"])
+def test_selftest_fails_on_a_flush_to_zero_fpu(target: str, tmp_path: Path) -> None:
+    """The board self-test checks the FPU mode first: with flush-to-zero / denormals-are-zero switched on
+    (RAJS_SELFTEST_SET_FTZ) it must fail, naming the mode; without, it passes the same vectors."""
+    gen = REPO / "embedded_c" / "generated"
+    cc = ["gcc"] if target == "host" else ["aarch64-linux-gnu-gcc", "-static", "-mcpu=cortex-a53"]
+    if target == "aarch64":
+        require_tools("aarch64-linux-gnu-gcc", "qemu-aarch64")
+    run = [] if target == "host" else ["qemu-aarch64", "-cpu", "cortex-a53"]
+    for ftz in (False, True):
+        exe = tmp_path / f"selftest_{ftz}"
+        subprocess.run([*cc, "-O2", "-std=c99", *(["-DRAJS_SELFTEST_SET_FTZ"] if ftz else []), "-I", str(gen),
+                        '-DRAJS_PREFIX_H="rajs_policy.h"', '-DRAJS_TESTVEC_H="rajs_policy_testvec.h"',
+                        str(REPO / "embedded_c" / "selftest.c"), str(gen / "rajs_policy.c"), "-o", str(exe)],
+                       check=True, capture_output=True)
+        p = subprocess.run([*run, str(exe)], capture_output=True, text=True)
+        if ftz:
+            assert p.returncode == 1 and "FPU is not in IEEE-754 mode" in p.stdout, p.stdout
+            assert "subnormal result" in p.stdout
+        else:
+            assert p.returncode == 0 and "0 mismatching outputs" in p.stdout, p.stdout

@@ -46,8 +46,10 @@
 
 #if defined(__GNUC__)
 #define RAJS_POLICY_NOINLINE __attribute__((noinline))
+#define RAJS_POLICY_INLINE __inline__ __attribute__((always_inline))
 #else
 #define RAJS_POLICY_NOINLINE
+#define RAJS_POLICY_INLINE
 #endif
 
 #define RAJS_POLICY_MAX_WIDTH 256
@@ -9019,16 +9021,30 @@ static const float rajs_policy_b7[4] = {
     0.00334786763f, -0.00678623281f, -0.0265996344f, 0.000165531048f
 };
 
-/* tanh(x), |x| < 0.00039999999f: x; else clamp to +-7.90531111f and p(x)/q(x), Horner in x*x. */
-static float rajs_policy_tanh(float x)
+/* tanh(x): |x| < 0.00039999999f: x; else clamp to +-7.90531111f and p(x)/q(x), Horner in x*x.
+ * Branch-free (both sides are computed, the last line selects), so that a loop over a layer applying it
+ * vectorizes (NEON, SSE/AVX) at -O2 without intrinsics: every lane performs the same IEEE-754 float32
+ * operations in the same order as the scalar code and the golden reference. */
+/* cond ? a : b on the bits, with integer masks: no branch the compiler could (re)introduce. */
+static RAJS_POLICY_INLINE float rajs_policy_select(int cond, float a, float b)
 {
-    float c, x2, p, q;
-    float ax = x < 0.0f ? -x : x;
-    if (ax < 0.00039999999f) {
-        return x;
-    }
-    c = x > 7.90531111f ? 7.90531111f : (x < -7.90531111f ? -7.90531111f : x);
-    x2 = c * c;
+    union {
+        float f;
+        uint32_t u;
+    } ua, ub, ur;
+    const uint32_t m = (uint32_t)0 - (uint32_t)(cond != 0);
+    ua.f = a;
+    ub.f = b;
+    ur.u = (ua.u & m) | (ub.u & ~m);
+    return ur.f;
+}
+
+static RAJS_POLICY_INLINE float rajs_policy_tanh(float x)
+{
+    const float ax = rajs_policy_select(x < 0.0f, -x, x);
+    const float c = rajs_policy_select(x > 7.90531111f, 7.90531111f, rajs_policy_select(x < -7.90531111f, -7.90531111f, x));
+    const float x2 = c * c;
+    float p, q;
     p = -2.76076837e-16f;
     p = p * x2;
     p = p + 2.00018794e-13f;
@@ -9050,11 +9066,15 @@ static float rajs_policy_tanh(float x)
     q = q + 0.00226843474f;
     q = q * x2;
     q = q + 0.00489352504f;
-    return p / q;
+    p = p / q;
+    return rajs_policy_select(ax < 0.00039999999f, x, p);
 }
 
 /* Dense kernel, 16 outputs per tile held in registers across the whole pass over the inputs.
- * w: per tile, n_in rows of 16 contiguous weights; acc starts at the bias, then adds w*x in input order. */
+ * w: per tile, n_in rows of 16 contiguous weights; acc starts at the bias, then adds w*x in input
+ * order: acc = (((b + w0*x0) + w1*x1) + w2*x2) + ... . The inputs are taken 8 at a time so
+ * that the products of the later inputs are computed while the earlier ones are added (an in-order core
+ * such as the A53 would otherwise wait for every product); the order of the additions is unchanged. */
 RAJS_POLICY_NOINLINE static void rajs_policy_dense16(const float *restrict w, const float *restrict b,
     const float *restrict x, int n_in, int n_tiles, float *restrict y)
 {
@@ -9076,7 +9096,274 @@ RAJS_POLICY_NOINLINE static void rajs_policy_dense16(const float *restrict w, co
         float a13 = b[13];
         float a14 = b[14];
         float a15 = b[15];
-        for (i = 0; i < n_in; ++i) {
+        for (i = 0; i + 7 < n_in; i += 8) {
+            const float x0 = x[i + 0];
+            const float x1 = x[i + 1];
+            const float x2 = x[i + 2];
+            const float x3 = x[i + 3];
+            const float x4 = x[i + 4];
+            const float x5 = x[i + 5];
+            const float x6 = x[i + 6];
+            const float x7 = x[i + 7];
+            const float p0_0 = w[0] * x0;
+            const float p0_1 = w[1] * x0;
+            const float p0_2 = w[2] * x0;
+            const float p0_3 = w[3] * x0;
+            const float p0_4 = w[4] * x0;
+            const float p0_5 = w[5] * x0;
+            const float p0_6 = w[6] * x0;
+            const float p0_7 = w[7] * x0;
+            const float p0_8 = w[8] * x0;
+            const float p0_9 = w[9] * x0;
+            const float p0_10 = w[10] * x0;
+            const float p0_11 = w[11] * x0;
+            const float p0_12 = w[12] * x0;
+            const float p0_13 = w[13] * x0;
+            const float p0_14 = w[14] * x0;
+            const float p0_15 = w[15] * x0;
+            const float p1_0 = w[16] * x1;
+            const float p1_1 = w[17] * x1;
+            const float p1_2 = w[18] * x1;
+            const float p1_3 = w[19] * x1;
+            const float p1_4 = w[20] * x1;
+            const float p1_5 = w[21] * x1;
+            const float p1_6 = w[22] * x1;
+            const float p1_7 = w[23] * x1;
+            const float p1_8 = w[24] * x1;
+            const float p1_9 = w[25] * x1;
+            const float p1_10 = w[26] * x1;
+            const float p1_11 = w[27] * x1;
+            const float p1_12 = w[28] * x1;
+            const float p1_13 = w[29] * x1;
+            const float p1_14 = w[30] * x1;
+            const float p1_15 = w[31] * x1;
+            const float p2_0 = w[32] * x2;
+            const float p2_1 = w[33] * x2;
+            const float p2_2 = w[34] * x2;
+            const float p2_3 = w[35] * x2;
+            const float p2_4 = w[36] * x2;
+            const float p2_5 = w[37] * x2;
+            const float p2_6 = w[38] * x2;
+            const float p2_7 = w[39] * x2;
+            const float p2_8 = w[40] * x2;
+            const float p2_9 = w[41] * x2;
+            const float p2_10 = w[42] * x2;
+            const float p2_11 = w[43] * x2;
+            const float p2_12 = w[44] * x2;
+            const float p2_13 = w[45] * x2;
+            const float p2_14 = w[46] * x2;
+            const float p2_15 = w[47] * x2;
+            const float p3_0 = w[48] * x3;
+            const float p3_1 = w[49] * x3;
+            const float p3_2 = w[50] * x3;
+            const float p3_3 = w[51] * x3;
+            const float p3_4 = w[52] * x3;
+            const float p3_5 = w[53] * x3;
+            const float p3_6 = w[54] * x3;
+            const float p3_7 = w[55] * x3;
+            const float p3_8 = w[56] * x3;
+            const float p3_9 = w[57] * x3;
+            const float p3_10 = w[58] * x3;
+            const float p3_11 = w[59] * x3;
+            const float p3_12 = w[60] * x3;
+            const float p3_13 = w[61] * x3;
+            const float p3_14 = w[62] * x3;
+            const float p3_15 = w[63] * x3;
+            const float p4_0 = w[64] * x4;
+            const float p4_1 = w[65] * x4;
+            const float p4_2 = w[66] * x4;
+            const float p4_3 = w[67] * x4;
+            const float p4_4 = w[68] * x4;
+            const float p4_5 = w[69] * x4;
+            const float p4_6 = w[70] * x4;
+            const float p4_7 = w[71] * x4;
+            const float p4_8 = w[72] * x4;
+            const float p4_9 = w[73] * x4;
+            const float p4_10 = w[74] * x4;
+            const float p4_11 = w[75] * x4;
+            const float p4_12 = w[76] * x4;
+            const float p4_13 = w[77] * x4;
+            const float p4_14 = w[78] * x4;
+            const float p4_15 = w[79] * x4;
+            const float p5_0 = w[80] * x5;
+            const float p5_1 = w[81] * x5;
+            const float p5_2 = w[82] * x5;
+            const float p5_3 = w[83] * x5;
+            const float p5_4 = w[84] * x5;
+            const float p5_5 = w[85] * x5;
+            const float p5_6 = w[86] * x5;
+            const float p5_7 = w[87] * x5;
+            const float p5_8 = w[88] * x5;
+            const float p5_9 = w[89] * x5;
+            const float p5_10 = w[90] * x5;
+            const float p5_11 = w[91] * x5;
+            const float p5_12 = w[92] * x5;
+            const float p5_13 = w[93] * x5;
+            const float p5_14 = w[94] * x5;
+            const float p5_15 = w[95] * x5;
+            const float p6_0 = w[96] * x6;
+            const float p6_1 = w[97] * x6;
+            const float p6_2 = w[98] * x6;
+            const float p6_3 = w[99] * x6;
+            const float p6_4 = w[100] * x6;
+            const float p6_5 = w[101] * x6;
+            const float p6_6 = w[102] * x6;
+            const float p6_7 = w[103] * x6;
+            const float p6_8 = w[104] * x6;
+            const float p6_9 = w[105] * x6;
+            const float p6_10 = w[106] * x6;
+            const float p6_11 = w[107] * x6;
+            const float p6_12 = w[108] * x6;
+            const float p6_13 = w[109] * x6;
+            const float p6_14 = w[110] * x6;
+            const float p6_15 = w[111] * x6;
+            const float p7_0 = w[112] * x7;
+            const float p7_1 = w[113] * x7;
+            const float p7_2 = w[114] * x7;
+            const float p7_3 = w[115] * x7;
+            const float p7_4 = w[116] * x7;
+            const float p7_5 = w[117] * x7;
+            const float p7_6 = w[118] * x7;
+            const float p7_7 = w[119] * x7;
+            const float p7_8 = w[120] * x7;
+            const float p7_9 = w[121] * x7;
+            const float p7_10 = w[122] * x7;
+            const float p7_11 = w[123] * x7;
+            const float p7_12 = w[124] * x7;
+            const float p7_13 = w[125] * x7;
+            const float p7_14 = w[126] * x7;
+            const float p7_15 = w[127] * x7;
+            a0 = a0 + p0_0;
+            a1 = a1 + p0_1;
+            a2 = a2 + p0_2;
+            a3 = a3 + p0_3;
+            a4 = a4 + p0_4;
+            a5 = a5 + p0_5;
+            a6 = a6 + p0_6;
+            a7 = a7 + p0_7;
+            a8 = a8 + p0_8;
+            a9 = a9 + p0_9;
+            a10 = a10 + p0_10;
+            a11 = a11 + p0_11;
+            a12 = a12 + p0_12;
+            a13 = a13 + p0_13;
+            a14 = a14 + p0_14;
+            a15 = a15 + p0_15;
+            a0 = a0 + p1_0;
+            a1 = a1 + p1_1;
+            a2 = a2 + p1_2;
+            a3 = a3 + p1_3;
+            a4 = a4 + p1_4;
+            a5 = a5 + p1_5;
+            a6 = a6 + p1_6;
+            a7 = a7 + p1_7;
+            a8 = a8 + p1_8;
+            a9 = a9 + p1_9;
+            a10 = a10 + p1_10;
+            a11 = a11 + p1_11;
+            a12 = a12 + p1_12;
+            a13 = a13 + p1_13;
+            a14 = a14 + p1_14;
+            a15 = a15 + p1_15;
+            a0 = a0 + p2_0;
+            a1 = a1 + p2_1;
+            a2 = a2 + p2_2;
+            a3 = a3 + p2_3;
+            a4 = a4 + p2_4;
+            a5 = a5 + p2_5;
+            a6 = a6 + p2_6;
+            a7 = a7 + p2_7;
+            a8 = a8 + p2_8;
+            a9 = a9 + p2_9;
+            a10 = a10 + p2_10;
+            a11 = a11 + p2_11;
+            a12 = a12 + p2_12;
+            a13 = a13 + p2_13;
+            a14 = a14 + p2_14;
+            a15 = a15 + p2_15;
+            a0 = a0 + p3_0;
+            a1 = a1 + p3_1;
+            a2 = a2 + p3_2;
+            a3 = a3 + p3_3;
+            a4 = a4 + p3_4;
+            a5 = a5 + p3_5;
+            a6 = a6 + p3_6;
+            a7 = a7 + p3_7;
+            a8 = a8 + p3_8;
+            a9 = a9 + p3_9;
+            a10 = a10 + p3_10;
+            a11 = a11 + p3_11;
+            a12 = a12 + p3_12;
+            a13 = a13 + p3_13;
+            a14 = a14 + p3_14;
+            a15 = a15 + p3_15;
+            a0 = a0 + p4_0;
+            a1 = a1 + p4_1;
+            a2 = a2 + p4_2;
+            a3 = a3 + p4_3;
+            a4 = a4 + p4_4;
+            a5 = a5 + p4_5;
+            a6 = a6 + p4_6;
+            a7 = a7 + p4_7;
+            a8 = a8 + p4_8;
+            a9 = a9 + p4_9;
+            a10 = a10 + p4_10;
+            a11 = a11 + p4_11;
+            a12 = a12 + p4_12;
+            a13 = a13 + p4_13;
+            a14 = a14 + p4_14;
+            a15 = a15 + p4_15;
+            a0 = a0 + p5_0;
+            a1 = a1 + p5_1;
+            a2 = a2 + p5_2;
+            a3 = a3 + p5_3;
+            a4 = a4 + p5_4;
+            a5 = a5 + p5_5;
+            a6 = a6 + p5_6;
+            a7 = a7 + p5_7;
+            a8 = a8 + p5_8;
+            a9 = a9 + p5_9;
+            a10 = a10 + p5_10;
+            a11 = a11 + p5_11;
+            a12 = a12 + p5_12;
+            a13 = a13 + p5_13;
+            a14 = a14 + p5_14;
+            a15 = a15 + p5_15;
+            a0 = a0 + p6_0;
+            a1 = a1 + p6_1;
+            a2 = a2 + p6_2;
+            a3 = a3 + p6_3;
+            a4 = a4 + p6_4;
+            a5 = a5 + p6_5;
+            a6 = a6 + p6_6;
+            a7 = a7 + p6_7;
+            a8 = a8 + p6_8;
+            a9 = a9 + p6_9;
+            a10 = a10 + p6_10;
+            a11 = a11 + p6_11;
+            a12 = a12 + p6_12;
+            a13 = a13 + p6_13;
+            a14 = a14 + p6_14;
+            a15 = a15 + p6_15;
+            a0 = a0 + p7_0;
+            a1 = a1 + p7_1;
+            a2 = a2 + p7_2;
+            a3 = a3 + p7_3;
+            a4 = a4 + p7_4;
+            a5 = a5 + p7_5;
+            a6 = a6 + p7_6;
+            a7 = a7 + p7_7;
+            a8 = a8 + p7_8;
+            a9 = a9 + p7_9;
+            a10 = a10 + p7_10;
+            a11 = a11 + p7_11;
+            a12 = a12 + p7_12;
+            a13 = a13 + p7_13;
+            a14 = a14 + p7_14;
+            a15 = a15 + p7_15;
+            w += 128;
+        }
+        for (; i < n_in; ++i) {
             const float xi = x[i];
             a0 = a0 + w[0] * xi;
             a1 = a1 + w[1] * xi;
@@ -9118,7 +9405,10 @@ RAJS_POLICY_NOINLINE static void rajs_policy_dense16(const float *restrict w, co
 }
 
 /* Dense kernel, 4 outputs per tile held in registers across the whole pass over the inputs.
- * w: per tile, n_in rows of 4 contiguous weights; acc starts at the bias, then adds w*x in input order. */
+ * w: per tile, n_in rows of 4 contiguous weights; acc starts at the bias, then adds w*x in input
+ * order: acc = (((b + w0*x0) + w1*x1) + w2*x2) + ... . The inputs are taken 8 at a time so
+ * that the products of the later inputs are computed while the earlier ones are added (an in-order core
+ * such as the A53 would otherwise wait for every product); the order of the additions is unchanged. */
 RAJS_POLICY_NOINLINE static void rajs_policy_dense4(const float *restrict w, const float *restrict b,
     const float *restrict x, int n_in, int n_tiles, float *restrict y)
 {
@@ -9128,7 +9418,82 @@ RAJS_POLICY_NOINLINE static void rajs_policy_dense4(const float *restrict w, con
         float a1 = b[1];
         float a2 = b[2];
         float a3 = b[3];
-        for (i = 0; i < n_in; ++i) {
+        for (i = 0; i + 7 < n_in; i += 8) {
+            const float x0 = x[i + 0];
+            const float x1 = x[i + 1];
+            const float x2 = x[i + 2];
+            const float x3 = x[i + 3];
+            const float x4 = x[i + 4];
+            const float x5 = x[i + 5];
+            const float x6 = x[i + 6];
+            const float x7 = x[i + 7];
+            const float p0_0 = w[0] * x0;
+            const float p0_1 = w[1] * x0;
+            const float p0_2 = w[2] * x0;
+            const float p0_3 = w[3] * x0;
+            const float p1_0 = w[4] * x1;
+            const float p1_1 = w[5] * x1;
+            const float p1_2 = w[6] * x1;
+            const float p1_3 = w[7] * x1;
+            const float p2_0 = w[8] * x2;
+            const float p2_1 = w[9] * x2;
+            const float p2_2 = w[10] * x2;
+            const float p2_3 = w[11] * x2;
+            const float p3_0 = w[12] * x3;
+            const float p3_1 = w[13] * x3;
+            const float p3_2 = w[14] * x3;
+            const float p3_3 = w[15] * x3;
+            const float p4_0 = w[16] * x4;
+            const float p4_1 = w[17] * x4;
+            const float p4_2 = w[18] * x4;
+            const float p4_3 = w[19] * x4;
+            const float p5_0 = w[20] * x5;
+            const float p5_1 = w[21] * x5;
+            const float p5_2 = w[22] * x5;
+            const float p5_3 = w[23] * x5;
+            const float p6_0 = w[24] * x6;
+            const float p6_1 = w[25] * x6;
+            const float p6_2 = w[26] * x6;
+            const float p6_3 = w[27] * x6;
+            const float p7_0 = w[28] * x7;
+            const float p7_1 = w[29] * x7;
+            const float p7_2 = w[30] * x7;
+            const float p7_3 = w[31] * x7;
+            a0 = a0 + p0_0;
+            a1 = a1 + p0_1;
+            a2 = a2 + p0_2;
+            a3 = a3 + p0_3;
+            a0 = a0 + p1_0;
+            a1 = a1 + p1_1;
+            a2 = a2 + p1_2;
+            a3 = a3 + p1_3;
+            a0 = a0 + p2_0;
+            a1 = a1 + p2_1;
+            a2 = a2 + p2_2;
+            a3 = a3 + p2_3;
+            a0 = a0 + p3_0;
+            a1 = a1 + p3_1;
+            a2 = a2 + p3_2;
+            a3 = a3 + p3_3;
+            a0 = a0 + p4_0;
+            a1 = a1 + p4_1;
+            a2 = a2 + p4_2;
+            a3 = a3 + p4_3;
+            a0 = a0 + p5_0;
+            a1 = a1 + p5_1;
+            a2 = a2 + p5_2;
+            a3 = a3 + p5_3;
+            a0 = a0 + p6_0;
+            a1 = a1 + p6_1;
+            a2 = a2 + p6_2;
+            a3 = a3 + p6_3;
+            a0 = a0 + p7_0;
+            a1 = a1 + p7_1;
+            a2 = a2 + p7_2;
+            a3 = a3 + p7_3;
+            w += 32;
+        }
+        for (; i < n_in; ++i) {
             const float xi = x[i];
             a0 = a0 + w[0] * xi;
             a1 = a1 + w[1] * xi;

@@ -1,0 +1,98 @@
+"""Evaluation throughput: episodes per second of `rajs-eval` at 1 and K workers, and where the time goes.
+
+    python bench/bench_eval.py --policy policies/ppo-rajs-s.pt --episodes 10000 --workers 1 2
+
+For each worker count it runs the same sharded evaluation rajs-eval runs (sim.shard over export.loop's
+resolver) and reports episodes/s and the projected wall clock for 10^6 episodes. A single-process pass
+with a timing wrapper around the controller splits the time into plant stepping and policy forward
+(torch, one thread) — the peer each is measured against is the other, in the same run. Run it on an
+idle machine: every process here is CPU-bound.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from export.loop import resolve  # noqa: E402
+from sim import shard  # noqa: E402
+from sim.config import PlantConfig  # noqa: E402
+from sim.evaluate import run_episodes  # noqa: E402
+
+
+class Timed:
+    """Wraps a controller and accumulates the seconds spent in its act()."""
+
+    def __init__(self, inner, clock: list) -> None:
+        self.inner, self.clock = inner, clock
+        self.privileged = getattr(inner, "privileged", False)
+
+    def reset(self, env_indices=None) -> None:
+        self.inner.reset(env_indices)
+
+    def act(self, obs, applied=None, wind=None):
+        t0 = time.perf_counter()
+        out = self.inner.act(obs, applied=applied, wind=wind)
+        self.clock[0] += time.perf_counter() - t0
+        return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--policy", default="policies/ppo-rajs-s.pt")
+    p.add_argument("--episodes", type=int, default=10000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--batch-size", type=int, default=4096)
+    p.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    p.add_argument("--json", help="write the figures as JSON")
+    a = p.parse_args(argv)
+    import torch
+    torch.set_num_threads(1)
+    cfg = PlantConfig()
+    factory, desc = resolve(a.policy, cfg)
+    print(f"policy: {desc}\n{a.episodes} episodes, seed {a.seed}, batch {a.batch_size}, {os.cpu_count()} CPUs")
+
+    # Where the time goes: one process, controller timed.
+    clock = [0.0]
+    t0 = time.perf_counter()
+    res = run_episodes(cfg, lambda c, n: Timed(factory(c, n), clock), a.episodes, a.seed, a.batch_size)
+    total = time.perf_counter() - t0
+    steps = int(res["time_s"].sum() / cfg.timing.control_period_s + 0.5)
+    out = {"policy": a.policy, "episodes": a.episodes, "batch_size": a.batch_size,
+           "split": {"total_s": total, "policy_forward_s": clock[0], "plant_and_rest_s": total - clock[0],
+                     "episode_steps": steps}}
+    print(f"one process: {total:.1f} s, {a.episodes / total:,.0f} episodes/s; policy forward {clock[0]:.1f} s "
+          f"({100 * clock[0] / total:.0f} %), plant and the rest {total - clock[0]:.1f} s "
+          f"({100 * (total - clock[0]) / total:.0f} %); {steps:,} episode steps flown")
+
+    out["workers"] = {}
+    for k in a.workers:
+        work = shard.chunks(cfg, a.policy, resolve, a.seed, a.episodes, a.batch_size)
+        t0 = time.perf_counter()
+        stats = shard.run_local(work, k)
+        dt = time.perf_counter() - t0
+        eps = a.episodes / dt
+        out["workers"][str(k)] = {"wall_s": dt, "episodes_per_s": eps, "projected_1e6_min": 1e6 / eps / 60,
+                                  "success_rate": stats.successes / stats.n}
+        print(f"--workers {k}: {dt:.1f} s, {eps:,.0f} episodes/s -> 10^6 episodes in {1e6 / eps / 60:.1f} min "
+              f"(success {stats.successes / stats.n:.4f})")
+    base = out["workers"].get("1")
+    for k, v in out["workers"].items():
+        if base and k != "1":
+            print(f"speed-up of {k} workers over 1: {v['episodes_per_s'] / base['episodes_per_s']:.2f}x")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(out, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
