@@ -35,6 +35,23 @@ def inputs(in_dim: int, n: int, seed: int, mean: np.ndarray | None = None, std: 
     return np.ascontiguousarray(np.concatenate(rows), dtype=np.float32)
 
 
+def clip_edges(mean: np.ndarray, std: np.ndarray, clip: float, n: int, seed: int) -> np.ndarray:
+    """n rows at the observation clip: some elements at mean ± clip·std exactly (in float32) and one float32
+    step inside or outside it, the others plausible, so that (x − mean)/std lands on, just inside and just
+    beyond the ±clip the graph applies."""
+    rng = np.random.default_rng(seed)
+    mean32, std32 = np.asarray(mean, np.float32), np.asarray(std, np.float32)
+    d = mean32.size
+    x = (mean32 + std32 * rng.normal(size=(n, d))).astype(np.float32)
+    sign = np.where(rng.random((n, d)) < 0.5, -1.0, 1.0).astype(np.float32)
+    edge = (mean32 + sign * np.float32(clip) * std32).astype(np.float32)
+    step = rng.integers(-1, 2, size=(n, d))
+    edge = np.where(step < 0, np.nextafter(edge, np.float32(-np.inf)),
+                    np.where(step > 0, np.nextafter(edge, np.float32(np.inf)), edge)).astype(np.float32)
+    pick = rng.random((n, d)) < 0.4
+    return np.ascontiguousarray(np.where(pick, edge, x), dtype=np.float32)
+
+
 def testvec_header(graph: Graph, prefix: str, x: np.ndarray) -> str:
     """NAME_testvec.h for the board self-test: inputs, golden outputs and return codes as float32 bit patterns."""
     y, rc = golden.forward(graph, x)

@@ -76,11 +76,22 @@ def host_lib(graph: Graph, tmp: Path, prefix: str = "rajs_policy", cc: cbuild.Co
 
 
 def check_c_matches_golden(graph: Graph, x: np.ndarray, tmp: Path, what: str) -> np.ndarray:
+    """The host build (cffi) and the aarch64 gcc -O2 build under qemu -cpu cortex-a53 against the golden."""
     lib = host_lib(graph, tmp)
     y, rc = lib.forward_batch(x)
     gy, grc = golden.forward(graph, x)
     assert (rc == grc).all(), f"{what}: return codes differ"
     assert_bits_equal(y, gy, what)
+    require_tools("aarch64-linux-gnu-gcc", "qemu-aarch64")
+    from export import cbuild, cgen
+    src = tmp / "a53src"
+    src.mkdir(exist_ok=True)
+    for k, v in cgen.render(graph, "rajs_policy").items():
+        (src / k).write_text(v)
+    exe = cbuild.build_vecrun(src, "rajs_policy", tmp / "a53" / "vecrun", cbuild.a53_gcc("-O2"))
+    ya, rca = cbuild.run_vecrun(exe, x, graph.out_dim, aarch64=True)
+    assert (rca == grc).all(), f"{what} (aarch64 under qemu): return codes differ"
+    assert_bits_equal(ya, gy, f"{what} (aarch64 gcc -O2 under qemu)")
     return y
 
 

@@ -33,12 +33,13 @@ def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
     for k, v in cgen.render(g, PREFIX, step=step).items():
         (src / k).write_text(v)
     mean, std = pol.obs_mean.numpy(), pol.obs_std.numpy()
-    x = vectors.inputs(g.in_dim, 100_000, seed=99, mean=mean, std=std)
+    x = vectors.inputs(g.in_dim, 100_000, seed=99, mean=mean, std=std, nonfinite=600)
+    edge = vectors.clip_edges(mean, std, pol.spec.obs_clip, 2_000, seed=7)
     # Observations from baseline-controller flights, each with a random applied command appended.
     obs = baseline_observations()
     rng = np.random.default_rng(5)
     flights = np.concatenate([obs, rng.uniform(-1, 1, (len(obs), 4)).astype(np.float32)], axis=1)
-    x = np.concatenate([flights[:20_000], x])
+    x = np.concatenate([flights[:20_000], x, edge])
     gy, grc = golden.forward(g, x)
     return {"tmp": tmp, "policy": pol, "model": model, "graph": g, "src": src, "x": x, "gy": gy, "grc": grc,
             "n_flight": min(20_000, len(flights))}
@@ -63,8 +64,10 @@ HOST_BUILDS = [cbuild.host_gcc("-std=gnu11", "-O0"), cbuild.host_gcc("-std=gnu11
                cbuild.host_clang("-std=gnu11", "-O2"), cbuild.host_clang("-std=gnu11", "-O3", "-march=x86-64-v3")]
 
 
-def _assert_host_build_bit_exact(cc: cbuild.Compiler, setup: dict, rows: int = 30_000) -> None:
-    """Build the generated C with `cc` as a shared library and compare `rows` outputs bit for bit."""
+def _assert_host_build_bit_exact(cc: cbuild.Compiler, setup: dict, rows: int | None = None) -> None:
+    """Build the generated C with `cc` as a shared library and compare the outputs bit for bit (every row
+    of the input set unless `rows`)."""
+    rows = rows or len(setup["x"])
     require_tools(cc.cmd[0])
     so = cbuild.build_shared(setup["src"], PREFIX, setup["tmp"] / cc.name.replace(" ", "_") / "lib.so", cc)
     y, rc = cbuild.HostLib(so, PREFIX, 17, 4).forward_batch(setup["x"][:rows])
@@ -85,8 +88,7 @@ A53_BUILDS = [cbuild.a53_gcc("-std=c99", "-O0"), cbuild.a53_gcc("-std=c99", "-O2
 def test_aarch64_qemu_bit_exact(cc: cbuild.Compiler, setup: dict) -> None:
     require_tools(cc.cmd[0], "qemu-aarch64")
     exe = cbuild.build_vecrun(setup["src"], PREFIX, setup["tmp"] / cc.name.replace(" ", "_") / "vecrun", cc)
-    n = 10_000
-    idx = np.concatenate([np.arange(4000), 20_000 + np.arange(n - 4000)])   # flights, then the mixed set
+    idx = np.arange(len(setup["x"]))                 # the whole input set on every build
     y, rc = cbuild.run_vecrun(exe, setup["x"][idx], 4, aarch64=True)
     assert (rc == setup["grc"][idx]).all()
     assert_bits_equal(y, setup["gy"][idx], f"{cc.name} under qemu -cpu cortex-a53")
