@@ -78,13 +78,13 @@ def _functions(asm: str) -> dict[str, list[str]]:
     return funcs
 
 
-def _symbol_ranges(exe: Path, prefix: str) -> list[tuple[int, int]]:
-    """Address ranges [start, end) of the generated code's functions in a static executable."""
+def _symbol_ranges(exe: Path, keep) -> list[tuple[int, int]]:
+    """Address ranges [start, end) of the functions of a static executable whose name keep() accepts."""
     out = cbuild.run(["aarch64-linux-gnu-nm", "-S", "--defined-only", str(exe)]).stdout
     ranges = []
     for line in out.splitlines():
         parts = line.split()
-        if len(parts) == 4 and parts[3].startswith(f"{prefix}_") and parts[2].lower() == "t":
+        if len(parts) == 4 and parts[2].lower() == "t" and keep(parts[3]):
             start, size = int(parts[0], 16), int(parts[1], 16)
             ranges.append((start, start + size))
     return ranges
@@ -106,18 +106,12 @@ def _disassembly(exe: Path) -> dict[int, str]:
     return insns
 
 
-def forward_trace(src_dir: Path, prefix: str, in_dim: int, work: Path, cc: "cbuild.Compiler | None" = None
-                  ) -> list[str]:
-    """The instructions one forward executes, in execution order, from qemu's translation-block log:
-    every executed block that lies in the generated code (NAME_forward and its kernels), expanded
-    into its instructions. The input is all zeros (the forward has no data-dependent branches except
-    the input and output checks, which pass)."""
-    exe = cbuild.build_vecrun(src_dir, prefix, work / "trace_a53", cc or cbuild.a53_gcc("-O2"))
-    vec = work / "zero.bin"
-    np.zeros((1, in_dim), np.float32).tofile(vec)
-    log = work / "trace.log"
-    cbuild.run([*cbuild.qemu_cmd(), "-d", "in_asm,exec,nochain", "-D", str(log), str(exe), "--repeat", "1",
-                str(vec)], timeout=300)
+def executed_trace(exe: Path, keep, args: list[str], work: Path) -> list[str]:
+    """The instructions a static aarch64 executable runs under qemu inside the functions keep(name)
+    accepts, in execution order, from qemu's translation-block log (each executed block expanded into
+    its instructions)."""
+    log = work / f"{exe.name}.trace.log"
+    cbuild.run([*cbuild.qemu_cmd(), "-d", "in_asm,exec,nochain", "-D", str(log), str(exe), *args], timeout=300)
     text = log.read_text(errors="replace")
     blocks: dict[int, list[int]] = {}
     cur: list[int] | None = None
@@ -132,14 +126,26 @@ def forward_trace(src_dir: Path, prefix: str, in_dim: int, work: Path, cc: "cbui
                 cur = blocks.setdefault(addr, [])
                 cur.clear()
             cur.append(addr)
-    ranges = _symbol_ranges(exe, prefix)
+    ranges = _symbol_ranges(exe, keep)
     dis = _disassembly(exe)
     trace: list[str] = []
     for m in re.finditer(r"^Trace \d+: 0x[0-9a-f]+ \[[0-9a-f]+/([0-9a-f]+)/", text, re.M):
         start = int(m.group(1), 16)
         if any(a <= start < b for a, b in ranges):
             trace.extend(dis[a] for a in blocks.get(start, ()))
+    log.unlink()
     return trace
+
+
+def forward_trace(src_dir: Path, prefix: str, in_dim: int, work: Path, cc: "cbuild.Compiler | None" = None
+                  ) -> list[str]:
+    """The instructions one NAME_forward executes (with its kernels and inlined activations), in order.
+    The input is all zeros: the forward has no data-dependent branches except the input and output
+    checks, which pass."""
+    exe = cbuild.build_vecrun(src_dir, prefix, work / "trace_a53", cc or cbuild.a53_gcc("-O2"))
+    vec = work / "zero.bin"
+    np.zeros((1, in_dim), np.float32).tofile(vec)
+    return executed_trace(exe, lambda name: name.startswith(f"{prefix}_"), ["--repeat", "1", str(vec)], work)
 
 
 def trace_mca_cycles(trace: list[str]) -> int:

@@ -54,6 +54,18 @@
 
 #define RAJS_POLICY_MAX_WIDTH 256
 
+/* Inputs per iteration of the dense kernels' inner loop. AArch64 (32 vector registers): 8, so
+ * that an in-order core such as the A53 computes later products while it adds earlier ones. Elsewhere
+ * (x86: 16 SSE/AVX registers) 1: unrolled, gcc stops vectorizing the loop (5x slower, measured in
+ * docs/export.md). The bits are the same either way: each sum adds its products in input order. */
+#if !defined(RAJS_POLICY_DENSE_UNROLL)
+#if defined(__aarch64__)
+#define RAJS_POLICY_DENSE_UNROLL 8
+#else
+#define RAJS_POLICY_DENSE_UNROLL 1
+#endif
+#endif
+
 /* op 0 (node_sub): Sub operand */
 static const float rajs_policy_c0[17] = {
     50.0f, 1000.0f, 0.0f, 10.0f, -150.0f, 0.0f, 90.0f, 0.0f,
@@ -9072,9 +9084,8 @@ static RAJS_POLICY_INLINE float rajs_policy_tanh(float x)
 
 /* Dense kernel, 16 outputs per tile held in registers across the whole pass over the inputs.
  * w: per tile, n_in rows of 16 contiguous weights; acc starts at the bias, then adds w*x in input
- * order: acc = (((b + w0*x0) + w1*x1) + w2*x2) + ... . The inputs are taken 8 at a time so
- * that the products of the later inputs are computed while the earlier ones are added (an in-order core
- * such as the A53 would otherwise wait for every product); the order of the additions is unchanged. */
+ * order: acc = (((b + w0*x0) + w1*x1) + w2*x2) + ... (RAJS_POLICY_DENSE_UNROLL inputs per iteration: the
+ * order of the additions is the same for any unroll). */
 RAJS_POLICY_NOINLINE static void rajs_policy_dense16(const float *restrict w, const float *restrict b,
     const float *restrict x, int n_in, int n_tiles, float *restrict y)
 {
@@ -9096,7 +9107,9 @@ RAJS_POLICY_NOINLINE static void rajs_policy_dense16(const float *restrict w, co
         float a13 = b[13];
         float a14 = b[14];
         float a15 = b[15];
-        for (i = 0; i + 7 < n_in; i += 8) {
+        i = 0;
+#if RAJS_POLICY_DENSE_UNROLL == 8
+        for (; i + 7 < n_in; i += 8) {
             const float x0 = x[i + 0];
             const float x1 = x[i + 1];
             const float x2 = x[i + 2];
@@ -9363,6 +9376,7 @@ RAJS_POLICY_NOINLINE static void rajs_policy_dense16(const float *restrict w, co
             a15 = a15 + p7_15;
             w += 128;
         }
+#endif
         for (; i < n_in; ++i) {
             const float xi = x[i];
             a0 = a0 + w[0] * xi;
@@ -9406,9 +9420,8 @@ RAJS_POLICY_NOINLINE static void rajs_policy_dense16(const float *restrict w, co
 
 /* Dense kernel, 4 outputs per tile held in registers across the whole pass over the inputs.
  * w: per tile, n_in rows of 4 contiguous weights; acc starts at the bias, then adds w*x in input
- * order: acc = (((b + w0*x0) + w1*x1) + w2*x2) + ... . The inputs are taken 8 at a time so
- * that the products of the later inputs are computed while the earlier ones are added (an in-order core
- * such as the A53 would otherwise wait for every product); the order of the additions is unchanged. */
+ * order: acc = (((b + w0*x0) + w1*x1) + w2*x2) + ... (RAJS_POLICY_DENSE_UNROLL inputs per iteration: the
+ * order of the additions is the same for any unroll). */
 RAJS_POLICY_NOINLINE static void rajs_policy_dense4(const float *restrict w, const float *restrict b,
     const float *restrict x, int n_in, int n_tiles, float *restrict y)
 {
@@ -9418,7 +9431,9 @@ RAJS_POLICY_NOINLINE static void rajs_policy_dense4(const float *restrict w, con
         float a1 = b[1];
         float a2 = b[2];
         float a3 = b[3];
-        for (i = 0; i + 7 < n_in; i += 8) {
+        i = 0;
+#if RAJS_POLICY_DENSE_UNROLL == 8
+        for (; i + 7 < n_in; i += 8) {
             const float x0 = x[i + 0];
             const float x1 = x[i + 1];
             const float x2 = x[i + 2];
@@ -9493,6 +9508,7 @@ RAJS_POLICY_NOINLINE static void rajs_policy_dense4(const float *restrict w, con
             a3 = a3 + p7_3;
             w += 32;
         }
+#endif
         for (; i < n_in; ++i) {
             const float xi = x[i];
             a0 = a0 + w[0] * xi;
