@@ -38,6 +38,9 @@ class Timed:
     def reset(self, env_indices=None) -> None:
         self.inner.reset(env_indices)
 
+    def compact(self, keep) -> None:
+        self.inner.compact(keep)
+
     def act(self, obs, applied=None, wind=None):
         t0 = time.perf_counter()
         out = self.inner.act(obs, applied=applied, wind=wind)

@@ -138,6 +138,15 @@ class CController:
         mask[slice(None) if env_indices is None else env_indices] = True
         self.lib.reset(self.states, mask)
 
+    def compact(self, keep: np.ndarray) -> None:
+        """Keep only the environments `keep` (in that order), each with its NAME_state as it is."""
+        states = self.lib.new_states(len(keep))
+        size = self.lib.ffi.sizeof(states[0])
+        for j, i in enumerate(np.asarray(keep).tolist()):
+            self.lib.ffi.memmove(states + j, self.states + i, size)
+        self.states, self.n = states, len(keep)
+        self.active = np.ones(self.n, dtype=bool)
+
     def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
         cmd, _ = self.lib.step(self.states, np.asarray(obs, np.float32), self.active)
         return cmd.astype(np.float64)
@@ -253,6 +262,9 @@ class GoldenLoop:
             mask = np.zeros(self.ref.applied.shape[0], bool)
             mask[env_indices] = True
         self.ref.reset(mask)
+
+    def compact(self, keep: np.ndarray) -> None:
+        self.ref.applied = self.ref.applied[keep]
 
     def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
         cmd, _ = self.ref.step(np.asarray(obs, np.float32))

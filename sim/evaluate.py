@@ -36,14 +36,15 @@ def privileged_baseline_factory(config: PlantConfig, n: int) -> BaselineControll
     return BaselineController(config, n, wind_feedforward=True)
 
 
-def fly(core: RocketCore, policy: "Policy | None", on_step: Callable[[np.ndarray], None] | None = None) -> None:
-    """Step `core` until every episode has ended, with `policy` (None: the plant's built-in baseline).
-    on_step(applied) sees the command each step applied (for recording trajectories and actions)."""
+def fly(core: RocketCore, policy: "Policy | None", on_step: Callable[[np.ndarray], None] | None = None,
+        until: Callable[[], bool] | None = None) -> None:
+    """Step `core` until every episode has ended (or until() is true), with `policy` (None: the plant's
+    built-in baseline). on_step(applied) sees the command each step applied (for recording)."""
     n = core.num_envs
     obs = core.observation()
     builtin = np.ones(n, dtype=bool) if policy is None else None
     zeros = np.zeros((n, 4))
-    while not core.done.all():
+    while not core.done.all() and (until is None or not until()):
         if policy is None:
             obs, *_ = core.step(zeros, use_baseline=builtin)
         else:
@@ -52,6 +53,46 @@ def fly(core: RocketCore, policy: "Policy | None", on_step: Callable[[np.ndarray
             obs, *_ = core.step(policy.act(obs, applied=core.applied, wind=wind))
         if on_step is not None:
             on_step(core.applied)
+
+
+# A chunk whose running episodes fall below this fraction of its environments continues in a smaller
+# core (RocketCore.snapshot/restore, exact), so that finished episodes stop costing plant and policy
+# work. Every computation is per environment, so the results do not change (tests/test_eval_scale.py).
+COMPACT_BELOW = 0.6
+COMPACT_MIN_ENVS = 64
+
+
+def _fly_compacting(config: PlantConfig, core: RocketCore, policy) -> dict[str, np.ndarray]:
+    """Fly a chunk to the end, compacting it when most episodes have ended (if the controller can follow:
+    the built-in baseline, or a controller with compact(keep)); returns the episode results in row order."""
+    n = core.num_envs
+    rows = np.arange(n)                          # original row of each environment of `core`
+    parts: list[tuple[np.ndarray, dict]] = []
+    can = policy is None or hasattr(policy, "compact")
+    while True:
+        if can and core.num_envs > COMPACT_MIN_ENVS:
+            limit = COMPACT_BELOW * core.num_envs
+            fly(core, policy, until=lambda: (~core.done).sum() < limit)
+        else:
+            fly(core, policy)
+        if core.done.all():
+            parts.append((rows, core.episode_results(np.arange(core.num_envs))))
+            break
+        done, keep = np.flatnonzero(core.done), np.flatnonzero(~core.done)
+        parts.append((rows[done], core.episode_results(done)))
+        small = RocketCore(config, keep.size)
+        small.restore(np.arange(keep.size), core.snapshot(keep))
+        if policy is not None:
+            policy.compact(keep)
+        core, rows = small, rows[keep]
+    out = {}
+    for k in parts[0][1]:
+        first = parts[0][1][k]
+        arr = np.empty((n, *first.shape[1:]), dtype=first.dtype)
+        for r, res in parts:
+            arr[r] = res[k]
+        out[k] = arr
+    return out
 
 
 def run_episodes(config: PlantConfig, factory: PolicyFactory, episodes: int, seed: int,
@@ -72,14 +113,13 @@ def run_episodes(config: PlantConfig, factory: PolicyFactory, episodes: int, see
         initial = core.reset(seed, np.arange(start, start + n)).copy()
         policy = factory(config, n)
         try:
-            fly(core, policy)
+            res = _fly_compacting(config, core, policy)
         finally:
             close = getattr(policy, "close", None)
             if close is not None:
                 close()
         if on_policy is not None:
             on_policy(policy)
-        res = core.episode_results(np.arange(n))
         res["initial_obs"] = initial
         parts.append(res)
         if progress is not None:

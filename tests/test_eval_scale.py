@@ -284,3 +284,25 @@ def test_the_default_policy_is_still_a_policy(capsys):
     assert eval_main(["--policy", str(DEFAULT_POLICY), "--episodes", "3", "--no-progress"]) == 0
     out = capsys.readouterr().out
     assert all(f"    {name} " in out for name in CONSTRAINED_NAMES)
+
+
+@pytest.mark.parametrize("spec", ["baseline", POLICY, "c"])
+def test_compacting_a_chunk_changes_no_bit(spec, c_folder, monkeypatch):
+    """Finished episodes leave the batch (sim.evaluate's compaction): every per-episode result stays the
+    same bit for bit as flying the whole chunk to the end."""
+    import sim.evaluate as ev
+    cfg = PlantConfig()
+    name = f"c:{c_folder}" if spec == "c" else spec
+    factory = ev.baseline_factory if spec == "baseline" else loop.resolve(name, cfg)[0]
+    monkeypatch.setattr(ev, "COMPACT_MIN_ENVS", 2)
+    monkeypatch.setattr(ev, "COMPACT_BELOW", 0.9)
+    calls = []
+    real = ev.RocketCore.snapshot
+    monkeypatch.setattr(ev.RocketCore, "snapshot", lambda self, idx: calls.append(len(idx)) or real(self, idx))
+    compact = run_episodes(cfg, factory, 24, 13, batch_size=24)
+    assert len(calls) >= 2                                # it really compacted, more than once
+    monkeypatch.setattr(ev, "COMPACT_BELOW", 0.0)
+    whole = run_episodes(cfg, factory, 24, 13, batch_size=24)
+    for k in whole:
+        a, b = np.nan_to_num(compact[k]), np.nan_to_num(whole[k])
+        assert np.array_equal(a.view(np.uint8), b.view(np.uint8)), k

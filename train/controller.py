@@ -40,6 +40,10 @@ class PolicyController:
         idx = slice(None) if env_indices is None else env_indices
         self.applied[idx] = self.reset_action
 
+    def compact(self, keep: np.ndarray) -> None:
+        """Keep only the environments `keep` (in that order): the evaluation's batch shrank."""
+        self.applied = self.applied[keep]
+
     def network(self, obs: np.ndarray, applied: np.ndarray) -> np.ndarray:
         """The network's clipped output for (N, 13) observations and (N, 4) applied commands."""
         x = np.concatenate([obs, applied], axis=1) if self.incremental else obs
