@@ -10,7 +10,9 @@ Every benchmark method of the paper is a preset of the same trainer, not a copy 
 - `ppo-track`  no guide; a shaped quadratic reward for tracking the baseline's reference trajectory
                (its vy(y) profile and its lateral velocity reference −r/τ) on top of the terminal reward.
 - `ppo-jsrl`   JSRL-Random: guide horizon H ~ U(0, H̄), no annealing (β stays 1).
-- `ppo-rajs`   Random Annealing Jump Start: H ~ U(0, H̄·β), β annealed to 0.
+- `ppo-rajs`   Random Annealing Jump Start: handover on the guide's time to go τ ~ U(0, τ̄(β)), β annealed
+               to 0 on the success rate; incremental actions; a success bonus and the constraint sum
+               added to the landing reward (deviations, each with its evidence in docs/training.md).
 - `ppo-rajs-s` cascading jump start: a trained PPO-RAJS policy (`--guide`) is the guide, the actions are
                increments a' = clip(a + k·Δa, −1, 1) and ε·‖Δa‖² is added to the policy loss.
 
@@ -240,10 +242,15 @@ def preset(name: str, **overrides: Any) -> TrainConfig:
         # from mid-flight handovers before β moves at all), with a larger step α to fit this budget.
         # Handover on the guide's time to go (a reverse curriculum: at β = 1 the policy flies the last
         # ≤ 2 s, at β = 0 all of it), from guide-fleet snapshots (16 per guide flight).
+        # Incremental actions and two terms added to the landing reward (a success bonus and the
+        # constraint sum): at equal steps β fell to 0.27 by 51 M steps with them, where the paper's
+        # reward reached 0.61 (incremental) and 0.69 (absolute) by 38-43 M (docs/training.md).
         base = dict(guide="baseline", anneal="success", success_threshold=0.1, anneal_step=1.0 / 500.0,
-                    handover="time_to_go", snapshots_per_flight=16)
+                    handover="time_to_go", snapshots_per_flight=16, action_mode="incremental",
+                    success_bonus=1.0, constraint_reward=1.0)
     elif name == "ppo-rajs-s":
         base = dict(guide="policy", anneal="success", success_threshold=0.3, anneal_step=1.0 / 500.0,
-                    handover="time_to_go", snapshots_per_flight=16, action_mode="incremental", smooth_coef=0.01)
+                    handover="time_to_go", snapshots_per_flight=16, action_mode="incremental", smooth_coef=0.01,
+                    success_bonus=1.0, constraint_reward=1.0)
     base.update(overrides)
     return TrainConfig(preset=name, **base)
