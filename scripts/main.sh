@@ -18,14 +18,14 @@ bash scripts/setup.sh
 mkdir -p runs
 
 banner "evaluate the PID baseline, nominal plant with wind ($EPISODES episodes, seed 0) -> runs/baseline.json"
-rajs-eval --policy baseline --episodes "$EPISODES" --seed 0 --json runs/baseline.json --no-progress
+rajs-eval --policy baseline --episodes "$EPISODES" --seed 0 --json runs/baseline.json --no-progress --workers 2
 banner "evaluate the PID baseline with the wind off (same episodes otherwise) -> runs/baseline_no_wind.json"
 rajs-eval --policy baseline --episodes "$EPISODES" --seed 0 --no-wind --json runs/baseline_no_wind.json --no-progress
 banner "evaluate the baseline with nominal-aerodynamics feed-forward, told the true wind -> runs/baseline_ff.json"
 rajs-eval --policy baseline-ff --episodes "$EPISODES" --seed 0 --json runs/baseline_ff.json --no-progress
 
 banner "evaluate the PPO-RAJS policy trained so far (policies/ppo-rajs.pt; NOT converged, see docs/training.md) -> runs/ppo_rajs.json"
-rajs-eval --policy policies/ppo-rajs.pt --episodes "$EPISODES" --seed 0 --json runs/ppo_rajs.json --no-progress
+rajs-eval --policy policies/ppo-rajs.pt --episodes "$EPISODES" --seed 0 --json runs/ppo_rajs.json --no-progress --workers 2
 
 banner "export the default policy (policies/untrained.pt, an UNTRAINED network) to ONNX -> runs/untrained.onnx"
 rajs-export onnx --policy policies/untrained.pt -o runs/untrained.onnx
@@ -40,6 +40,11 @@ cmake -S embedded_c -B runs/embedded_c_build -DRAJS_GENERATED_DIR="$PWD/runs/c" 
 cmake --build runs/embedded_c_build -j2 >/dev/null
 (cd runs/embedded_c_build && ctest --output-on-failure)
 
+banner "fly the C just exported in the plant: on this host (c:runs/c), its aarch64 build under qemu over a pipe (pil:runs/c), and the torch golden reference it is verified against (golden:), 100 episodes each"
+rajs-eval --policy c:runs/c --episodes 100 --seed 0 --json runs/c_loop.json --no-progress
+rajs-eval --policy pil:runs/c --episodes 100 --seed 0 --json runs/pil_loop.json --no-progress
+rajs-eval --policy golden:policies/untrained.pt --episodes 100 --seed 0 --json runs/golden_loop.json --no-progress
+
 banner "summary"
 python - <<'EOF'
 import json
@@ -47,11 +52,18 @@ import json
 runs = [("PID baseline, wind U(0, 15) m/s", "runs/baseline.json", "8 %"),
         ("PID baseline, wind off", "runs/baseline_no_wind.json", "-"),
         ("baseline + nominal-aero feed-forward, told the wind", "runs/baseline_ff.json", "-"),
-        ("PPO-RAJS so far (38 M steps, beta 0.69; not converged)", "runs/ppo_rajs.json", "97.4 % (PPO-RAJS-S)")]
+        ("PPO-RAJS so far (not converged, docs/training.md)", "runs/ppo_rajs.json", "97.4 % (PPO-RAJS-S)")]
 print(f"{'controller':<52} {'success':>8} {'landing':>8}   paper's success")
 for name, path, paper in runs:
     s = json.load(open(path))
     print(f"{name:<52} {s['success_rate']:>8.4f} {s['landing_rate']:>8.4f}   {paper}")
+loop = {k: json.load(open(f"runs/{k}_loop.json")) for k in ("c", "pil", "golden")}
+strip = lambda d: {k: v for k, v in d.items() if k not in ("policy", "loop_round_trip")}
+same = strip(loop["c"]) == strip(loop["pil"]) == strip(loop["golden"])
+rt = loop["pil"]["loop_round_trip"]
+print(f"\nC in the loop, 100 episodes: host C, qemu PIL and torch golden statistics identical: {same}; "
+      f"PIL round trip per exchange ({rt['rows_per_exchange']} controllers) mean {rt['mean_ms']:.2f} ms, "
+      f"max {rt['max_ms']:.2f} ms (deadline 100 ms)")
 print("""
 success: the episode touched down with every Table I terminal tolerance met (|x|, |z| <= 5 m;
   |vx|, |vz| <= 1 m/s; -1 <= vy <= 0 m/s; pitch within 3 deg of vertical, |yaw| <= 3 deg;
@@ -62,8 +74,9 @@ p99 error (per constraint, within landings): the 99th percentile of |state - tar
   the constraint's unit (vy: the touchdown speed |vy|).
 The exported network (policies/untrained.pt) is UNTRAINED: runs/c demonstrates the exporter, the budget
   check and the bit-exact self-test, not a controller; train one with rajs-train and export its policy.pt.
-PPO-RAJS: trained only on the last 3-10 s of descents so far (the run resumes next session), so it
-  crashes from Table I's initial states; docs/training.md has where it stands and why.
-Files: statistics runs/baseline.json, runs/baseline_no_wind.json, runs/baseline_ff.json, runs/ppo_rajs.json;
+PPO-RAJS: trained on the last part of descents so far (beta has not reached 0; the run resumes next
+  session), so it crashes from Table I's initial states; docs/training.md has where it stands and why.
+Files: statistics runs/baseline.json, runs/baseline_no_wind.json, runs/baseline_ff.json, runs/ppo_rajs.json,
+  runs/c_loop.json, runs/pil_loop.json, runs/golden_loop.json;
   ONNX runs/untrained.onnx; C runs/c/ (with rajs_policy_manifest.json); build runs/embedded_c_build/.""")
 EOF

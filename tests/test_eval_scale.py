@@ -233,6 +233,7 @@ def test_pil_crash_and_hang_are_reported_as_pil_failures(tmp_path, monkeypatch):
     (["--workers", "2", "--ray", "local"], "--ray conflicts with --workers"),
     (["--compare", "baseline"], "--compare needs --plots"),
     (["--ray", "127.0.0.1:1"], "cannot reach a Ray cluster at '127.0.0.1:1'"),
+    (["--ray", "auto"], "cannot reach a Ray cluster at 'auto'"),
     (["--policy", "c:/nonexistent"], "/nonexistent is not a directory"),
     (["--policy", "pil:tests"], "expected one NAME_manifest.json"),
     (["--policy", "golden:/nonexistent.pt"], "is not a policy file"),
