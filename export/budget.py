@@ -65,19 +65,6 @@ def tools_missing() -> list[str]:
             if shutil.which(t) is None]
 
 
-def _functions(asm: str) -> dict[str, list[str]]:
-    funcs: dict[str, list[str]] = {}
-    cur: list[str] | None = None
-    for line in asm.splitlines():
-        m = re.match(r"^([A-Za-z_][\w.]*):\s*$", line)
-        if m and not m.group(1).startswith("."):
-            cur = funcs.setdefault(m.group(1), [])
-            continue
-        if cur is not None:
-            cur.append(line)
-    return funcs
-
-
 def _symbol_ranges(exe: Path, keep) -> list[tuple[int, int]]:
     """Address ranges [start, end) of the functions of a static executable whose name keep() accepts."""
     out = cbuild.run(["aarch64-linux-gnu-nm", "-S", "--defined-only", str(exe)]).stdout
@@ -132,8 +119,16 @@ def executed_trace(exe: Path, keep, args: list[str], work: Path) -> list[str]:
     for m in re.finditer(r"^Trace \d+: 0x[0-9a-f]+ \[[0-9a-f]+/([0-9a-f]+)/", text, re.M):
         start = int(m.group(1), 16)
         if any(a <= start < b for a, b in ranges):
-            trace.extend(dis[a] for a in blocks.get(start, ()))
+            if start not in blocks:
+                raise RuntimeError(f"qemu trace of {exe.name}: block 0x{start:x} executed but never disassembled")
+            for a in blocks[start]:
+                if a not in dis:
+                    raise RuntimeError(f"qemu trace of {exe.name}: no disassembly for 0x{a:x}")
+                trace.append(dis[a])
     log.unlink()
+    if not ranges or not trace:
+        raise RuntimeError(f"qemu trace of {exe.name}: no executed instructions found in the measured functions "
+                           f"(unexpected qemu -d log or nm output)")
     return trace
 
 
@@ -163,13 +158,17 @@ def estimate(src_dir: Path, prefix: str, graph: Graph, cc: "cbuild.Compiler | No
     mca, insns = None, None
     tools = ("aarch64-linux-gnu-objdump", "aarch64-linux-gnu-nm", "qemu-aarch64")
     if shutil.which(A53_CC) and all(shutil.which(t) for t in tools):
-        with tempfile.TemporaryDirectory() as td:
-            trace = forward_trace(src_dir, prefix, graph.in_dim, Path(td), cc)
-        insns = len(trace)
-        if shutil.which("llvm-mca"):
-            mca = trace_mca_cycles(trace)
-        else:
-            skipped.append("llvm-mca lower bound: needs llvm-mca")
+        try:
+            with tempfile.TemporaryDirectory() as td:
+                trace = forward_trace(src_dir, prefix, graph.in_dim, Path(td), cc)
+            insns = len(trace)
+            if shutil.which("llvm-mca"):
+                mca = trace_mca_cycles(trace)
+            else:
+                skipped.append("llvm-mca lower bound: needs llvm-mca")
+        except (RuntimeError, subprocess.TimeoutExpired) as e:       # never a silent 0 ms estimate
+            insns, mca = None, None
+            skipped.append(f"qemu trace of the forward failed: {str(e).splitlines()[0] if str(e) else e!r}")
     else:
         skipped.append(f"qemu trace of the forward: needs {A53_CC}, {', '.join(tools)}")
     lo = mca if mca is not None else (insns * CPI_RANGE[0] if insns is not None else None)

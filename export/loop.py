@@ -73,7 +73,11 @@ def read_folder(spec: str, config) -> CFolder:
         manifest = json.loads(manifests[0].read_text())
         prefix = manifest["prefix"]
         files = manifest["files"]
-    except (OSError, ValueError, KeyError, TypeError) as e:
+        plant = manifest.get("plant") or {}
+        if not (isinstance(prefix, str) and isinstance(files, dict) and isinstance(plant, dict)
+                and isinstance(plant.get("control_period_s", 0.0), (int, float))):
+            raise TypeError("prefix, files or plant of the wrong type")
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
         raise LoopError(f"--policy {kind}:{name}: {manifests[0].name} is not a rajs-export manifest ({e})") from None
     h = hashlib.sha256()
     for fname in (f"{prefix}.c", f"{prefix}.h"):
@@ -87,7 +91,6 @@ def read_folder(spec: str, config) -> CFolder:
     if f"{prefix}_step(" not in (d / f"{prefix}.h").read_text():
         raise LoopError(f"--policy {kind}:{name}: the C has no step function (exported from an ONNX graph); "
                         f"export it from the policy file: rajs-export c --policy FILE -o DIR")
-    plant = manifest.get("plant") or {}
     period = plant.get("control_period_s")
     if period is not None and abs(period - config.timing.control_period_s) > 1e-12:
         raise LoopError(f"--policy {kind}:{name}: exported for a {period:g} s control period, the plant runs at "
@@ -161,7 +164,8 @@ class PILController:
         self.n, self.period_s = n, period_s
         self.timeout_s = period_s if timeout_s is None else timeout_s
         if n > PIL_MAX_ROWS:
-            raise ValueError(f"a PIL process serves at most {PIL_MAX_ROWS} controllers (--batch-size)")
+            raise PILError(f"a PIL process serves at most {PIL_MAX_ROWS} controllers: use --batch-size {PIL_MAX_ROWS} "
+                           f"or less")
         self.proc = self._start(exe)
         self.ops = np.full(n, 2, np.uint8)                                  # reset on the first step
         self.round_trips: list[float] = []
@@ -176,12 +180,17 @@ class PILController:
     def reset(self, env_indices: np.ndarray | None = None) -> None:
         self.ops[slice(None) if env_indices is None else env_indices] = 2
 
-    def _fail(self, proc: subprocess.Popen, what: str) -> PILError:
-        code = proc.poll()
+    def _fail(self, proc: subprocess.Popen, what: str, hung: bool = False) -> PILError:
+        if hung:
+            proc.kill()                     # a hung process gets no second chance
+        try:
+            code = proc.wait(timeout=2)     # EOF can come before the exit status is ready
+        except subprocess.TimeoutExpired:
+            code = None
         err = b""
         if code is not None and proc.stderr is not None:
             err = proc.stderr.read() or b""
-        detail = f"exited with status {code}" if code is not None else what
+        detail = what if hung or code is None else f"exited with status {code}"
         self.close()
         tail = err.decode(errors="replace").strip().splitlines()
         return PILError(f"PIL process {detail} at control step {self.steps}" + (f": {tail[-1]}" if tail else ""))
@@ -194,7 +203,7 @@ class PILController:
             while len(buf) < size:
                 left = deadline - time.perf_counter()
                 if left <= 0 or not sel.select(left):
-                    raise self._fail(proc, f"hung: no reply within {deadline - self._sent:.3f} s")
+                    raise self._fail(proc, f"hung: no reply within {deadline - self._sent:.3f} s", hung=True)
                 chunk = os.read(fd, size - len(buf))
                 if not chunk:
                     raise self._fail(proc, "closed its output")
@@ -211,7 +220,9 @@ class PILController:
             msg = np.array([a, rows], np.int32).tobytes() + self.ops[a:b].tobytes() + obs32[a:b].tobytes()
             self._sent = time.perf_counter()
             try:
-                proc.stdin.write(msg)
+                view = memoryview(msg)
+                while view:                                  # an unbuffered pipe may take part of it
+                    view = view[proc.stdin.write(view):]
             except (BrokenPipeError, OSError):
                 raise self._fail(proc, "closed its input") from None
             allowance = 0.0 if self.started else PIL_START_S

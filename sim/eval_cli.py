@@ -228,6 +228,9 @@ def main(argv: list[str] | None = None, resolve=None) -> int:
         except OSError as e:
             print(f"rajs-eval: error: --plots: {args.plots}: cannot write: {e.strerror or e}", file=sys.stderr)
             return 1
+        except RuntimeError as exc:          # a PIL process failing while the figures' episodes fly
+            print(f"rajs-eval: error: --plots: {exc}", file=sys.stderr)
+            return 1
         print("wrote " + ", ".join(paths))
     return 0
 

@@ -106,7 +106,12 @@ def compare_actions(config: PlantConfig, policies: list[tuple[str, PolicyFactory
         core.reset(seed, np.array([episode]))
         acts: list[np.ndarray] = []
         from .evaluate import fly
-        fly(core, factory(config, 1), lambda a: acts.append(a[0].copy()))
+        ctl = factory(config, 1)
+        try:
+            fly(core, ctl, lambda a: acts.append(a[0].copy()))
+        finally:
+            if hasattr(ctl, "close"):
+                ctl.close()
         a = np.array(acts)
         ok = bool(core.episode_results(np.arange(1))["success"][0])
         t = dt * np.arange(1, len(a) + 1)

@@ -31,7 +31,12 @@ def record(config: PlantConfig, policy: "str | PolicyFactory", episodes: int, se
         if actions is not None:
             actions.append(applied.copy())
 
-    fly(core, factory(config, episodes), on_step)
+    ctl = factory(config, episodes)
+    try:
+        fly(core, ctl, on_step)
+    finally:
+        if hasattr(ctl, "close"):
+            ctl.close()
     res = core.episode_results(np.arange(episodes))
     return np.array(frames), res["success"], core.steps.copy()
 

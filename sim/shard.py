@@ -78,10 +78,13 @@ def chunks(config: PlantConfig, policy: str, resolver: Resolver | None, seed: in
             for a in range(0, episodes, batch_size)]
 
 
+THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
 def _worker_init() -> None:
-    # One thread per worker process: K workers on K cores, no oversubscription (torch and numpy's BLAS
-    # read these when first imported in the worker).
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    # One thread per worker process: K workers on K cores, no oversubscription. The parent already set
+    # these for the spawned interpreter; torch, imported later by a controller, reads them too.
+    for var in THREAD_VARS:
         os.environ[var] = "1"
 
 
@@ -96,13 +99,25 @@ def run_local(work: list[Chunk], workers: int, progress: Callable[[int], None] |
         return total
     import concurrent.futures as cf
     import multiprocessing as mp
-    with cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_worker_init) as pool:
+    # The workers are spawned with one thread for torch and numpy's BLAS: set before they start (and
+    # import numpy), restored after.
+    saved = {v: os.environ.get(v) for v in THREAD_VARS}
+    os.environ.update({v: "1" for v in THREAD_VARS})
+    pool = cf.ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_worker_init)
+    try:
         futures = {pool.submit(evaluate_chunk, c): c for c in work}
         for fut in cf.as_completed(futures):
-            total.merge(fut.result())
+            total.merge(fut.result())          # a failed chunk raises here: the rest is cancelled below
             if progress is not None:
                 c = futures[fut]
                 progress(c.stop - c.start)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        for v, old in saved.items():
+            if old is None:
+                os.environ.pop(v, None)
+            else:
+                os.environ[v] = old
     return total
 
 
@@ -148,11 +163,18 @@ def run_ray(work: list[Chunk], progress: Callable[[int], None] | None = None) ->
     task = ray.remote(num_cpus=1)(evaluate_chunk)
     pending = {task.remote(c): c for c in work}
     total = EvalStats()
-    while pending:
-        done, _ = ray.wait(list(pending), num_returns=1)
-        for ref in done:
-            c = pending.pop(ref)
-            total.merge(ray.get(ref))
-            if progress is not None:
-                progress(c.stop - c.start)
+    try:
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                c = pending.pop(ref)
+                try:
+                    total.merge(ray.get(ref))
+                except ray.exceptions.RayTaskError as e:    # the chunk's own error, not Ray's wrapper
+                    raise e.as_instanceof_cause() from None
+                if progress is not None:
+                    progress(c.stop - c.start)
+    finally:
+        for ref in pending:                                # a failed chunk stops the others
+            ray.cancel(ref, force=True)
     return total

@@ -9,10 +9,11 @@ would have computed. Everything here is therefore an integer count or an exact s
 - the mean F2 is an exact sum of float64 values (`ExactSum`: per binary exponent an integer sum of the
   53-bit significands), rounded once at the end, so it does not depend on the order of the additions;
 - the 99th-percentile error of each constraint comes from a log-bucketed histogram (`LogHistogram`, a
-  DDSketch-style sketch with fixed bucket boundaries): the reported value is the centre of the bucket
-  that holds the exact nearest-rank p99, whose relative error is at most `LogHistogram.rel_error`
+  DDSketch-style sketch with fixed bucket boundaries): the reported value is the representative of the
+  bucket that holds the exact nearest-rank p99, whose relative error is at most `LogHistogram.rel_error`
   (0.5 %); values below 1e-6 of the unit share one bucket reported as 0. The same counts draw the
-  terminal-error histograms of `rajs-eval --plots`.
+  terminal-error histograms of `rajs-eval --plots`. (The reported value of a bucket (l, u] is
+  2u/(1 + γ), the point with equal relative error to both ends.)
 """
 
 from __future__ import annotations
@@ -160,7 +161,6 @@ class EvalStats:
         self.reasons = {r.name.lower(): 0 for r in Reason if r != Reason.RUNNING}
         self.satisfied = {name: 0 for name in CONSTRAINED_NAMES}
         self.errors = {name: LogHistogram() for name in CONSTRAINED_NAMES}        # physical, within landings
-        self.normalized = {name: LogHistogram() for name in CONSTRAINED_NAMES}    # e, within landings
         self.f2 = ExactSum()
         nr, nd = len(RADIUS_EDGES_M) - 1, DIRECTION_BINS
         self.by_radius = np.zeros((nr, 2), dtype=np.int64)          # (episodes, successes) per |r0| bin
@@ -186,7 +186,6 @@ class EvalStats:
             e = results["normalized_error"][landed, k]
             self.satisfied[name] += int((e <= 1.0).sum())
             self.errors[name].add(results["physical_error"][landed, k])
-            self.normalized[name].add(e)
         self.f2.add(results["f2"])
         if "initial_obs" in results:
             rbin, dbin = start_bins(results["initial_obs"])
@@ -213,7 +212,6 @@ class EvalStats:
         for name in CONSTRAINED_NAMES:
             self.satisfied[name] += other.satisfied[name]
             self.errors[name].merge(other.errors[name])
-            self.normalized[name].merge(other.normalized[name])
         self.f2.merge(other.f2)
         self.by_radius += other.by_radius
         self.by_direction += other.by_direction
@@ -260,7 +258,7 @@ class EvalStats:
             "termination": {k: (v / n if n else None) for k, v in self.reasons.items()},
             "termination_ci95": {k: list(wilson_interval(v, n)) for k, v in self.reasons.items()},
             "constraints": constraints,
-            "f2": self.f2.mean(n),
+            "f2": self.f2.mean(n) if n else None,
             "p99_method": f"log-bucketed histogram, relative error <= {LogHistogram.rel_error:g} "
                           f"(values below {LogHistogram.floor:g} reported as 0)",
             "by_start": {"radius": by_radius, "direction": by_direction,

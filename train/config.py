@@ -136,7 +136,9 @@ class TrainConfig:
     constraint_reward: float = 0.0
     """Weight w of w·max(b − Σ_i log(1 + p·e_i), 0) added on landings (0: the paper's reward). The sum over
     the nine constraints sees every constraint, where max e sees only the worst one (a landing tilted 5°
-    scores like an upright one while a lateral error dominates); it is zero unless all are near tolerance."""
+    scores like an upright one while a lateral error dominates); it is largest (b) for a landing on target
+    in every constraint, 2.64 with all nine at their tolerance, zero only far outside (all nine beyond
+    about 4.8 tolerances, or one beyond about 320)."""
     early_termination: bool = True
     """End episodes from which success is kinematically impossible (y <= y_min(vy))."""
     torch_threads: int = 2

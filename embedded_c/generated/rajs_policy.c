@@ -65,6 +65,9 @@
 #define RAJS_POLICY_DENSE_UNROLL 1
 #endif
 #endif
+#if RAJS_POLICY_DENSE_UNROLL != 1 && RAJS_POLICY_DENSE_UNROLL != 8
+#error "RAJS_POLICY_DENSE_UNROLL must be 1 or 8 (the unroll this code was generated with)"
+#endif
 
 /* op 0 (node_sub): Sub operand */
 static const float rajs_policy_c0[17] = {
