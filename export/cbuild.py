@@ -83,13 +83,15 @@ def build_shared(src_dir: Path, prefix: str, out: Path, cc: Compiler | None = No
     return out
 
 
-def build_vecrun(src_dir: Path, prefix: str, out: Path, cc: Compiler) -> Path:
-    """Static vector runner; the generated code is compiled with the strict flags, the harness without."""
+def build_vecrun(src_dir: Path, prefix: str, out: Path, cc: Compiler, harness: str = "harness_vecrun.c.j2",
+                 step: bool = False) -> Path:
+    """Static runner of the generated code (the vector runner, or another harness template such as
+    harness_pil.c.j2); the generated code is compiled with the strict flags, the harness without."""
     out.parent.mkdir(parents=True, exist_ok=True)
     obj = out.with_suffix(".policy.o")
     compile_object(cc, src_dir / f"{prefix}.c", obj, STRICT)
     h = out.parent / f"{out.name}_main.c"
-    h.write_text(_render_harness("harness_vecrun.c.j2", prefix, False))
+    h.write_text(_render_harness(harness, prefix, step))
     run([*cc.cmd, *cc.flags, "-static", "-I", str(src_dir), str(h), str(obj), "-o", str(out)])
     return out
 

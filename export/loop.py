@@ -115,14 +115,8 @@ def _host_lib(path: str, prefix: str, digest: str) -> cbuild.HostLib:
 
 @functools.lru_cache(maxsize=8)
 def _pil_exe(path: str, prefix: str, digest: str) -> str:
-    cc = cbuild.a53_gcc("-O2")
     out = _scratch() / f"{prefix}_pil"
-    obj = out.with_suffix(".policy.o")
-    cbuild.compile_object(cc, Path(path) / f"{prefix}.c", obj, cbuild.STRICT)
-    main = out.parent / f"{prefix}_pil_main.c"
-    main.write_text(cbuild._render_harness("harness_pil.c.j2", prefix, True))
-    cbuild.run([*cc.cmd, *cc.flags, "-static", "-I", path, str(main), str(obj), "-o", str(out)])
-    return str(out)
+    return str(cbuild.build_vecrun(Path(path), prefix, out, cbuild.a53_gcc("-O2"), "harness_pil.c.j2", step=True))
 
 
 class CController:

@@ -11,14 +11,10 @@ from tqdm import tqdm
 
 from .atomic import OutputPathError, atomic_write, check_output_dir, check_output_file
 from .config import ConfigError, PlantConfig
-from .evaluate import baseline_factory, format_table, privileged_baseline_factory
+from .evaluate import BUILTIN_POLICIES, format_table
 from . import shard
 
-POLICIES = {
-    "baseline": (baseline_factory, "PID baseline (reference trajectories + PID), wind unobserved"),
-    "baseline-ff": (privileged_baseline_factory,
-                    "baseline with nominal-aerodynamics feed-forward, told the true wind"),
-}
+POLICIES = BUILTIN_POLICIES
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -17,7 +17,8 @@ import numpy as np
 
 from .atomic import atomic_write
 from .config import PlantConfig
-from .evaluate import PolicyFactory
+from .core import RocketCore
+from .evaluate import PolicyFactory, fly_closing
 from .plot import plot as plot_trajectories
 from .plot import record
 from .stats import EvalStats
@@ -100,18 +101,11 @@ def compare_actions(config: PlantConfig, policies: list[tuple[str, PolicyFactory
     plt = _pyplot()
     dt = config.timing.control_period_s
     fig, axes = plt.subplots(len(ACTION_NAMES), 1, figsize=(9, 9), sharex=True)
-    from .core import RocketCore
     for label, factory in policies:
         core = RocketCore(config, 1)
         core.reset(seed, np.array([episode]))
         acts: list[np.ndarray] = []
-        from .evaluate import fly
-        ctl = factory(config, 1)
-        try:
-            fly(core, ctl, lambda a: acts.append(a[0].copy()))
-        finally:
-            if hasattr(ctl, "close"):
-                ctl.close()
+        fly_closing(core, factory(config, 1), lambda a: acts.append(a[0].copy()))
         a = np.array(acts)
         ok = bool(core.episode_results(np.arange(1))["success"][0])
         t = dt * np.arange(1, len(a) + 1)

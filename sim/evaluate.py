@@ -95,6 +95,28 @@ def _fly_compacting(config: PlantConfig, core: RocketCore, policy) -> dict[str, 
     return out
 
 
+# The controllers sim/ itself provides, by name: (factory, description). rajs-eval's table and the
+# workers' resolution (sim.shard) both read this one.
+BUILTIN_POLICIES: dict[str, tuple[PolicyFactory, str]] = {
+    "baseline": (baseline_factory, "PID baseline (reference trajectories + PID), wind unobserved"),
+    "baseline-ff": (privileged_baseline_factory, "baseline with nominal-aerodynamics feed-forward, told the true wind"),
+}
+
+
+def fly_closing(core: RocketCore, policy: "Policy | None", on_step: Callable[[np.ndarray], None] | None = None) -> None:
+    """fly() to the end, then close() a controller that has one (a PIL process), also on an error."""
+    try:
+        fly(core, policy, on_step)
+    finally:
+        _close(policy)
+
+
+def _close(policy: object) -> None:
+    close = getattr(policy, "close", None)
+    if close is not None:
+        close()
+
+
 def run_episodes(config: PlantConfig, factory: PolicyFactory, episodes: int, seed: int,
                  batch_size: int = 4096, progress: Callable[[int], None] | None = None,
                  first_episode: int = 0, on_policy: Callable[[object], None] | None = None) -> dict[str, np.ndarray]:
@@ -115,9 +137,7 @@ def run_episodes(config: PlantConfig, factory: PolicyFactory, episodes: int, see
         try:
             res = _fly_compacting(config, core, policy)
         finally:
-            close = getattr(policy, "close", None)
-            if close is not None:
-                close()
+            _close(policy)
         if on_policy is not None:
             on_policy(policy)
         res["initial_obs"] = initial

@@ -14,8 +14,8 @@ import numpy as np
 from .atomic import atomic_write
 from .config import PlantConfig
 from .core import RocketCore
-from .eval_cli import POLICIES
-from .evaluate import PolicyFactory, fly
+from .evaluate import BUILTIN_POLICIES as POLICIES
+from .evaluate import PolicyFactory, fly_closing
 
 
 def record(config: PlantConfig, policy: "str | PolicyFactory", episodes: int, seed: int,
@@ -31,12 +31,7 @@ def record(config: PlantConfig, policy: "str | PolicyFactory", episodes: int, se
         if actions is not None:
             actions.append(applied.copy())
 
-    ctl = factory(config, episodes)
-    try:
-        fly(core, ctl, on_step)
-    finally:
-        if hasattr(ctl, "close"):
-            ctl.close()
+    fly_closing(core, factory(config, episodes), on_step)
     res = core.episode_results(np.arange(episodes))
     return np.array(frames), res["success"], core.steps.copy()
 

@@ -19,10 +19,9 @@ from dataclasses import dataclass
 from typing import Callable
 
 from .config import PlantConfig
-from .evaluate import PolicyFactory, baseline_factory, privileged_baseline_factory, run_episodes
+from .evaluate import BUILTIN_POLICIES, PolicyFactory, run_episodes
 from .stats import EvalStats
 
-BUILTIN = {"baseline": baseline_factory, "baseline-ff": privileged_baseline_factory}
 Resolver = Callable[[str, PlantConfig], "tuple[PolicyFactory, str] | None"]
 
 
@@ -44,8 +43,8 @@ class Chunk:
 
 
 def factory_for(policy: str, config: PlantConfig, resolver: Resolver | None) -> PolicyFactory:
-    if policy in BUILTIN:
-        return BUILTIN[policy]
+    if policy in BUILTIN_POLICIES:
+        return BUILTIN_POLICIES[policy][0]
     resolved = resolver(policy, config) if resolver is not None else None
     if resolved is None:
         raise ValueError(f"--policy: unknown policy {policy!r}")
