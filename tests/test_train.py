@@ -449,3 +449,32 @@ def test_landing_shaping_adds_the_bonus_and_the_constraint_sum_on_landings_only(
     assert extra[1] == pytest.approx(0.5 * (b - math.log1p(p * 2.0)))
     assert extra[2] == 0.0 and (extra[3:] == 0.0).all()
     assert (Trainer(tiny("ppo-rajs"))._landing_shaping(idx) == 0.0).all()      # the paper's reward: no terms
+
+
+def test_fork_starts_a_new_run_from_a_checkpoint_with_changed_update_fields(tmp_path, capsys):
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    args = ["--preset", "ppo", "--steps", "64", "--out", str(src), "--no-progress",
+            "--set", "num_envs=8", "--set", "rollout_steps=4", "--set", "hidden=[8,8]"]
+    assert train_main(args) == 0
+    before = (src / "checkpoint.pt").read_bytes()
+    # what shapes the state cannot change in a fork; a missing --out, or the source as --out, is refused
+    assert train_main(["--fork", str(src), "--out", str(dst), "--set", "num_envs=16", "--no-progress"]) == 2
+    assert "num_envs" in capsys.readouterr().err
+    assert train_main(["--fork", str(src), "--no-progress"]) == 2
+    assert train_main(["--fork", str(src), "--out", str(src), "--no-progress"]) == 2
+    assert not dst.exists()
+    assert train_main(["--fork", str(src), "--out", str(dst), "--steps", "128", "--no-progress",
+                       "--set", "learning_rate=1e-4", "--set", "success_bonus=2.0"]) == 0
+    assert (src / "checkpoint.pt").read_bytes() == before          # the source run is left as it was
+    cfg = json.loads((dst / "config.json").read_text())
+    assert cfg["train_config"]["learning_rate"] == 1e-4 and cfg["train_config"]["success_bonus"] == 2.0
+    assert cfg["forked_from"]["global_step"] == 64 and cfg["forked_from"]["changes"]["learning_rate"] == 1e-4
+    rows = list(csv.DictReader(open(dst / "metrics.csv")))
+    src_rows = list(csv.DictReader(open(src / "metrics.csv")))
+    assert rows[:len(src_rows)] == src_rows and int(rows[-1]["global_step"]) >= 128
+    assert float(rows[-1]["charts/learning_rate"]) == 1e-4         # Adam's stored lr was replaced
+    back = ckpt.load(dst / "checkpoint.pt")
+    assert back.cfg.learning_rate == 1e-4 and back.global_step == int(rows[-1]["global_step"])
+    # a resumed fork keeps its record of the source
+    assert train_main(["--resume", str(dst), "--steps", "160", "--no-progress"]) == 0
+    assert json.loads((dst / "config.json").read_text())["forked_from"]["run"] == str(src)

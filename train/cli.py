@@ -2,6 +2,7 @@
 
     rajs-train --preset ppo-rajs --seed 0 --steps 50000000 --out RUN
     rajs-train --resume RUN [--steps N]
+    rajs-train --fork RUN --out NEW --set learning_rate=1e-4 [--steps N]
 
 The run folder holds config.json (training and plant configuration, the command), metrics.csv (one row
 per iteration, CleanRL's charts/ and losses/ names), checkpoint.pt (every --checkpoint-minutes, at the
@@ -42,6 +43,12 @@ METRIC_KEYS = ("iteration", "global_step", "charts/success_rate", "charts/beta",
 
 # Fields that change how fast a run goes, not what it computes: a resumed run may set them.
 RUNTIME_FIELDS = {"torch_threads", "checkpoint_minutes"}
+# Fields a fork (a new run that starts from another run's checkpoint) may change: the update, the anneal
+# and the reward terms; not what shapes the state (networks, environments, guide, action mode, plant).
+FORK_FIELDS = RUNTIME_FIELDS | {
+    "learning_rate", "anneal_lr", "gamma", "gae_lambda", "update_epochs", "minibatch_size", "clip_coef",
+    "kl_mode", "target_kl", "ent_coef", "vf_coef", "max_grad_norm", "anneal", "success_threshold",
+    "anneal_step", "anneal_ramp_steps", "smooth_coef", "success_bonus", "constraint_reward", "track_coef"}
 
 
 class UsageError(ValueError):
@@ -57,6 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
                                              "(required unless --resume, which keeps the run's total)")
     p.add_argument("--out", metavar="DIR", help="run folder to create (must not exist or be empty)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoint")
+    p.add_argument("--fork", metavar="DIR", help="start a new run (--out) from the checkpoint of the run in DIR, "
+                                                "with --set changes to its update, anneal or reward fields")
     p.add_argument("--guide", metavar="POLICY", help="guide policy file (cascading jump start: ppo-rajs-s)")
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="torch device for the networks")
     p.add_argument("--set", metavar="FIELD=VALUE", action="append", default=[],
@@ -126,7 +135,10 @@ def _tensorboard(run: Path):
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    extra: dict = {}          # config.json's record of where a forked run came from (kept on resume)
     try:
+        if args.resume and args.fork:
+            raise UsageError("--resume and --fork: choose one")
         if args.resume:
             if args.out or args.guide:
                 raise UsageError("--resume: continues the run as configured; --out and --guide are refused")
@@ -141,10 +153,37 @@ def main(argv: list[str] | None = None) -> int:
             meta, _ = ckpt.read_metadata(run / CHECKPOINT)
             saved = json.loads((run / CONFIG).read_text()) if (run / CONFIG).is_file() else {}
             total = args.steps if args.steps is not None else int(saved.get("steps", 0))
+            if "forked_from" in saved:
+                extra["forked_from"] = saved["forked_from"]
             if args.preset and args.preset != meta["train_config"]["preset"]:
                 raise UsageError(f"--preset: the run in {run} is {meta['train_config']['preset']!r}, not {args.preset!r}")
             trainer = ckpt.load(run / CHECKPOINT, device=args.device, runtime=runtime)
             cfg = trainer.cfg
+        elif args.fork:
+            if args.guide or args.preset:
+                raise UsageError("--fork: keeps the source run's preset and guide; --preset and --guide are refused")
+            if args.out is None:
+                raise UsageError("--fork: needs --out NEW (the source run is left as it is)")
+            src, run = Path(args.fork), Path(args.out)
+            if not (src / CHECKPOINT).is_file():
+                raise UsageError(f"--fork: {src / CHECKPOINT} does not exist")
+            if run.resolve() == src.resolve():
+                raise UsageError("--out: must differ from the --fork source run")
+            _check_out_dir(run)
+            changes = _parse_sets(args.set)
+            bad = sorted(set(changes) - FORK_FIELDS)
+            if bad:
+                raise UsageError(f"--set {bad[0]}: a fork keeps what shapes the run's state; only "
+                                 f"{sorted(FORK_FIELDS)} may change")
+            meta, _ = ckpt.read_metadata(src / CHECKPOINT)
+            saved = json.loads((src / CONFIG).read_text()) if (src / CONFIG).is_file() else {}
+            total = args.steps if args.steps is not None else int(saved.get("steps", 0))
+            trainer = ckpt.load(src / CHECKPOINT, device=args.device, runtime=changes)
+            for group in trainer.optimizer.param_groups:      # Adam's stored lr is the source run's
+                group["lr"] = trainer.cfg.learning_rate
+            cfg = trainer.cfg
+            extra["forked_from"] = {"run": str(src), "iteration": trainer.iteration,
+                                    "global_step": trainer.global_step, "changes": changes}
         else:
             if not args.preset:
                 raise UsageError("--preset: required (or --resume DIR)")
@@ -177,7 +216,14 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     from .ppo import Trainer
-    if trainer is None:
+    if args.fork:
+        run.mkdir(parents=True, exist_ok=True)
+        if (src / METRICS).is_file():          # the curve goes on from the source's rows
+            _write_text(run / METRICS, (src / METRICS).read_text())
+            _truncate_metrics(run / METRICS, trainer.iteration)
+        else:
+            (run / METRICS).write_text(",".join(METRIC_KEYS) + "\n")
+    elif trainer is None:
         run.mkdir(parents=True, exist_ok=True)
         trainer = Trainer(cfg, device=args.device)
         (run / METRICS).write_text(",".join(METRIC_KEYS) + "\n")
@@ -185,7 +231,8 @@ def main(argv: list[str] | None = None) -> int:
         _truncate_metrics(run / METRICS, trainer.iteration)
     trainer.total_steps = total
     _write_text(run / CONFIG, json.dumps({"train_config": cfg.to_dict(), "plant_config": trainer.plant.to_dict(),
-                                          "steps": total, "command": ["rajs-train", *(argv if argv is not None else sys.argv[1:])]},
+                                          "steps": total, "command": ["rajs-train", *(argv if argv is not None else sys.argv[1:])],
+                                          **extra},
                                          indent=2) + "\n")
     stop = {"signal": None}
 
