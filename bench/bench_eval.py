@@ -55,6 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--batch-size", type=int, default=4096)
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    p.add_argument("--no-split", action="store_true", help="skip the one-process plant/policy split")
     p.add_argument("--json", help="write the figures as JSON")
     a = p.parse_args(argv)
     import torch
@@ -63,18 +64,19 @@ def main(argv: list[str] | None = None) -> int:
     factory, desc = resolve(a.policy, cfg)
     print(f"policy: {desc}\n{a.episodes} episodes, seed {a.seed}, batch {a.batch_size}, {os.cpu_count()} CPUs")
 
+    out = {"policy": a.policy, "episodes": a.episodes, "batch_size": a.batch_size}
     # Where the time goes: one process, controller timed.
-    clock = [0.0]
-    t0 = time.perf_counter()
-    res = run_episodes(cfg, lambda c, n: Timed(factory(c, n), clock), a.episodes, a.seed, a.batch_size)
-    total = time.perf_counter() - t0
-    steps = int(res["time_s"].sum() / cfg.timing.control_period_s + 0.5)
-    out = {"policy": a.policy, "episodes": a.episodes, "batch_size": a.batch_size,
-           "split": {"total_s": total, "policy_forward_s": clock[0], "plant_and_rest_s": total - clock[0],
-                     "episode_steps": steps}}
-    print(f"one process: {total:.1f} s, {a.episodes / total:,.0f} episodes/s; policy forward {clock[0]:.1f} s "
-          f"({100 * clock[0] / total:.0f} %), plant and the rest {total - clock[0]:.1f} s "
-          f"({100 * (total - clock[0]) / total:.0f} %); {steps:,} episode steps flown")
+    if not a.no_split:
+        clock = [0.0]
+        t0 = time.perf_counter()
+        res = run_episodes(cfg, lambda c, n: Timed(factory(c, n), clock), a.episodes, a.seed, a.batch_size)
+        total = time.perf_counter() - t0
+        steps = int(res["time_s"].sum() / cfg.timing.control_period_s + 0.5)
+        out["split"] = {"total_s": total, "policy_forward_s": clock[0], "plant_and_rest_s": total - clock[0],
+                        "episode_steps": steps}
+        print(f"one process: {total:.1f} s, {a.episodes / total:,.0f} episodes/s; policy forward {clock[0]:.1f} s "
+              f"({100 * clock[0] / total:.0f} %), plant and the rest {total - clock[0]:.1f} s "
+              f"({100 * (total - clock[0]) / total:.0f} %); {steps:,} episode steps flown")
 
     out["workers"] = {}
     for k in a.workers:

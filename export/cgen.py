@@ -15,8 +15,9 @@ from export.graph import Binary, Clip, Dense, Graph, Unary
 
 EXPORTER_VERSION = "0.1.0"
 FORMAT_VERSION = 1
-TILE = 16          # outputs per register tile: 4 NEON q-registers of accumulators on the A53
-UNROLL = 8         # inputs per inner-loop iteration of the dense kernel (docs/export.md: tilings compared)
+TILE = 32          # outputs per weight tile ([tile][input][32]) and per register tile on x86 (8 SSE registers)
+HALF_TILE = 16     # AArch64's register tile: a 32-tile as two 16-output passes (4 NEON q-registers each)
+UNROLL = 8         # inputs per inner-loop iteration of the dense kernel on AArch64 (docs/export.md: tilings)
 
 
 @dataclass(frozen=True)
@@ -143,7 +144,7 @@ def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = 
                          f"needs {step.obs_dim + (step.cmd_dim if step.incremental else 0)} -> {step.cmd_dim}")
     tensors: list[dict[str, Any]] = []
     ops: list[dict[str, Any]] = []
-    widths: set[int] = set()
+    widths: set[tuple[int, int]] = set()      # dense kernels: (outputs per pass, weight row stride)
     n = graph.in_dim
     dims = [graph.in_dim]
     for idx, op in enumerate(graph.ops):
@@ -156,12 +157,14 @@ def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = 
                             "comment": f"op {idx}: bias" + ("" if op.bias is not None else " (none: +0.0f)")})
             calls = []
             full, rem = divmod(op.n_out, TILE)
-            if full:
-                calls.append({"width": TILE, "w_off": 0, "off": 0, "tiles": full})
-                widths.add(TILE)
+            if full:         # the full tiles: one 32-output pass each (x86) or two 16-output passes (AArch64)
+                calls.append({"full": True, "width": TILE, "half": HALF_TILE, "stride": TILE, "w_off": 0,
+                              "off": 0, "tiles": full})
+                widths.update({(TILE, TILE), (HALF_TILE, TILE)})
             if rem:
-                calls.append({"width": rem, "w_off": full * TILE * op.n_in, "off": full * TILE, "tiles": 1})
-                widths.add(rem)
+                calls.append({"full": False, "width": rem, "stride": rem, "w_off": full * TILE * op.n_in,
+                              "off": full * TILE, "tiles": 1})
+                widths.add((rem, rem))
             ops.append({"kind": "dense", "w": wname, "b": bname, "n_in": op.n_in, "calls": calls,
                         "comment": f"op {idx}: dense {op.n_in} -> {op.n_out} ({comment_safe(op.name)})"})
             n = op.n_out
@@ -180,7 +183,9 @@ def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = 
         "command": model.command, "in_dim": graph.in_dim, "out_dim": graph.out_dim,
         "input_lines": input_lines, "output_lines": output_lines, "call_period": model.call_period,
         "tanh_abs": f"{ta.MAX_ABS_ERROR:.3g}", "tanh_ulp": f"{ta.MAX_ULP_ERROR:.3g}",
-        "max_width": graph.max_width, "tensors": tensors, "ops": ops, "kernel_widths": sorted(widths, reverse=True),
+        "max_width": graph.max_width, "tensors": tensors, "ops": ops, "kernels": [{"w": w, "s": st, "guard": {(TILE, TILE): "whole", (HALF_TILE, TILE): "halves"}.get((w, st))}
+                    for w, st in sorted(widths, reverse=True)],
+        "half_tile": HALF_TILE,
         "unroll": UNROLL, "uses_tanh": uses_tanh, "tiny": ta.c_literal(ta.TINY), "clamp": ta.c_literal(ta.CLAMP),
         "alpha": [ta.c_literal(a) for a in ta.ALPHA], "beta": [ta.c_literal(b) for b in ta.BETA],
         "step": None,

@@ -6,7 +6,7 @@
  *           tanh MLP, hidden [256, 256], obs clip +-10 after (obs - mean)/std, action clip +-1, action mode incremental
  *           frame: origin on the ground at the target, y up, x north, z east; position/velocity of the base
  * Network:  17 -> 256 -> 256 -> 4, ops: Sub, Div, Clip, Dense, Tanh, Dense, Tanh, Dense, Clip
- * Exporter: rajs-export 0.1.0 (C generator format 1), tile 16 outputs
+ * Exporter: rajs-export 0.1.0 (C generator format 1), tile 32 outputs
  *
  * Inputs (RAJS_POLICY_IN_DIM = 17), float32, in this order:
  *   [ 0] x, north, m
