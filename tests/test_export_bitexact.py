@@ -61,7 +61,9 @@ def test_host_cffi_100k_bit_exact(setup: dict) -> None:
 
 HOST_BUILDS = [cbuild.host_gcc("-std=gnu11", "-O0"), cbuild.host_gcc("-std=gnu11", "-O3"),
                cbuild.host_gcc("-std=gnu11", "-O3", "-march=x86-64-v3"),   # FMA available: must not be used
-               cbuild.host_clang("-std=gnu11", "-O2"), cbuild.host_clang("-std=gnu11", "-O3", "-march=x86-64-v3")]
+               cbuild.host_clang("-std=gnu11", "-O2"), cbuild.host_clang("-std=gnu11", "-O3", "-march=x86-64-v3"),
+               # AArch64's dense kernels (two 16-output passes per 32-tile, 8 inputs per iteration) on x86
+               cbuild.host_gcc("-std=c99", "-O2", "-DRAJS_POLICY_DENSE_TILE=16", "-DRAJS_POLICY_DENSE_UNROLL=8")]
 
 
 def _assert_host_build_bit_exact(cc: cbuild.Compiler, setup: dict, rows: int | None = None) -> None:
@@ -81,7 +83,9 @@ def test_host_gnu_dialect_builds(cc: cbuild.Compiler, setup: dict) -> None:
 
 
 A53_BUILDS = [cbuild.a53_gcc("-std=c99", "-O0"), cbuild.a53_gcc("-std=c99", "-O2"),
-              cbuild.a53_gcc("-std=gnu11", "-O3"), cbuild.a53_clang("-std=gnu11", "-O3")]
+              cbuild.a53_gcc("-std=gnu11", "-O3"), cbuild.a53_clang("-std=gnu11", "-O3"),
+              # x86's dense kernels (one 32-output pass per tile, 1 input per iteration) on AArch64
+              cbuild.a53_gcc("-std=c99", "-O2", "-DRAJS_POLICY_DENSE_TILE=32", "-DRAJS_POLICY_DENSE_UNROLL=1")]
 
 
 @pytest.mark.parametrize("cc", A53_BUILDS, ids=lambda c: c.name)
