@@ -119,7 +119,29 @@ def _pil_exe(path: str, prefix: str, digest: str) -> str:
     return str(cbuild.build_vecrun(Path(path), prefix, out, cbuild.a53_gcc("-O2"), "harness_pil.c.j2", step=True))
 
 
-class CController:
+class _ReturnCodes:
+    """Counts NAME_step's return code per control step of the episodes still running (the evaluation
+    says which with set_running before each act), so a non-zero code is reported, not lost."""
+
+    _running: np.ndarray | None = None
+
+    def set_running(self, running: np.ndarray) -> None:
+        self._running = np.asarray(running, dtype=bool)
+
+    def _count(self, rc: np.ndarray) -> None:
+        if not hasattr(self, "_codes"):
+            self._codes: dict[int, int] = {}
+        rc = np.asarray(rc).reshape(-1)
+        if self._running is not None and self._running.shape == rc.shape:
+            rc = rc[self._running]
+        for code, k in zip(*np.unique(rc, return_counts=True)):
+            self._codes[int(code)] = self._codes.get(int(code), 0) + int(k)
+
+    def return_codes(self) -> dict[int, int]:
+        return dict(getattr(self, "_codes", {}))
+
+
+class CController(_ReturnCodes):
     """The generated step function on this host (cffi): one NAME_state per environment."""
 
     privileged = False
@@ -145,11 +167,12 @@ class CController:
         self.active = np.ones(self.n, dtype=bool)
 
     def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
-        cmd, _ = self.lib.step(self.states, np.asarray(obs, np.float32), self.active)
+        cmd, rc = self.lib.step(self.states, np.asarray(obs, np.float32), self.active)
+        self._count(rc)
         return cmd.astype(np.float64)
 
 
-class PILController:
+class PILController(_ReturnCodes):
     """The aarch64 build under qemu as a separate process, one exchange per PIL_ROWS rows per period."""
 
     privileged = False
@@ -207,6 +230,7 @@ class PILController:
     def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
         obs32 = np.ascontiguousarray(obs, dtype=np.float32)
         cmd = np.zeros((self.n, 4), np.float64)
+        rcs = np.zeros(self.n, np.int32)
         proc = self.proc
         for a in range(0, self.n, PIL_ROWS):
             b = min(a + PIL_ROWS, self.n)
@@ -225,6 +249,8 @@ class PILController:
                 self.round_trips.append(time.perf_counter() - self._sent)
             self.started = True
             cmd[a:b] = np.frombuffer(reply[:rows * 16], np.float32).reshape(rows, 4)
+            rcs[a:b] = np.frombuffer(reply[rows * 16:rows * 20], np.int32)
+        self._count(rcs)
         self.ops[:] = 1
         self.steps += 1
         return cmd
@@ -251,7 +277,7 @@ class PILController:
                 pass
 
 
-class GoldenLoop:
+class GoldenLoop(_ReturnCodes):
     """The torch golden reference of a policy file's graph, with the C step function's semantics."""
 
     privileged = False
@@ -272,7 +298,8 @@ class GoldenLoop:
         self.ref.applied = self.ref.applied[keep]
 
     def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
-        cmd, _ = self.ref.step(np.asarray(obs, np.float32))
+        cmd, rc = self.ref.step(np.asarray(obs, np.float32))
+        self._count(rc)
         return cmd.astype(np.float64)
 
 

@@ -203,6 +203,10 @@ def main(argv: list[str] | None = None, resolve=None) -> int:
     stats["seed"] = args.seed
     stats["wind"] = cfg.wind.enabled
     stats["plant"] = plant_options(cfg)
+    if "c_return_codes" in stats:
+        rc = stats["c_return_codes"]
+        description += (f"\n  C step return codes: {rc['nonzero']:,} non-zero of {rc['steps']:,} steps"
+                        + ("" if not rc["nonzero"] else f" (by code: {rc['by_code']})"))
     if "loop_round_trip" in stats:
         lp = stats["loop_round_trip"]
         description += (f"\n  round trip per exchange ({lp['rows_per_exchange']} controllers): mean "

@@ -50,6 +50,9 @@ def fly(core: RocketCore, policy: "Policy | None", on_step: Callable[[np.ndarray
         else:
             # The wind is unobserved: only a policy that declares itself privileged is told it.
             wind = core.wind_mps if getattr(policy, "privileged", False) else None
+            running = getattr(policy, "set_running", None)
+            if running is not None:      # a C controller counts its return codes over running episodes only
+                running(~core.done)
             obs, *_ = core.step(policy.act(obs, applied=core.applied, wind=wind))
         if on_step is not None:
             on_step(core.applied)

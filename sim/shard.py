@@ -56,17 +56,23 @@ def evaluate_chunk(chunk: Chunk) -> EvalStats:
     config = PlantConfig.from_dict(chunk.plant)
     factory = factory_for(chunk.policy, config, chunk.resolver)
     timings: list[dict] = []
+    codes: list[dict] = []
 
     def on_policy(policy: object) -> None:
         timing = getattr(policy, "timing", None)
         if timing is not None:
             timings.append(timing())
+        rc = getattr(policy, "return_codes", None)
+        if rc is not None:
+            codes.append(rc())
 
     res = run_episodes(config, factory, chunk.stop - chunk.start, chunk.seed, chunk.batch_size,
                        first_episode=chunk.start, on_policy=on_policy)
     stats = EvalStats.from_results(res)
     for t in timings:
         stats.add_loop_timing(t)
+    for c in codes:
+        stats.add_return_codes(c)
     return stats
 
 

@@ -166,6 +166,7 @@ class EvalStats:
         self.by_radius = np.zeros((nr, 2), dtype=np.int64)          # (episodes, successes) per |r0| bin
         self.by_direction = np.zeros((nd, 2), dtype=np.int64)
         self.loop: dict | None = None        # round trips of a controller in another process (PIL)
+        self.return_codes: dict[int, int] | None = None      # C step return codes (c:, pil:, golden:)
 
     @classmethod
     def from_results(cls, results: dict[str, np.ndarray]) -> "EvalStats":
@@ -203,6 +204,13 @@ class EvalStats:
         self.loop["max_s"] = max(self.loop["max_s"], t["max_s"])
         self.loop["rows_per_exchange"] = max(self.loop["rows_per_exchange"], t["rows_per_exchange"])
 
+    def add_return_codes(self, counts: dict[int, int]) -> None:
+        """Merge a C controller's count of return codes per control step of a running episode."""
+        if self.return_codes is None:
+            self.return_codes = {}
+        for code, k in counts.items():
+            self.return_codes[int(code)] = self.return_codes.get(int(code), 0) + int(k)
+
     def merge(self, other: "EvalStats") -> "EvalStats":
         self.n += other.n
         self.successes += other.successes
@@ -215,6 +223,8 @@ class EvalStats:
         self.f2.merge(other.f2)
         self.by_radius += other.by_radius
         self.by_direction += other.by_direction
+        if other.return_codes is not None:
+            self.add_return_codes(other.return_codes)
         if other.loop is not None:
             o = other.loop
             self.add_loop_timing({"exchanges": 0, "total_s": 0.0, "max_s": o["max_s"],
@@ -265,6 +275,13 @@ class EvalStats:
                          "direction_note": "angle between the initial horizontal velocity and the bearing to "
                                            "the pad (0: towards it, 180: away)"},
         }
+        if self.return_codes is not None:
+            calls = sum(self.return_codes.values())
+            out["c_return_codes"] = {
+                "steps": calls, "nonzero": calls - self.return_codes.get(0, 0),
+                "by_code": {str(k): v for k, v in sorted(self.return_codes.items())},
+                "note": "NAME_step's return code per control step of every running episode (0: OK; the "
+                        "others are named in NAME.h); a non-zero code holds the previous command"}
         if self.loop is not None and self.loop["exchanges"]:
             lp = self.loop
             out["loop_round_trip"] = {

@@ -195,7 +195,30 @@ def test_cli_flies_c_and_pil_and_reports_the_round_trip(c_folder, tmp_path, caps
     assert "round trip per exchange" in text
     assert js["pil"]["loop_round_trip"]["exchanges"] > 100
     strip = lambda d: {k: v for k, v in d.items() if k not in ("policy", "loop_round_trip")}   # noqa: E731
-    assert strip(js["c"]) == strip(js["pil"]) == strip(js["golden"])
+    assert strip(js["c"]) == strip(js["pil"]) == strip(js["golden"])      # return codes included
+    rc = js["c"]["c_return_codes"]
+    assert rc["nonzero"] == 0 and rc["by_code"] == {"0": rc["steps"]} and rc["steps"] > 5 * 100
+    assert "C step return codes: 0 non-zero" in text
+
+
+@pytest.mark.parametrize("spec", ["c", "pil", "golden"])
+def test_c_return_codes_are_counted_over_running_episodes(spec, c_folder):
+    from export.golden import ERR_NONFINITE_INPUT
+    cfg = PlantConfig()
+    name = f"golden:{POLICY}" if spec == "golden" else f"{spec}:{c_folder}"
+    ctl = loop.resolve(name, cfg)[0](cfg, 3)
+    obs = np.zeros((3, 13))
+    obs[1, 4] = np.nan                   # a sensor fault on row 1
+    obs[2, 0] = np.inf                   # and on row 2, whose episode has ended
+    try:
+        ctl.set_running(np.array([True, True, False]))
+        ctl.act(obs)
+        ctl.set_running(np.array([True, False, False]))
+        ctl.act(np.zeros((3, 13)))
+    finally:
+        if hasattr(ctl, "close"):
+            ctl.close()
+    assert ctl.return_codes() == {0: 2, ERR_NONFINITE_INPUT: 1}
 
 
 def _aarch64_program(tmp_path: Path, name: str, body: str) -> str:
