@@ -325,6 +325,10 @@ class RocketCore:
                 "newly_done": newly | truncated}
         return self.observation(), reward, newly, truncated, info
 
+    def true_observation(self) -> np.ndarray:
+        """The (N, 13) observed quantities without sensor noise (for analysis, e.g. binning by start)."""
+        return self._obs.copy()
+
     def observation(self) -> np.ndarray:
         """The (N, 13) observation, with sensor noise when enabled (end states are reported clean)."""
         obs = self._obs.copy()

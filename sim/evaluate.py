@@ -124,7 +124,7 @@ def run_episodes(config: PlantConfig, factory: PolicyFactory, episodes: int, see
                  batch_size: int = 4096, progress: Callable[[int], None] | None = None,
                  first_episode: int = 0, on_policy: Callable[[object], None] | None = None) -> dict[str, np.ndarray]:
     """Fly episodes (seed, first_episode .. first_episode+episodes−1) in chunks; returns per-episode
-    results concatenated, with each episode's initial observation as `initial_obs`. A controller with a
+    results concatenated, with each episode's initial observation (noise-free) as `initial_obs`. A controller with a
     close() (a PIL process) is closed after its chunk, also on an error; on_policy(controller) sees
     each chunk's controller after its flight (for its timing)."""
     if episodes < 1:
@@ -135,7 +135,8 @@ def run_episodes(config: PlantConfig, factory: PolicyFactory, episodes: int, see
     for start in range(first_episode, first_episode + episodes, batch_size):
         n = min(batch_size, first_episode + episodes - start)
         core = RocketCore(config, n)
-        initial = core.reset(seed, np.arange(start, start + n)).copy()
+        core.reset(seed, np.arange(start, start + n))
+        initial = core.true_observation()         # the start itself, not a noisy reading of it
         policy = factory(config, n)
         try:
             res = _fly_compacting(config, core, policy)

@@ -330,3 +330,15 @@ def test_compacting_a_chunk_changes_no_bit(spec, c_folder, monkeypatch):
     for k in whole:
         a, b = np.nan_to_num(compact[k]), np.nan_to_num(whole[k])
         assert np.array_equal(a.view(np.uint8), b.view(np.uint8)), k
+
+
+def test_success_by_start_bins_use_the_noise_free_start():
+    """With --sensor-noise the controller reads noisy observations, but the statistics bin each episode
+    by where it really started."""
+    from sim.evaluate import baseline_factory
+    clean = run_episodes(PlantConfig(), baseline_factory, 4, 5)
+    noisy_cfg = PlantConfig().replace(dispersion={"sensor_noise": True})
+    noisy = run_episodes(noisy_cfg, baseline_factory, 4, 5)
+    assert np.array_equal(noisy["initial_obs"], clean["initial_obs"])
+    core = RocketCore(noisy_cfg, 4)
+    assert not np.array_equal(core.reset(5, np.arange(4)), clean["initial_obs"])     # the reading is noisy
