@@ -478,3 +478,28 @@ def test_fork_starts_a_new_run_from_a_checkpoint_with_changed_update_fields(tmp_
     # a resumed fork keeps its record of the source
     assert train_main(["--resume", str(dst), "--steps", "160", "--no-progress"]) == 0
     assert json.loads((dst / "config.json").read_text())["forked_from"]["run"] == str(src)
+
+
+def test_full_flight_share_grows_as_beta_falls_below_full_flight_beta():
+    from train.ppo import sample_handover_tau
+    cfg = preset("ppo-rajs", full_flight_beta=0.2)
+    rng = np.random.default_rng(0)
+    for beta, share in ((0.5, 0.0), (0.2, 0.0), (0.1, 0.5), (0.02, 0.9), (0.0, 1.0)):
+        tau = sample_handover_tau(rng, 20000, beta, cfg)
+        whole = np.isinf(tau)
+        assert abs(whole.mean() - share) < 0.02, (beta, whole.mean())
+        assert (tau[~whole] >= 0).all() and (tau[~whole] <= 2.0 + 28.0 * (1 - beta)).all()
+    off = sample_handover_tau(np.random.default_rng(0), 1000, 0.01, preset("ppo-rajs"))
+    assert not np.isinf(off).any()                      # 0 (the default): no whole flights before β = 0
+    with pytest.raises(TrainConfigError, match="full_flight_beta"):
+        preset("ppo-rajs", full_flight_beta=1.5)
+
+
+def test_every_checkpoint_keeps_its_policy(tmp_path):
+    out = tmp_path / "run"
+    assert train_main(["--preset", "ppo", "--steps", "64", "--out", str(out), "--no-progress",
+                       "--set", "num_envs=8", "--set", "rollout_steps=4", "--set", "hidden=[8,8]"]) == 0
+    kept = sorted((out / "policies").glob("policy-*.pt"))
+    assert [p.name for p in kept] == ["policy-000000000064.pt"]
+    assert kept[0].read_bytes() == (out / "policy.pt").read_bytes()
+    pf.load(kept[0])

@@ -6,7 +6,8 @@
 
 The run folder holds config.json (training and plant configuration, the command), metrics.csv (one row
 per iteration, CleanRL's charts/ and losses/ names), checkpoint.pt (every --checkpoint-minutes, at the
-end and on SIGINT/SIGTERM) and policy.pt (the deterministic policy, written with each checkpoint).
+end and on SIGINT/SIGTERM), policy.pt (the deterministic policy, written with each checkpoint) and
+policies/policy-<global step>.pt (a copy of it per checkpoint).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from . import policy as pf
 from .config import PRESETS, TrainConfig, TrainConfigError, preset
 
 CONFIG, METRICS, CHECKPOINT, POLICY = "config.json", "metrics.csv", "checkpoint.pt", "policy.pt"
+HISTORY = "policies"          # policy-<global step>.pt of every checkpoint
 METRIC_KEYS = ("iteration", "global_step", "charts/success_rate", "charts/beta", "charts/guide_horizon_s",
                "charts/episode_success", "charts/episodic_return", "charts/episodic_length_s", "charts/guided_s",
                "charts/landed", "charts/early_termination", "charts/f2", "charts/episodes",
@@ -48,7 +50,8 @@ RUNTIME_FIELDS = {"torch_threads", "checkpoint_minutes"}
 FORK_FIELDS = RUNTIME_FIELDS | {
     "learning_rate", "anneal_lr", "gamma", "gae_lambda", "update_epochs", "minibatch_size", "clip_coef",
     "kl_mode", "target_kl", "ent_coef", "vf_coef", "max_grad_norm", "anneal", "success_threshold",
-    "anneal_step", "anneal_ramp_steps", "smooth_coef", "success_bonus", "constraint_reward", "track_coef"}
+    "anneal_step", "anneal_ramp_steps", "smooth_coef", "success_bonus", "constraint_reward", "track_coef",
+    "full_flight_beta", "handover_min_s", "guide_horizon_max_s"}
 
 
 class UsageError(ValueError):
@@ -106,6 +109,10 @@ def _check_out_dir(path: Path) -> None:
 
 def _write_text(path: Path, text: str) -> None:
     atomic_write(str(path), lambda f: f.write(text.encode()), suffix=path.suffix)
+
+
+def _write_bytes(path: Path, data: bytes) -> None:
+    atomic_write(str(path), lambda f: f.write(data), suffix=path.suffix)
 
 
 def _fmt(v) -> str:
@@ -245,6 +252,10 @@ def main(argv: list[str] | None = None) -> int:
     def checkpoint() -> None:
         ckpt.save(trainer, run / CHECKPOINT)
         pf.save(trainer.policy(name=f"{cfg.preset} seed {cfg.seed}"), run / POLICY)
+        # the policy of every checkpoint is kept (a few hundred kB each): a run that later degrades
+        # still has its best policy to evaluate
+        (run / HISTORY).mkdir(exist_ok=True)
+        _write_bytes(run / HISTORY / f"policy-{trainer.global_step:012d}.pt", (run / POLICY).read_bytes())
 
     t_start, t_ckpt = time.perf_counter(), time.perf_counter()
     bar = tqdm(total=total, initial=min(trainer.global_step, total), unit="step", unit_scale=True,

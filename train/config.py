@@ -108,6 +108,11 @@ class TrainConfig:
     (H̄ − handover_min_s)·(1 − β), so at β = 1 the policy flies only the last seconds and at β = 0 all of it."""
     handover_min_s: float = 2.0
     """τ̄ at β = 1 for handover = "time_to_go" (seconds of flight left to the policy at most)."""
+    full_flight_beta: float = 0.0
+    """β_f for handover = "time_to_go": below it, a share 1 − β/β_f of the episodes is flown whole by the
+    policy (the rest hands over at τ ~ U(0, τ̄(β)) as above), so the episodes reach Table I's whole flights
+    gradually instead of all at once at β = 0 (where τ ~ U(0, H̄) still hands most of them over
+    mid-flight). 0: off (the jump at β = 0; docs/training.md, the fourth run)."""
     anneal: str = "success"
     """How β falls: "none" (JSRL), "success" (paper: β ← max(β − α·I(P ≥ P_thresh), 0) per iteration)
     or "ramp" (the paper's alternative: β = clip(1 − steps/anneal_ramp_steps, 0, 1))."""
@@ -178,6 +183,8 @@ class TrainConfig:
                      "anneal_step", "checkpoint_minutes", "handover_min_s"):
             if getattr(self, name) < 0:
                 bad(name, f"must be >= 0, got {getattr(self, name)}")
+        if not 0 <= self.full_flight_beta <= 1:
+            bad("full_flight_beta", f"must lie in [0, 1], got {self.full_flight_beta}")
         if not 0 <= self.success_threshold <= 1:
             bad("success_threshold", f"must lie in [0, 1], got {self.success_threshold}")
         if not self.hidden or not all(isinstance(h, int) and not isinstance(h, bool) and 1 <= h <= 4096

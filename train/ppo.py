@@ -191,11 +191,15 @@ def handover_window_s(beta: float, cfg: TrainConfig) -> float:
 
 
 def sample_handover_tau(rng: np.random.Generator, n: int, beta: float, cfg: TrainConfig) -> np.ndarray:
-    """τ ~ U(0, τ̄(β)) per episode: the policy takes over once the guide's planned time to go is <= τ."""
+    """τ ~ U(0, τ̄(β)) per episode: the policy takes over once the guide's planned time to go is <= τ
+    (below β = full_flight_beta, τ = ∞ — the policy flies it all — with probability 1 − β/full_flight_beta)."""
     w = handover_window_s(beta, cfg)
     if math.isinf(w) or cfg.guide == "none":
         return np.full(n, np.inf)
-    return rng.uniform(0.0, w, n)
+    tau = rng.uniform(0.0, w, n)
+    if beta < cfg.full_flight_beta:     # a share 1 − β/β_f flies the whole episode (τ = ∞: no guide step)
+        tau[rng.uniform(0.0, 1.0, n) >= beta / cfg.full_flight_beta] = np.inf
+    return tau
 
 
 # ---------------------------------------------------------------------------------- trainer
