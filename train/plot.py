@@ -32,7 +32,8 @@ def read_metrics(path: str | Path) -> dict[str, list[float]]:
     return cols
 
 
-def plot(runs: list[str], labels: list[str], out: str, f2: bool = False, max_steps: float | None = None) -> None:
+def plot(runs: list[str], labels: list[str], out: str, f2: bool = False, max_steps: float | None = None,
+         min_steps: float | None = None, ymax: float = 1.0) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -47,6 +48,9 @@ def plot(runs: list[str], labels: list[str], out: str, f2: bool = False, max_ste
         if max_steps is not None:
             keep = sum(1 for s in m["global_step"] if s <= max_steps)
             m = {k: v[:keep] for k, v in m.items()}
+        if min_steps is not None:
+            skip = sum(1 for s in m["global_step"] if s < min_steps)
+            m = {k: v[skip:] for k, v in m.items()}
         x = [s / 1e6 for s in m["global_step"]]
         line, = ax.plot(x, m["charts/success_rate"], label=label)
         if any(b > 0 for b in m.get("charts/beta", [])):
@@ -59,7 +63,7 @@ def plot(runs: list[str], labels: list[str], out: str, f2: bool = False, max_ste
             axes[0, 1].plot(x, m["charts/f2"], label=label)
     ax.set_xlabel("plant steps (millions, guide steps included)")
     ax.set_ylabel("success rate of policy-flown episodes (moving, 1000)")
-    ax.set_ylim(0, 1)
+    ax.set_ylim(0, ymax)
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left")
     if f2:
@@ -82,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--label", action="append", default=[], help="legend label per run (default: folder name)")
     p.add_argument("--f2", action="store_true", help="add an F2 panel (paper Fig. 4)")
     p.add_argument("--max-steps", type=float, help="draw each run up to this many plant steps (default: all)")
+    p.add_argument("--min-steps", type=float, help="draw each run from this many plant steps on (default: all)")
+    p.add_argument("--ymax", type=float, default=1.0, help="top of the success-rate axis (default: 1)")
     p.add_argument("-o", "--output", required=True, help="PNG file to write")
     a = p.parse_args(argv)
     labels = a.label or [Path(r).name for r in a.runs]
@@ -93,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"python -m train.plot: error: -o: {out} is a directory or its folder does not exist", file=sys.stderr)
         return 2
     try:
-        plot(a.runs, labels, str(out), f2=a.f2, max_steps=a.max_steps)
+        plot(a.runs, labels, str(out), f2=a.f2, max_steps=a.max_steps, min_steps=a.min_steps, ymax=a.ymax)
     except (FileNotFoundError, ValueError, KeyError) as e:
         print(f"python -m train.plot: error: {e}", file=sys.stderr)
         return 2
