@@ -75,8 +75,8 @@ p99 error (per constraint, within landings): the 99th percentile of |state - tar
 The exported network (policies/untrained.pt) is UNTRAINED: runs/c demonstrates the exporter, the budget
   check and the bit-exact self-test, not a controller; train one with rajs-train and export its policy.pt.
 PPO-RAJS: trained 171.6 M plant steps, not converged: it flies whole descents from Table I's initial
-  states and lands almost all of them, but misses the lateral tolerances (x, z within 5 m; vx, vz within
-  1 m/s) in most landings; docs/training.md has where it stands and why.
+  states and lands almost all of them, but about 70 % of its landings miss a tolerance, mostly a lateral
+  one (x, z within 5 m; vx, vz within 1 m/s); docs/training.md has where it stands and why.
 Files: statistics runs/baseline.json, runs/baseline_no_wind.json, runs/baseline_ff.json, runs/ppo_rajs.json,
   runs/c_loop.json, runs/pil_loop.json, runs/golden_loop.json;
   ONNX runs/untrained.onnx; C runs/c/ (with rajs_policy_manifest.json); build runs/embedded_c_build/.""")
