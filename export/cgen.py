@@ -158,8 +158,7 @@ def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = 
             calls = []
             full, rem = divmod(op.n_out, TILE)
             if full:         # the full tiles: one 32-output pass each (x86) or two 16-output passes (AArch64)
-                calls.append({"full": True, "width": TILE, "half": HALF_TILE, "stride": TILE, "w_off": 0,
-                              "off": 0, "tiles": full})
+                calls.append({"full": True, "w_off": 0, "off": 0, "tiles": full})
                 widths.update({(TILE, TILE), (HALF_TILE, TILE)})
             if rem:
                 calls.append({"full": False, "width": rem, "stride": rem, "w_off": full * TILE * op.n_in,
@@ -177,14 +176,14 @@ def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = 
     in_names = model.input_names or tuple(f"input {i}" for i in range(graph.in_dim))
     input_lines = [f"[{i:2d}] {OBS_UNITS.get(nm, nm)}" for i, nm in enumerate(in_names)]
     output_lines = list(model.output_desc) or [f"[{j}] output {j}" for j in range(graph.out_dim)]
+    guards = {(TILE, TILE): "whole", (HALF_TILE, TILE): "halves"}    # the full-tile kernels, one per build
     ctx: dict[str, Any] = {
         "P": P, "P_U": P.upper(), "exporter_version": EXPORTER_VERSION, "format_version": FORMAT_VERSION,
         "tile": TILE, "model_desc": model.description, "model_lines": model.lines, "net_desc": net_desc,
         "command": model.command, "in_dim": graph.in_dim, "out_dim": graph.out_dim,
         "input_lines": input_lines, "output_lines": output_lines, "call_period": model.call_period,
         "tanh_abs": f"{ta.MAX_ABS_ERROR:.3g}", "tanh_ulp": f"{ta.MAX_ULP_ERROR:.3g}",
-        "max_width": graph.max_width, "tensors": tensors, "ops": ops, "kernels": [{"w": w, "s": st, "guard": {(TILE, TILE): "whole", (HALF_TILE, TILE): "halves"}.get((w, st))}
-                    for w, st in sorted(widths, reverse=True)],
+        "max_width": graph.max_width, "tensors": tensors, "ops": ops, "kernels": [{"w": w, "s": st, "guard": guards.get((w, st))} for w, st in sorted(widths, reverse=True)],
         "half_tile": HALF_TILE,
         "unroll": UNROLL, "uses_tanh": uses_tanh, "tiny": ta.c_literal(ta.TINY), "clamp": ta.c_literal(ta.CLAMP),
         "alpha": [ta.c_literal(a) for a in ta.ALPHA], "beta": [ta.c_literal(b) for b in ta.BETA],

@@ -132,7 +132,7 @@ class _ReturnCodes:
         if not hasattr(self, "_codes"):
             self._codes: dict[int, int] = {}
         rc = np.asarray(rc).reshape(-1)
-        if self._running is not None and self._running.shape == rc.shape:
+        if self._running is not None:
             rc = rc[self._running]
         for code, k in zip(*np.unique(rc, return_counts=True)):
             self._codes[int(code)] = self._codes.get(int(code), 0) + int(k)

@@ -115,6 +115,12 @@ def _write_bytes(path: Path, data: bytes) -> None:
     atomic_write(str(path), lambda f: f.write(data), suffix=path.suffix)
 
 
+def _saved_config(run: Path, steps: int | None) -> tuple[dict, int]:
+    """A run folder's config.json (empty if it has none) and the total steps: --steps if given, else the run's."""
+    saved = json.loads((run / CONFIG).read_text()) if (run / CONFIG).is_file() else {}
+    return saved, steps if steps is not None else int(saved.get("steps", 0))
+
+
 def _fmt(v) -> str:
     if isinstance(v, float):
         return "" if math.isnan(v) else repr(v)
@@ -158,8 +164,7 @@ def main(argv: list[str] | None = None) -> int:
             if not (run / CHECKPOINT).is_file():
                 raise UsageError(f"--resume: {run / CHECKPOINT} does not exist")
             meta, _ = ckpt.read_metadata(run / CHECKPOINT)
-            saved = json.loads((run / CONFIG).read_text()) if (run / CONFIG).is_file() else {}
-            total = args.steps if args.steps is not None else int(saved.get("steps", 0))
+            saved, total = _saved_config(run, args.steps)
             if "forked_from" in saved:
                 extra["forked_from"] = saved["forked_from"]
             if args.preset and args.preset != meta["train_config"]["preset"]:
@@ -182,9 +187,7 @@ def main(argv: list[str] | None = None) -> int:
             if bad:
                 raise UsageError(f"--set {bad[0]}: a fork keeps what shapes the run's state; only "
                                  f"{sorted(FORK_FIELDS)} may change")
-            meta, _ = ckpt.read_metadata(src / CHECKPOINT)
-            saved = json.loads((src / CONFIG).read_text()) if (src / CONFIG).is_file() else {}
-            total = args.steps if args.steps is not None else int(saved.get("steps", 0))
+            _, total = _saved_config(src, args.steps)
             trainer = ckpt.load(src / CHECKPOINT, device=args.device, runtime=changes)
             for group in trainer.optimizer.param_groups:      # Adam's stored lr is the source run's
                 group["lr"] = trainer.cfg.learning_rate
