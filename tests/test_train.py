@@ -503,3 +503,37 @@ def test_every_checkpoint_keeps_its_policy(tmp_path):
     assert [p.name for p in kept] == ["policy-000000000064.pt"]
     assert kept[0].read_bytes() == (out / "policy.pt").read_bytes()
     pf.load(kept[0])
+
+
+def test_init_starts_a_new_runs_networks_from_another_runs_checkpoint(tmp_path, capsys):
+    # the cascading jump start's learner: a ppo-rajs-s run whose actor, critic and normalizer begin as the
+    # guide run's, with its own fresh optimizer, β and counters
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    sets = [x for k, v in {**TINY, "fleet_envs": 8}.items()
+            for x in ("--set", f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}")]
+    assert train_main(["--preset", "ppo-rajs", "--steps", "300", "--out", str(src), "--no-progress", *sets]) == 0
+    source = ckpt.load(src / "checkpoint.pt")
+    guide = src / "policy.pt"
+    common = ["--preset", "ppo-rajs-s", "--guide", str(guide), "--out", str(dst), "--no-progress",
+              "--set", 'handover="time"', *sets]
+    # networks of another shape are refused naming the file and the field, before the run folder exists
+    assert train_main([*common, "--steps", "64", "--init", str(src), "--set", "hidden=[8,8]"]) == 2
+    err = capsys.readouterr().err
+    assert "checkpoint.pt" in err and "hidden" in err and not dst.exists()
+    assert train_main([*common, "--steps", "64", "--init", str(tmp_path / "nowhere")]) == 2
+    assert "--init" in capsys.readouterr().err and not dst.exists()
+    # what is copied: every network tensor and the normalizer; the run itself starts at step 0
+    tr = Trainer(tiny("ppo-rajs-s", guide_policy=str(guide), handover="time"))
+    info = ckpt.warm_start(tr, src / "checkpoint.pt")
+    assert info["global_step"] == source.global_step and tr.global_step == 0 and tr.beta == 1.0
+    for k, v in source.agent.state_dict().items():
+        assert torch.equal(tr.agent.state_dict()[k], v), k
+    assert np.array_equal(tr.obs_rms.mean, source.obs_rms.mean) and tr.obs_rms.count == source.obs_rms.count
+    # through the CLI: the record in config.json, kept on resume
+    assert train_main([*common, "--steps", "64", "--init", str(src)]) == 0
+    cfg = json.loads((dst / "config.json").read_text())
+    assert cfg["initialized_from"]["global_step"] == source.global_step
+    assert train_main(["--resume", str(dst), "--steps", "128", "--no-progress"]) == 0
+    assert json.loads((dst / "config.json").read_text())["initialized_from"]["preset"] == "ppo-rajs"
+    # --init belongs to new runs only
+    assert train_main(["--resume", str(dst), "--init", str(src), "--no-progress"]) == 2

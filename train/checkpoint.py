@@ -153,3 +153,37 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
     except (KeyError, TypeError, ValueError, RuntimeError) as e:
         raise CheckpointError(f"{path}: does not fit its configuration: {type(e).__name__}: {e}") from None
     return tr
+
+
+# Fields that fix the networks' shapes and inputs: a warm start needs the source run's values.
+_NETWORK_FIELDS = ("hidden", "action_mode", "privileged_critic")
+
+
+def warm_start(tr: Trainer, path: str | Path) -> dict:
+    """Start a new run's networks from another run's checkpoint (the cascading jump start's learner).
+
+    Copies the actor, its log-std, the critic and the observation normalizer into `tr`; everything else of
+    the new run (optimizer, β, guide, environments, generators, step counters) stays fresh. Refuses
+    (CheckpointError naming the file) a checkpoint of another network shape, action mode or plant
+    configuration. Returns where the networks came from, for the run's config.json."""
+    path = Path(path)
+    meta, blob = read_metadata(path)
+    src = meta.get("train_config", {})
+    for name in _NETWORK_FIELDS:
+        have, want = src.get(name), tr.cfg.to_dict().get(name)
+        if json.dumps(have) != json.dumps(want):
+            raise CheckpointError(f"{path}: networks of {name} = {have!r}; this run needs {want!r}")
+    if json.loads(json.dumps(tr.plant.to_dict())) != meta.get("plant_config"):
+        raise CheckpointError(f"{path}: made with a different plant configuration than this run's")
+    try:
+        tr.agent.load_state_dict(blob["agent"])
+        arrays = blob["arrays"]
+        mean = arrays["trainer.obs_rms.mean"].numpy().copy()
+        var = arrays["trainer.obs_rms.var"].numpy().copy()
+        if mean.shape != tr.obs_rms.mean.shape or var.shape != tr.obs_rms.var.shape:
+            raise ValueError(f"observation normalizer of shape {mean.shape}, expected {tr.obs_rms.mean.shape}")
+        tr.obs_rms = RunningMeanStd(mean, var, float(meta["obs_rms_count"]))
+    except (KeyError, TypeError, ValueError, RuntimeError) as e:
+        raise CheckpointError(f"{path}: does not fit this run's networks: {type(e).__name__}: {e}") from None
+    return {"checkpoint": str(path), "preset": src.get("preset"), "iteration": int(meta["iteration"]),
+            "global_step": int(meta["global_step"])}

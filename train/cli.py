@@ -3,6 +3,7 @@
     rajs-train --preset ppo-rajs --seed 0 --steps 50000000 --out RUN
     rajs-train --resume RUN [--steps N]
     rajs-train --fork RUN --out NEW --set learning_rate=1e-4 [--steps N]
+    rajs-train --preset ppo-rajs-s --guide RUN/policy.pt --init RUN --seed 0 --steps N --out NEW
 
 The run folder holds config.json (training and plant configuration, the command), metrics.csv (one row
 per iteration, CleanRL's charts/ and losses/ names), checkpoint.pt (every --checkpoint-minutes, at the
@@ -69,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoint")
     p.add_argument("--fork", metavar="DIR", help="start a new run (--out) from the checkpoint of the run in DIR, "
                                                 "with --set changes to its update, anneal or reward fields")
+    p.add_argument("--init", metavar="DIR", help="new run only: start the actor, critic and observation "
+                                                "normalizer from the checkpoint of the run in DIR (e.g. the "
+                                                "run that trained the --guide of a ppo-rajs-s run)")
     p.add_argument("--guide", metavar="POLICY", help="guide policy file (cascading jump start: ppo-rajs-s)")
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="torch device for the networks")
     p.add_argument("--set", metavar="FIELD=VALUE", action="append", default=[],
@@ -152,6 +156,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.resume and args.fork:
             raise UsageError("--resume and --fork: choose one")
+        if args.init and (args.resume or args.fork):
+            raise UsageError("--init: starts a new run's networks; with --resume or --fork they come from the run")
         if args.resume:
             if args.out or args.guide:
                 raise UsageError("--resume: continues the run as configured; --out and --guide are refused")
@@ -165,8 +171,9 @@ def main(argv: list[str] | None = None) -> int:
                 raise UsageError(f"--resume: {run / CHECKPOINT} does not exist")
             meta, _ = ckpt.read_metadata(run / CHECKPOINT)
             saved, total = _saved_config(run, args.steps)
-            if "forked_from" in saved:
-                extra["forked_from"] = saved["forked_from"]
+            for key in ("forked_from", "initialized_from"):
+                if key in saved:
+                    extra[key] = saved[key]
             if args.preset and args.preset != meta["train_config"]["preset"]:
                 raise UsageError(f"--preset: the run in {run} is {meta['train_config']['preset']!r}, not {args.preset!r}")
             trainer = ckpt.load(run / CHECKPOINT, device=args.device, runtime=runtime)
@@ -212,6 +219,8 @@ def main(argv: list[str] | None = None) -> int:
             cfg = preset(args.preset, seed=args.seed, **overrides)
             total = args.steps
             trainer = None
+            if args.init and not (Path(args.init) / CHECKPOINT).is_file():
+                raise UsageError(f"--init: {Path(args.init) / CHECKPOINT} does not exist")
         if total < 1:
             raise UsageError(f"--steps: must be >= 1, got {total}")
         if args.device == "cuda":
@@ -234,8 +243,14 @@ def main(argv: list[str] | None = None) -> int:
         else:
             (run / METRICS).write_text(",".join(METRIC_KEYS) + "\n")
     elif trainer is None:
-        run.mkdir(parents=True, exist_ok=True)
         trainer = Trainer(cfg, device=args.device)
+        if args.init:         # refused before the run folder exists
+            try:
+                extra["initialized_from"] = ckpt.warm_start(trainer, Path(args.init) / CHECKPOINT)
+            except ckpt.CheckpointError as e:
+                print(f"rajs-train: error: --init: {e}", file=sys.stderr)
+                return 2
+        run.mkdir(parents=True, exist_ok=True)
         (run / METRICS).write_text(",".join(METRIC_KEYS) + "\n")
     else:
         _truncate_metrics(run / METRICS, trainer.iteration)
