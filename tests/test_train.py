@@ -495,6 +495,24 @@ def test_full_flight_share_grows_as_beta_falls_below_full_flight_beta():
         preset("ppo-rajs", full_flight_beta=1.5)
 
 
+def test_full_flight_share_flies_a_fixed_share_whole_at_every_beta():
+    from train.ppo import sample_handover_tau
+    cfg = preset("ppo-rajs", full_flight_share=0.3, handover_min_s=10.0)
+    for beta in (1.0, 0.6):
+        tau = sample_handover_tau(np.random.default_rng(1), 20000, beta, cfg)
+        whole = np.isinf(tau)
+        assert abs(whole.mean() - 0.3) < 0.02, (beta, whole.mean())
+        assert (tau[~whole] <= 10.0 + 20.0 * (1 - beta)).all()
+    # off (the default) draws nothing more: an old run's handovers are unchanged
+    a = sample_handover_tau(np.random.default_rng(2), 100, 0.5, preset("ppo-rajs"))
+    b = sample_handover_tau(np.random.default_rng(2), 100, 0.5, preset("ppo-rajs", full_flight_share=0.0))
+    assert np.array_equal(a, b) and not np.isinf(a).any()
+    with pytest.raises(TrainConfigError, match="full_flight_share"):
+        preset("ppo-rajs", full_flight_share=1.0)
+    with pytest.raises(TrainConfigError, match="full_flight_share"):
+        preset("ppo-rajs", full_flight_share=0.2, handover="time")
+
+
 def test_every_checkpoint_keeps_its_policy(tmp_path):
     out = tmp_path / "run"
     assert train_main(["--preset", "ppo", "--steps", "64", "--out", str(out), "--no-progress",
@@ -535,5 +553,8 @@ def test_init_starts_a_new_runs_networks_from_another_runs_checkpoint(tmp_path, 
     assert cfg["initialized_from"]["global_step"] == source.global_step
     assert train_main(["--resume", str(dst), "--steps", "128", "--no-progress"]) == 0
     assert json.loads((dst / "config.json").read_text())["initialized_from"]["preset"] == "ppo-rajs"
+    # the learning curve of the cascade counts the source's steps first
+    from train.plot import step_offset
+    assert step_offset(dst) == source.global_step and step_offset(src) == 0
     # --init belongs to new runs only
     assert train_main(["--resume", str(dst), "--init", str(src), "--no-progress"]) == 2

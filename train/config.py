@@ -113,6 +113,11 @@ class TrainConfig:
     policy (the rest hands over at τ ~ U(0, τ̄(β)) as above), so the episodes reach Table I's whole flights
     gradually instead of all at once at β = 0 (where τ ~ U(0, H̄) still hands most of them over
     mid-flight). 0: off (the jump at β = 0; docs/training.md, the fourth run)."""
+    full_flight_share: float = 0.0
+    """For handover = "time_to_go": a share of the episodes flown whole by the policy at every β (drawn
+    independently of full_flight_beta's), so a learner warm-started from a policy that already flies whole
+    descents (rajs-train --init) keeps the early flight in its batch while the curriculum trains the end
+    (without it the early flight is forgotten: docs/training.md, the fifth run). 0: off."""
     anneal: str = "success"
     """How β falls: "none" (JSRL), "success" (paper: β ← max(β − α·I(P ≥ P_thresh), 0) per iteration)
     or "ramp" (the paper's alternative: β = clip(1 − steps/anneal_ramp_steps, 0, 1))."""
@@ -185,6 +190,10 @@ class TrainConfig:
                 bad(name, f"must be >= 0, got {getattr(self, name)}")
         if not 0 <= self.full_flight_beta <= 1:
             bad("full_flight_beta", f"must lie in [0, 1], got {self.full_flight_beta}")
+        if not 0 <= self.full_flight_share < 1:
+            bad("full_flight_share", f"must lie in [0, 1), got {self.full_flight_share}")
+        if self.full_flight_share > 0 and self.handover != "time_to_go":
+            bad("full_flight_share", "needs handover = 'time_to_go'")
         if not 0 <= self.success_threshold <= 1:
             bad("success_threshold", f"must lie in [0, 1], got {self.success_threshold}")
         if not self.hidden or not all(isinstance(h, int) and not isinstance(h, bool) and 1 <= h <= 4096

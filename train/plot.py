@@ -4,13 +4,16 @@
 
 Each RUN is a rajs-train run folder (its metrics.csv) or a metrics CSV. The success rate is the moving
 success of episodes the exploration policy flew (`charts/success_rate`, the P that gates β); β is drawn
-dashed on a second axis where a run has a guide.
+dashed on a second axis where a run has a guide. A run started with `rajs-train --init SRC` (the cascading
+jump start) is drawn from the step its networks came from (config.json's initialized_from), so the x axis
+counts every plant step of the cascade.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import sys
 from pathlib import Path
@@ -32,6 +35,15 @@ def read_metrics(path: str | Path) -> dict[str, list[float]]:
     return cols
 
 
+def step_offset(path: str | Path) -> int:
+    """Plant steps before a run's first row: the source's global step for a run started with --init, else 0."""
+    cfg = Path(path) / "config.json"
+    if not cfg.is_file():
+        return 0
+    init = json.loads(cfg.read_text()).get("initialized_from") or {}
+    return int(init.get("global_step", 0))
+
+
 def plot(runs: list[str], labels: list[str], out: str, f2: bool = False, max_steps: float | None = None,
          min_steps: float | None = None, ymax: float = 1.0) -> None:
     import matplotlib
@@ -45,6 +57,8 @@ def plot(runs: list[str], labels: list[str], out: str, f2: bool = False, max_ste
     ax = axes[0, 0]
     for run, label in zip(runs, labels):
         m = read_metrics(run)
+        offset = step_offset(run)
+        m["global_step"] = [s + offset for s in m["global_step"]]
         if max_steps is not None:
             keep = sum(1 for s in m["global_step"] if s <= max_steps)
             m = {k: v[:keep] for k, v in m.items()}

@@ -192,13 +192,16 @@ def handover_window_s(beta: float, cfg: TrainConfig) -> float:
 
 def sample_handover_tau(rng: np.random.Generator, n: int, beta: float, cfg: TrainConfig) -> np.ndarray:
     """τ ~ U(0, τ̄(β)) per episode: the policy takes over once the guide's planned time to go is <= τ
-    (below β = full_flight_beta, τ = ∞ — the policy flies it all — with probability 1 − β/full_flight_beta)."""
+    (below β = full_flight_beta, τ = ∞ — the policy flies it all — with probability 1 − β/full_flight_beta;
+    and with probability full_flight_share at every β)."""
     w = handover_window_s(beta, cfg)
     if math.isinf(w) or cfg.guide == "none":
         return np.full(n, np.inf)
     tau = rng.uniform(0.0, w, n)
     if beta < cfg.full_flight_beta:     # a share 1 − β/β_f flies the whole episode (τ = ∞: no guide step)
         tau[rng.uniform(0.0, 1.0, n) >= beta / cfg.full_flight_beta] = np.inf
+    if cfg.full_flight_share > 0:       # and a fixed share at every β (drawn only when set: old runs unchanged)
+        tau[rng.uniform(0.0, 1.0, n) < cfg.full_flight_share] = np.inf
     return tau
 
 
