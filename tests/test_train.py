@@ -546,6 +546,10 @@ def test_init_starts_a_new_runs_networks_from_another_runs_checkpoint(tmp_path, 
     assert info["global_step"] == source.global_step and tr.global_step == 0 and tr.beta == 1.0
     for k, v in source.agent.state_dict().items():
         assert torch.equal(tr.agent.state_dict()[k], v), k
+    moments = source.optimizer.state_dict()["state"]
+    assert moments and all(torch.equal(tr.optimizer.state_dict()["state"][i]["exp_avg_sq"], m["exp_avg_sq"])
+                           for i, m in moments.items())
+    assert tr.optimizer.param_groups[0]["lr"] == tr.cfg.learning_rate
     assert np.array_equal(tr.obs_rms.mean, source.obs_rms.mean) and tr.obs_rms.count == source.obs_rms.count
     # through the CLI: the record in config.json, kept on resume
     assert train_main([*common, "--steps", "64", "--init", str(src)]) == 0

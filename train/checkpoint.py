@@ -162,8 +162,11 @@ _NETWORK_FIELDS = ("hidden", "action_mode", "privileged_critic")
 def warm_start(tr: Trainer, path: str | Path) -> dict:
     """Start a new run's networks from another run's checkpoint (the cascading jump start's learner).
 
-    Copies the actor, its log-std, the critic and the observation normalizer into `tr`; everything else of
-    the new run (optimizer, β, guide, environments, generators, step counters) stays fresh. Refuses
+    Copies the actor, its log-std, the critic, their Adam moments (the new run's learning rate kept) and the
+    observation normalizer into `tr`; everything else of the new run (β, guide, environments, generators,
+    step counters) stays fresh. (A fresh Adam moves every weight by about the learning rate in its first
+    steps, whatever its gradient: measured on a warm-started ppo-rajs-s run, whole-flight success fell
+    from 0.30 to 0.12 in 8 M steps.) Refuses
     (CheckpointError naming the file) a checkpoint of another network shape, action mode or plant
     configuration. Returns where the networks came from, for the run's config.json."""
     path = Path(path)
@@ -177,6 +180,9 @@ def warm_start(tr: Trainer, path: str | Path) -> dict:
         raise CheckpointError(f"{path}: made with a different plant configuration than this run's")
     try:
         tr.agent.load_state_dict(blob["agent"])
+        tr.optimizer.load_state_dict(blob["optimizer"])
+        for group in tr.optimizer.param_groups:       # the stored lr is the source run's
+            group["lr"] = tr.cfg.learning_rate
         arrays = blob["arrays"]
         mean = arrays["trainer.obs_rms.mean"].numpy().copy()
         var = arrays["trainer.obs_rms.var"].numpy().copy()
