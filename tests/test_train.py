@@ -560,5 +560,9 @@ def test_init_starts_a_new_runs_networks_from_another_runs_checkpoint(tmp_path, 
     # the learning curve of the cascade counts the source's steps first
     from train.plot import step_offset
     assert step_offset(dst) == source.global_step and step_offset(src) == 0
+    # a fork of the warm-started run keeps the record (its rows continue dst's)
+    fork = tmp_path / "fork"
+    assert train_main(["--fork", str(dst), "--out", str(fork), "--steps", "160", "--no-progress"]) == 0
+    assert step_offset(fork) == source.global_step
     # --init belongs to new runs only
     assert train_main(["--resume", str(dst), "--init", str(src), "--no-progress"]) == 2

@@ -194,7 +194,9 @@ def main(argv: list[str] | None = None) -> int:
             if bad:
                 raise UsageError(f"--set {bad[0]}: a fork keeps what shapes the run's state; only "
                                  f"{sorted(FORK_FIELDS)} may change")
-            _, total = _saved_config(src, args.steps)
+            src_saved, total = _saved_config(src, args.steps)
+            if "initialized_from" in src_saved:      # a fork of a warm-started run came from there too
+                extra["initialized_from"] = src_saved["initialized_from"]
             trainer = ckpt.load(src / CHECKPOINT, device=args.device, runtime=changes)
             for group in trainer.optimizer.param_groups:      # Adam's stored lr is the source run's
                 group["lr"] = trainer.cfg.learning_rate
