@@ -113,7 +113,7 @@ def emx_trace(src: Path, in_dim: int, out_dim: int, cc: cbuild.Compiler, work: P
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--policy", default=str(REPO / "policies" / "untrained.pt"))
+    ap.add_argument("--policy", default=str(REPO / "policies" / "ppo-rajs-s.pt"))
     ap.add_argument("--n", type=int, default=20000, help="timed calls per host measurement")
     ap.add_argument("--emx", help="an emx-onnx-cgen executable (default: install it for this bench)")
     ap.add_argument("--json", help="also write the figures as JSON")

@@ -24,14 +24,16 @@ rajs-eval --policy baseline --episodes "$EPISODES" --seed 0 --no-wind --json run
 banner "evaluate the baseline with nominal-aerodynamics feed-forward, told the true wind -> runs/baseline_ff.json"
 rajs-eval --policy baseline-ff --episodes "$EPISODES" --seed 0 --json runs/baseline_ff.json --no-progress
 
-banner "evaluate the PPO-RAJS policy trained so far (policies/ppo-rajs.pt; NOT converged, see docs/training.md) -> runs/ppo_rajs.json"
+banner "evaluate the PPO-RAJS policy (policies/ppo-rajs.pt; NOT converged, see docs/training.md) -> runs/ppo_rajs.json"
 rajs-eval --policy policies/ppo-rajs.pt --episodes "$EPISODES" --seed 0 --json runs/ppo_rajs.json --no-progress --workers 2
+banner "evaluate the shipped PPO-RAJS-S policy (policies/ppo-rajs-s.pt, the exporter's default; NOT converged) -> runs/ppo_rajs_s.json"
+rajs-eval --policy policies/ppo-rajs-s.pt --episodes "$EPISODES" --seed 0 --json runs/ppo_rajs_s.json --no-progress --workers 2
 
-banner "export the default policy (policies/untrained.pt, an UNTRAINED network) to ONNX -> runs/untrained.onnx"
-rajs-export onnx --policy policies/untrained.pt -o runs/untrained.onnx
+banner "export the shipped policy (policies/ppo-rajs-s.pt) to ONNX -> runs/ppo-rajs-s.onnx"
+rajs-export onnx --policy policies/ppo-rajs-s.pt -o runs/ppo-rajs-s.onnx
 banner "export the same policy to C with the Cortex-A53 budget check -> runs/c/"
 rm -rf runs/c
-rajs-export c --policy policies/untrained.pt -o runs/c
+rajs-export c --policy policies/ppo-rajs-s.pt -o runs/c
 
 banner "cross-build runs/c/ (the C just exported) for aarch64 and run its self-test and bench smoke test under qemu"
 rm -rf runs/embedded_c_build
@@ -43,7 +45,7 @@ cmake --build runs/embedded_c_build -j2 >/dev/null
 banner "fly the C just exported in the plant: on this host (c:runs/c), its aarch64 build under qemu over a pipe (pil:runs/c), and the torch golden reference it is verified against (golden:), 100 episodes each"
 rajs-eval --policy c:runs/c --episodes 100 --seed 0 --json runs/c_loop.json --no-progress
 rajs-eval --policy pil:runs/c --episodes 100 --seed 0 --json runs/pil_loop.json --no-progress
-rajs-eval --policy golden:policies/untrained.pt --episodes 100 --seed 0 --json runs/golden_loop.json --no-progress
+rajs-eval --policy golden:policies/ppo-rajs-s.pt --episodes 100 --seed 0 --json runs/golden_loop.json --no-progress
 
 banner "summary"
 python - <<'EOF'
@@ -52,11 +54,12 @@ import json
 runs = [("PID baseline, wind U(0, 15) m/s", "runs/baseline.json", "8 %"),
         ("PID baseline, wind off", "runs/baseline_no_wind.json", "-"),
         ("baseline + nominal-aero feed-forward, told the wind", "runs/baseline_ff.json", "-"),
-        ("PPO-RAJS so far (not converged, docs/training.md)", "runs/ppo_rajs.json", "97.4 % (PPO-RAJS-S)")]
-print(f"{'controller':<52} {'success':>8} {'landing':>8}   paper's success")
+        ("PPO-RAJS (not converged, docs/training.md)", "runs/ppo_rajs.json", "-"),
+        ("PPO-RAJS-S, shipped and exported (not converged)", "runs/ppo_rajs_s.json", "97.4 %")]
+print(f"{'controller':<52} {'success':>8} {'landing':>8} {'mean F2':>8}   paper's success")
 for name, path, paper in runs:
     s = json.load(open(path))
-    print(f"{name:<52} {s['success_rate']:>8.4f} {s['landing_rate']:>8.4f}   {paper}")
+    print(f"{name:<52} {s['success_rate']:>8.4f} {s['landing_rate']:>8.4f} {s['f2']:>8.5f}   {paper}")
 loop = {k: json.load(open(f"runs/{k}_loop.json")) for k in ("c", "pil", "golden")}
 strip = lambda d: {k: v for k, v in d.items() if k not in ("policy", "loop_round_trip")}
 same = strip(loop["c"]) == strip(loop["pil"]) == strip(loop["golden"])
@@ -72,12 +75,13 @@ landing: touchdown at any speed (the base reached the ground), whether or not th
 satisfaction (per constraint, within landings): the fraction of landings within that Table I tolerance.
 p99 error (per constraint, within landings): the 99th percentile of |state - target| at touchdown, in
   the constraint's unit (vy: the touchdown speed |vy|).
-The exported network (policies/untrained.pt) is UNTRAINED: runs/c demonstrates the exporter, the budget
-  check and the bit-exact self-test, not a controller; train one with rajs-train and export its policy.pt.
-PPO-RAJS: trained 171.6 M plant steps, not converged: it flies whole descents from Table I's initial
-  states and lands almost all of them, but about 70 % of its landings miss a tolerance, mostly a lateral
-  one (x, z within 5 m; vx, vz within 1 m/s); docs/training.md has where it stands and why.
-Files: statistics runs/baseline.json, runs/baseline_no_wind.json, runs/baseline_ff.json, runs/ppo_rajs.json,
+The exported network is the shipped PPO-RAJS-S policy (policies/ppo-rajs-s.pt): runs/c is the C that
+  flies it, checked bit for bit against its torch golden reference in the loop above.
+PPO-RAJS-S: a cascade (PPO-RAJS with the PID guide, then PPO-RAJS-S with that policy as guide), 280.5 M
+  plant steps; about 77 % of held-out starts, not the paper's 97.4 %: what still fails is lateral position
+  at touchdown (x, z within 5 m in about 88 % of landings); docs/training.md has where it stands and why.
+PPO-RAJS: the cascade's first stage and guide (about 30 %).
+Files: statistics runs/baseline.json, runs/baseline_no_wind.json, runs/baseline_ff.json, runs/ppo_rajs.json, runs/ppo_rajs_s.json,
   runs/c_loop.json, runs/pil_loop.json, runs/golden_loop.json;
-  ONNX runs/untrained.onnx; C runs/c/ (with rajs_policy_manifest.json); build runs/embedded_c_build/.""")
+  ONNX runs/ppo-rajs-s.onnx; C runs/c/ (with rajs_policy_manifest.json); build runs/embedded_c_build/.""")
 EOF

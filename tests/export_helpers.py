@@ -14,7 +14,7 @@ from export import cbuild, cgen, golden
 from export.graph import Graph
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_POLICY = REPO / "policies" / "untrained.pt"
+DEFAULT_POLICY = REPO / "policies" / "ppo-rajs-s.pt"      # the exporter's default: the shipped PPO-RAJS-S policy
 GENERATED = REPO / "embedded_c" / "generated"
 
 

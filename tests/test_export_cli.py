@@ -31,7 +31,7 @@ def test_reexport_reproduces_committed_code_byte_for_byte(exported: tuple[Path, 
     assert rc == 0
     for name in ("rajs_policy.h", "rajs_policy.c", "rajs_policy_testvec.h"):
         assert (out / name).read_bytes() == (GENERATED / name).read_bytes(), (
-            f"{name} differs from embedded_c/generated: re-run `rajs-export c --policy policies/untrained.pt "
+            f"{name} differs from embedded_c/generated: re-run `rajs-export c --policy policies/ppo-rajs-s.pt "
             f"-o embedded_c/generated` and commit")
 
 
