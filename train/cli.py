@@ -70,9 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoint")
     p.add_argument("--fork", metavar="DIR", help="start a new run (--out) from the checkpoint of the run in DIR, "
                                                 "with --set changes to its update, anneal or reward fields")
-    p.add_argument("--init", metavar="DIR", help="new run only: start the actor, critic and observation "
-                                                "normalizer from the checkpoint of the run in DIR (e.g. the "
-                                                "run that trained the --guide of a ppo-rajs-s run)")
+    p.add_argument("--init", metavar="DIR", help="new run only: start the actor, critic, their Adam moments "
+                                                "and the observation normalizer from the checkpoint of the run "
+                                                "in DIR (e.g. the run that trained the --guide of a ppo-rajs-s run)")
     p.add_argument("--guide", metavar="POLICY", help="guide policy file (cascading jump start: ppo-rajs-s)")
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="torch device for the networks")
     p.add_argument("--set", metavar="FIELD=VALUE", action="append", default=[],
