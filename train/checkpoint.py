@@ -75,6 +75,21 @@ def save(tr: Trainer, path: str | Path) -> None:
     atomic_write(str(path), lambda f: torch.save(blob, f), suffix=".pt")
 
 
+def use_configured_lr(tr: Trainer) -> None:
+    """Set Adam's learning rate to the run's configuration (a loaded optimizer state carries its source's)."""
+    for group in tr.optimizer.param_groups:
+        group["lr"] = tr.cfg.learning_rate
+
+
+def _same_plant(plant, meta: dict) -> bool:
+    return json.loads(json.dumps(plant.to_dict())) == meta.get("plant_config")
+
+
+def _normalizer(arrays: dict, meta: dict) -> RunningMeanStd:
+    return RunningMeanStd(arrays["trainer.obs_rms.mean"].numpy().copy(), arrays["trainer.obs_rms.var"].numpy().copy(),
+                          float(meta["obs_rms_count"]))
+
+
 def read_metadata(path: str | Path) -> tuple[dict, dict]:
     """(metadata, blob) of a checkpoint file, refusing anything that is not one."""
     path = Path(path)
@@ -105,7 +120,7 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
     if expect_preset is not None and cfg.preset != expect_preset:
         raise CheckpointError(f"{path}: checkpoint of preset {cfg.preset!r}, not {expect_preset!r}")
     plant = PlantConfig().replace(termination={"early_termination": cfg.early_termination})
-    if json.loads(json.dumps(plant.to_dict())) != meta.get("plant_config"):
+    if not _same_plant(plant, meta):
         raise CheckpointError(f"{path}: made with a different plant configuration than this code's")
     try:
         tr = Trainer(cfg, plant, device=device)
@@ -142,8 +157,7 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
         tr.handover_tau = arrays["trainer.handover_tau"].numpy().copy()
         tr.pending = (arrays["trainer.pending.mean"].numpy().copy(), arrays["trainer.pending.var"].numpy().copy(),
                       int(meta["pending_count"]))
-        tr.obs_rms = RunningMeanStd(arrays["trainer.obs_rms.mean"].numpy().copy(),
-                                    arrays["trainer.obs_rms.var"].numpy().copy(), float(meta["obs_rms_count"]))
+        tr.obs_rms = _normalizer(arrays, meta)
         tr.window = [float(v) for v in arrays["trainer.window"].tolist()]
         tr.iteration, tr.global_step = int(meta["iteration"]), int(meta["global_step"])
         tr.beta, tr.kl_coef, tr.next_episode = float(meta["beta"]), float(meta["kl_coef"]), int(meta["next_episode"])
@@ -176,19 +190,16 @@ def warm_start(tr: Trainer, path: str | Path) -> dict:
         have, want = src.get(name), tr.cfg.to_dict().get(name)
         if json.dumps(have) != json.dumps(want):
             raise CheckpointError(f"{path}: networks of {name} = {have!r}; this run needs {want!r}")
-    if json.loads(json.dumps(tr.plant.to_dict())) != meta.get("plant_config"):
+    if not _same_plant(tr.plant, meta):
         raise CheckpointError(f"{path}: made with a different plant configuration than this run's")
     try:
         tr.agent.load_state_dict(blob["agent"])
         tr.optimizer.load_state_dict(blob["optimizer"])
-        for group in tr.optimizer.param_groups:       # the stored lr is the source run's
-            group["lr"] = tr.cfg.learning_rate
-        arrays = blob["arrays"]
-        mean = arrays["trainer.obs_rms.mean"].numpy().copy()
-        var = arrays["trainer.obs_rms.var"].numpy().copy()
-        if mean.shape != tr.obs_rms.mean.shape or var.shape != tr.obs_rms.var.shape:
-            raise ValueError(f"observation normalizer of shape {mean.shape}, expected {tr.obs_rms.mean.shape}")
-        tr.obs_rms = RunningMeanStd(mean, var, float(meta["obs_rms_count"]))
+        use_configured_lr(tr)
+        rms = _normalizer(blob["arrays"], meta)
+        if rms.mean.shape != tr.obs_rms.mean.shape or rms.var.shape != tr.obs_rms.var.shape:
+            raise ValueError(f"observation normalizer of shape {rms.mean.shape}, expected {tr.obs_rms.mean.shape}")
+        tr.obs_rms = rms
     except (KeyError, TypeError, ValueError, RuntimeError) as e:
         raise CheckpointError(f"{path}: does not fit this run's networks: {type(e).__name__}: {e}") from None
     return {"checkpoint": str(path), "preset": src.get("preset"), "iteration": int(meta["iteration"]),

@@ -198,8 +198,7 @@ def main(argv: list[str] | None = None) -> int:
             if "initialized_from" in src_saved:      # a fork of a warm-started run came from there too
                 extra["initialized_from"] = src_saved["initialized_from"]
             trainer = ckpt.load(src / CHECKPOINT, device=args.device, runtime=changes)
-            for group in trainer.optimizer.param_groups:      # Adam's stored lr is the source run's
-                group["lr"] = trainer.cfg.learning_rate
+            ckpt.use_configured_lr(trainer)                   # Adam's stored lr is the source run's
             cfg = trainer.cfg
             extra["forked_from"] = {"run": str(src), "iteration": trainer.iteration,
                                     "global_step": trainer.global_step, "changes": changes}
