@@ -395,6 +395,14 @@ class RocketCore:
         """(N, 2) true mean wind (x, z), for analysis and the feed-forward baseline (baseline-ff) only."""
         return np.stack([self.p.wind_x_mps, self.p.wind_z_mps], axis=1)
 
+    def set_wind_speed(self, env_indices: np.ndarray, speed_mps: np.ndarray) -> None:
+        """Rescale the mean wind of environments env_indices, just reset, to speed_mps, keeping each one's
+        heading (a training curriculum's re-draw of the wind; the plant's own draw is U(min, max))."""
+        idx = np.asarray(env_indices, dtype=np.int64)
+        h = np.arctan2(self.p.wind_z_mps[idx], self.p.wind_x_mps[idx])
+        self.p.wind_x_mps[idx] = speed_mps * np.cos(h)
+        self.p.wind_z_mps[idx] = speed_mps * np.sin(h)
+
     # ----------------------------------------------------------------------------------- internals
     def _cg_height(self, mass: np.ndarray) -> np.ndarray:
         return self.config.vehicle.cg_height_m(mass)

@@ -6,7 +6,7 @@
   (from the streamed statistics' log-bucketed counts) with the Table I tolerance marked;
 - success_by_start.png: success rate with 95 % Wilson intervals over bins of Table I's initial states
   (horizontal distance |r0| from the pad, and the direction of the horizontal velocity against the
-  bearing to the pad), so a user sees where a controller fails.
+  bearing to the pad) and of the unobserved wind's speed, so a user sees where a controller fails.
 """
 
 from __future__ import annotations
@@ -71,12 +71,14 @@ def terminal_errors(stats: EvalStats, config: PlantConfig, title: str, path: str
 def success_by_start(stats: EvalStats, title: str, path: str) -> None:
     plt = _pyplot()
     d = stats.to_dict()["by_start"]
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    fig, axes = plt.subplots(1, 3, figsize=(17, 4.5))
     for ax, key, label in ((axes[0], "radius", "initial horizontal distance |r0| [m]"),
-                           (axes[1], "direction", "initial horizontal velocity vs bearing to the pad [deg]")):
+                           (axes[1], "direction", "initial horizontal velocity vs bearing to the pad [deg]"),
+                           (axes[2], "wind", "mean wind speed (unobserved) [m/s]")):
         rows = [r for r in d[key] if r["episodes"]]
-        if key == "radius":
-            names = [f"{r['r0_m'][0]:g}-{'' if r['r0_m'][1] is None else format(r['r0_m'][1], 'g')}" for r in rows]
+        if key in ("radius", "wind"):
+            lim = "r0_m" if key == "radius" else "wind_mps"
+            names = [f"{r[lim][0]:g}-{'' if r[lim][1] is None else format(r[lim][1], 'g')}" for r in rows]
         else:
             names = [f"{0.5 * sum(r['angle_deg']):.0f}" for r in rows]
         p = np.array([r["success_rate"] for r in rows])
@@ -90,7 +92,7 @@ def success_by_start(stats: EvalStats, title: str, path: str) -> None:
         ax.set_xlabel(label)
         ax.set_ylabel("success rate (95 % Wilson interval; episodes above)")
         ax.grid(alpha=0.3, axis="y")
-    fig.suptitle(f"{title}: success over Table I's initial states")
+    fig.suptitle(f"{title}: success over Table I's initial states and the wind")
     fig.tight_layout()
     _save(fig, path)
 

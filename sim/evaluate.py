@@ -124,7 +124,8 @@ def run_episodes(config: PlantConfig, factory: PolicyFactory, episodes: int, see
                  batch_size: int = 4096, progress: Callable[[int], None] | None = None,
                  first_episode: int = 0, on_policy: Callable[[object], None] | None = None) -> dict[str, np.ndarray]:
     """Fly episodes (seed, first_episode .. first_episode+episodes−1) in chunks; returns per-episode
-    results concatenated, with each episode's initial observation (noise-free) as `initial_obs`. A controller with a
+    results concatenated, with each episode's initial observation (noise-free) as `initial_obs` and its true mean wind (x, z) as
+    `wind_mps` (never shown to the controller). A controller with a
     close() (a PIL process) is closed after its chunk, also on an error; on_policy(controller) sees
     each chunk's controller after its flight (for its timing)."""
     if episodes < 1:
@@ -137,6 +138,7 @@ def run_episodes(config: PlantConfig, factory: PolicyFactory, episodes: int, see
         core = RocketCore(config, n)
         core.reset(seed, np.arange(start, start + n))
         initial = core.true_observation()         # the start itself, not a noisy reading of it
+        wind = core.wind_mps.copy()               # (x, z) mean wind, for the statistics only
         policy = factory(config, n)
         try:
             res = _fly_compacting(config, core, policy)
@@ -145,6 +147,7 @@ def run_episodes(config: PlantConfig, factory: PolicyFactory, episodes: int, see
         if on_policy is not None:
             on_policy(policy)
         res["initial_obs"] = initial
+        res["wind_mps"] = wind
         parts.append(res)
         if progress is not None:
             progress(n)
@@ -184,5 +187,10 @@ def format_table(stats: dict, title: str) -> str:
     if rows:
         lines.append("  success by initial horizontal distance |r0|: " + ", ".join(
             f"{r['r0_m'][0]:g}-{'' if r['r0_m'][1] is None else format(r['r0_m'][1], 'g')} m "
+            f"{r['success_rate']:.3f}" for r in rows))
+    rows = [r for r in stats["by_start"].get("wind", []) if r["episodes"]]
+    if rows:
+        lines.append("  success by mean wind speed (unobserved): " + ", ".join(
+            f"{r['wind_mps'][0]:g}-{'' if r['wind_mps'][1] is None else format(r['wind_mps'][1], 'g')} m/s "
             f"{r['success_rate']:.3f}" for r in rows))
     return "\n".join(lines)

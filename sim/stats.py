@@ -137,6 +137,8 @@ class LogHistogram:
 # Bins of Table I's initial-state ranges for the "where does it fail" statistics and figure.
 RADIUS_EDGES_M = (0.0, 200.0, 400.0, 600.0, 800.0, 1000.0, 1200.0, math.inf)
 DIRECTION_BINS = 8                                      # horizontal velocity vs the bearing to the pad
+# The unobserved mean wind's speed: where a controller without wind information loses its precision.
+WIND_EDGES_MPS = (0.0, 2.5, 5.0, 7.5, 10.0, 12.5, 15.0, math.inf)
 
 
 def start_bins(initial_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -149,6 +151,18 @@ def start_bins(initial_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ang = np.mod(np.arctan2(vz, vx) - to_pad + math.pi / DIRECTION_BINS, 2 * math.pi)
     dbin = np.minimum((ang / (2 * math.pi / DIRECTION_BINS)).astype(np.int64), DIRECTION_BINS - 1)
     return rbin, dbin
+
+
+def wind_bins(wind_mps: np.ndarray) -> np.ndarray:
+    """Per episode: the bin of the true mean wind's speed (`WIND_EDGES_MPS`) from its (x, z) components."""
+    return np.searchsorted(np.array(WIND_EDGES_MPS[1:-1]), np.hypot(wind_mps[:, 0], wind_mps[:, 1]), side="right")
+
+
+def _binned(edges: tuple[float, ...], key: str, counts: list[list[int]]) -> list[dict]:
+    return [{key: [edges[i], edges[i + 1] if math.isfinite(edges[i + 1]) else None],
+             "episodes": int(e), "success_rate": int(s) / int(e) if e else None,
+             "success_rate_ci95": list(wilson_interval(int(s), int(e))) if e else None}
+            for i, (e, s) in enumerate(counts)]
 
 
 class EvalStats:
@@ -165,6 +179,7 @@ class EvalStats:
         nr, nd = len(RADIUS_EDGES_M) - 1, DIRECTION_BINS
         self.by_radius = np.zeros((nr, 2), dtype=np.int64)          # (episodes, successes) per |r0| bin
         self.by_direction = np.zeros((nd, 2), dtype=np.int64)
+        self.by_wind = np.zeros((len(WIND_EDGES_MPS) - 1, 2), dtype=np.int64)
         self.loop: dict | None = None        # round trips of a controller in another process (PIL)
         self.return_codes: dict[int, int] | None = None      # C step return codes (c:, pil:, golden:)
 
@@ -194,6 +209,10 @@ class EvalStats:
             np.add.at(self.by_radius, (rbin, 1), ok.astype(np.int64))
             np.add.at(self.by_direction, (dbin, 0), 1)
             np.add.at(self.by_direction, (dbin, 1), ok.astype(np.int64))
+        if "wind_mps" in results:
+            wbin = wind_bins(results["wind_mps"])
+            np.add.at(self.by_wind, (wbin, 0), 1)
+            np.add.at(self.by_wind, (wbin, 1), ok.astype(np.int64))
 
     def add_loop_timing(self, t: dict) -> None:
         """Merge a controller's round-trip timing (exchanges, total_s, max_s, rows_per_exchange)."""
@@ -223,6 +242,7 @@ class EvalStats:
         self.f2.merge(other.f2)
         self.by_radius += other.by_radius
         self.by_direction += other.by_direction
+        self.by_wind += other.by_wind
         if other.return_codes is not None:
             self.add_return_codes(other.return_codes)
         if other.loop is not None:
@@ -249,11 +269,7 @@ class EvalStats:
                 "satisfaction_rate_ci95": list(wilson_interval(sat, self.landings)) if self.landings else None,
                 "p99_error": self.errors[name].quantile(0.99),
             }
-        by_radius = [{"r0_m": [RADIUS_EDGES_M[i], RADIUS_EDGES_M[i + 1] if math.isfinite(RADIUS_EDGES_M[i + 1])
-                                else None],
-                      "episodes": int(e), "success_rate": rate(int(s), int(e)),
-                      "success_rate_ci95": list(wilson_interval(int(s), int(e))) if e else None}
-                     for i, (e, s) in enumerate(self.by_radius.tolist())]
+        by_radius = _binned(RADIUS_EDGES_M, "r0_m", self.by_radius.tolist())
         width = 360.0 / DIRECTION_BINS
         by_direction = [{"angle_deg": [i * width - width / 2, i * width + width / 2],
                          "episodes": int(e), "success_rate": rate(int(s), int(e)),
@@ -273,7 +289,9 @@ class EvalStats:
                           f"(values below {LogHistogram.floor:g} reported as 0)",
             "by_start": {"radius": by_radius, "direction": by_direction,
                          "direction_note": "angle between the initial horizontal velocity and the bearing to "
-                                           "the pad (0: towards it, 180: away)"},
+                                           "the pad (0: towards it, 180: away)",
+                         "wind": _binned(WIND_EDGES_MPS, "wind_mps", self.by_wind.tolist()),
+                         "wind_note": "speed of the true mean wind (unobserved by the controller) in m/s"},
         }
         if self.return_codes is not None:
             calls = sum(self.return_codes.values())

@@ -17,7 +17,7 @@ from export import loop
 from export.eval_cli import main as eval_main
 from sim.config import PlantConfig
 from sim.core import RocketCore
-from sim.evaluate import fly, run_episodes
+from sim.evaluate import baseline_factory, fly, run_episodes
 from sim.shard import chunks, evaluate_chunk, run_local
 from sim.stats import EvalStats, ExactSum, LogHistogram, wilson_interval
 from sim.terminal import CONSTRAINED_NAMES, Reason
@@ -73,12 +73,15 @@ def test_log_histogram_quantile_within_its_relative_error():
     assert LogHistogram().quantile(0.99) is None
 
 
-def _results(reasons, normalized, physical, f2, initial):
+def _results(reasons, normalized, physical, f2, initial, wind=None):
     landed = np.array([r == Reason.LANDED for r in reasons])
     e = np.array(normalized, float)
-    return {"reason": np.array(reasons), "landed": landed, "success": landed & (e <= 1).all(axis=1),
-            "normalized_error": e, "physical_error": np.array(physical, float), "f2": np.array(f2),
-            "initial_obs": np.array(initial, float)}
+    out = {"reason": np.array(reasons), "landed": landed, "success": landed & (e <= 1).all(axis=1),
+           "normalized_error": e, "physical_error": np.array(physical, float), "f2": np.array(f2),
+           "initial_obs": np.array(initial, float)}
+    if wind is not None:
+        out["wind_mps"] = np.array(wind, float)
+    return out
 
 
 def test_statistics_of_a_hand_checked_set():
@@ -88,7 +91,8 @@ def test_statistics_of_a_hand_checked_set():
     start_far = [0.0, 2000, 900, 0, -300, 10] + [0] * 7                     # |r0| = 900 m, flying away
     res = _results([Reason.LANDED, Reason.LANDED, Reason.FUEL_EXHAUSTION, Reason.SPEED_REVERSAL],
                    [good, tilted, [9] * 9, [9] * 9], [phys_good, phys_tilted, [50] * 9, [50] * 9],
-                   [0.01, 0.03, 0.05, 0.07], [start_near, start_far, start_near, start_far])
+                   [0.01, 0.03, 0.05, 0.07], [start_near, start_far, start_near, start_far],
+                   wind=[[3.0, 4.0], [0.0, -14.0], [-1.0, 0.0], [12.0, 9.0]])       # 5, 14, 1 and 15 m/s
     d = EvalStats.from_results(res).to_dict()
     assert d["episodes"] == 4 and d["success_rate"] == 0.25 and d["landing_rate"] == 0.5
     assert d["success_rate_ci95"] == list(wilson_interval(1, 4))
@@ -104,6 +108,19 @@ def test_statistics_of_a_hand_checked_set():
     assert radius[(0.0, 200.0)] == (2, 0.5) and radius[(800.0, 1000.0)] == (2, 0.0)
     direction = [(r["episodes"], r["success_rate"]) for r in d["by_start"]["direction"]]
     assert direction[0] == (2, 0.5) and direction[4] == (2, 0.0)          # towards the pad / away from it
+    wind = {tuple(r["wind_mps"]): (r["episodes"], r["success_rate"]) for r in d["by_start"]["wind"]}
+    assert wind[(0.0, 2.5)] == (1, 0.0) and wind[(5.0, 7.5)] == (1, 1.0)    # 5 m/s falls in [5, 7.5)
+    assert wind[(12.5, 15.0)] == (1, 0.0) and wind[(15.0, None)] == (1, 0.0) and wind[(2.5, 5.0)] == (0, None)
+
+
+def test_run_episodes_reports_each_episodes_true_wind():
+    cfg = PlantConfig()
+    res = run_episodes(cfg, baseline_factory, 3, 11, first_episode=2)
+    core = RocketCore(cfg, 3)
+    core.reset(11, np.arange(2, 5))
+    assert np.array_equal(res["wind_mps"], core.wind_mps)
+    speed = np.hypot(res["wind_mps"][:, 0], res["wind_mps"][:, 1])
+    assert ((speed >= cfg.wind.speed_min_mps) & (speed <= cfg.wind.speed_max_mps)).all() and speed.max() > 0
 
 
 # ----------------------------------------------------------------------------- split invariance

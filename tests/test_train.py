@@ -513,6 +513,36 @@ def test_full_flight_share_flies_a_fixed_share_whole_at_every_beta():
         preset("ppo-rajs", full_flight_share=0.2, handover="time")
 
 
+def test_high_wind_share_redraws_the_training_wind_and_only_that():
+    speed = lambda core: np.hypot(core.wind_mps[:, 0], core.wind_mps[:, 1])
+    tr = Trainer(tiny("ppo-rajs", high_wind_share=1.0, high_wind_min_mps=12.0))
+    plain = Trainer(tiny("ppo-rajs"))
+    for t in (tr, plain):                       # the training core's episodes and the guide fleet's
+        for _ in range(3):
+            t.iterate()
+    for core in (tr.core, tr.fleet.core):
+        assert (speed(core) >= 12.0).all() and (speed(core) <= 15.0).all()
+    assert (speed(plain.core) < 12.0).any() and (speed(plain.fleet.core) < 12.0).any()
+    # the heading is the plant's own draw
+    h = lambda core: np.arctan2(core.wind_mps[:, 1], core.wind_mps[:, 0])
+    fresh = Trainer(tiny("ppo-rajs", high_wind_share=1.0, high_wind_min_mps=12.0))
+    base = Trainer(tiny("ppo-rajs"))
+    assert np.allclose(h(fresh.fleet.core), h(base.fleet.core))
+    # share 0 (the default) draws nothing: a run without it is the run it was
+    a = Trainer(tiny("ppo-rajs", high_wind_share=0.0))
+    b = Trainer(tiny("ppo-rajs"))
+    assert np.array_equal(a.iterate()["losses/policy_loss"], b.iterate()["losses/policy_loss"])
+    assert np.array_equal(a.core.wind_mps, b.core.wind_mps)
+    # a half share re-draws about half of them
+    half = Trainer(tiny("ppo-rajs", fleet_envs=4000, high_wind_share=0.5, high_wind_min_mps=14.0))
+    assert abs((speed(half.fleet.core) >= 14.0).mean() - (0.5 + 0.5 / 15)) < 0.03
+    for bad_share in (-0.1, 1.5):
+        with pytest.raises(TrainConfigError, match="high_wind_share"):
+            preset("ppo-rajs", high_wind_share=bad_share)
+    with pytest.raises(TrainConfigError, match="high_wind_min_mps"):
+        preset("ppo-rajs", high_wind_min_mps=-1.0)
+
+
 def test_every_checkpoint_keeps_its_policy(tmp_path):
     out = tmp_path / "run"
     assert train_main(["--preset", "ppo", "--steps", "64", "--out", str(out), "--no-progress",

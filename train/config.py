@@ -118,6 +118,13 @@ class TrainConfig:
     independently of full_flight_beta's), so a learner warm-started from a policy that already flies whole
     descents (rajs-train --init) keeps the early flight in its batch while the curriculum trains the end
     (without it the early flight is forgotten: docs/training.md, the fifth run). 0: off."""
+    high_wind_share: float = 0.0
+    """Share of the training episodes whose mean wind speed is re-drawn from U(high_wind_min_mps, the
+    plant's maximum), heading kept: more practice where the unobserved wind costs precision (ppo-rajs-s.pt
+    lands 96-98 % of the starts below 10 m/s and 41 % at 10-15 m/s, docs/training.md). Evaluation keeps
+    the plant's U(min, max). 0: off (the plant's draw for every episode)."""
+    high_wind_min_mps: float = 10.0
+    """Lower bound of the re-drawn wind speed of high_wind_share's episodes."""
     anneal: str = "success"
     """How β falls: "none" (JSRL), "success" (paper: β ← max(β − α·I(P ≥ P_thresh), 0) per iteration)
     or "ramp" (the paper's alternative: β = clip(1 − steps/anneal_ramp_steps, 0, 1))."""
@@ -190,6 +197,10 @@ class TrainConfig:
                 bad(name, f"must be >= 0, got {getattr(self, name)}")
         if not 0 <= self.full_flight_beta <= 1:
             bad("full_flight_beta", f"must lie in [0, 1], got {self.full_flight_beta}")
+        if not 0 <= self.high_wind_share <= 1:
+            bad("high_wind_share", f"must lie in [0, 1], got {self.high_wind_share}")
+        if not self.high_wind_min_mps >= 0:
+            bad("high_wind_min_mps", f"must be >= 0, got {self.high_wind_min_mps}")
         if not 0 <= self.full_flight_share < 1:
             bad("full_flight_share", f"must lie in [0, 1), got {self.full_flight_share}")
         if self.full_flight_share > 0 and self.handover != "time_to_go":

@@ -254,6 +254,7 @@ class GuideFleet:
         ids = np.arange(self.next_episode, self.next_episode + idx.size)
         self.next_episode += idx.size
         self.core.reset(self.seed, ids, env_indices=idx)
+        tr.redraw_wind(self.core, idx)
         m = idx.size * self.k
         if cfg.handover == "time_to_go":
             self.taus[idx] = sample_handover_tau(tr.rng, m, tr.beta, cfg).reshape(idx.size, self.k)
@@ -346,6 +347,7 @@ class Trainer:
         self.plant_seed = TRAIN_SEED_OFFSET + cfg.seed
         self.core = RocketCore(self.plant, n)
         self.core.reset(self.plant_seed, np.arange(n))
+        self.redraw_wind(self.core, np.arange(n))
         # Episode ids of the training core's own fresh episodes live above the guide fleet's.
         self.next_episode = 2**40 + n
         self.guide_steps = np.zeros(n, dtype=np.int64)     # the step at which the policy takes over
@@ -353,6 +355,16 @@ class Trainer:
         self.fleet = GuideFleet(self) if self.use_fleet else None
         self._start_episodes(np.arange(n))
         self.track_ref = BaselineController(self.plant, 1) if cfg.reward == "track" else None
+
+    def redraw_wind(self, core: RocketCore, idx: np.ndarray) -> None:
+        """high_wind_share: re-draw the wind speed of that share of the episodes just reset in idx from
+        U(high_wind_min_mps, the plant's maximum), heading kept (draws nothing when the share is 0)."""
+        cfg, w = self.cfg, self.plant.wind
+        if cfg.high_wind_share <= 0 or not w.enabled or idx.size == 0:
+            return
+        pick = idx[self.rng.uniform(0.0, 1.0, idx.size) < cfg.high_wind_share]
+        lo = min(cfg.high_wind_min_mps, w.speed_max_mps)
+        core.set_wind_speed(pick, self.rng.uniform(lo, w.speed_max_mps, pick.size))
 
     # -------------------------------------------------------------------------- inputs
     def _policy_input(self, obs: np.ndarray) -> np.ndarray:
@@ -479,6 +491,7 @@ class Trainer:
             ids = np.arange(self.next_episode, self.next_episode + idx.size)
             self.next_episode += idx.size
             core.reset(self.plant_seed, ids, env_indices=idx)
+            self.redraw_wind(core, idx)
         self._start_episodes(idx)
 
     def _start_episodes(self, idx: np.ndarray) -> None:
