@@ -73,6 +73,13 @@ def test_kl_early_stop_ends_the_epochs():
     stats = tr.update(buf)
     n_mb = max(1, round(stats["samples"] / cfg.minibatch_size))
     assert stats["losses/early_stop"] == 1 and stats["losses/grad_steps"] == n_mb   # stopped after one epoch
+    # SB3's reading: checked before every gradient step, so it stops inside the first epoch
+    cfg = tiny("ppo", update_epochs=50, target_kl=1e-9, learning_rate=1e-2, kl_mode="early_stop_minibatch")
+    tr = Trainer(cfg)
+    buf, _ = tr.rollout()
+    stats = tr.update(buf)
+    assert max(1, round(stats["samples"] / cfg.minibatch_size)) >= 2
+    assert stats["losses/early_stop"] == 1 and stats["losses/grad_steps"] == 1
     cfg = tiny("ppo", update_epochs=3, target_kl=1e9)
     tr = Trainer(cfg)
     buf, _ = tr.rollout()

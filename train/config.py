@@ -30,7 +30,7 @@ from typing import Any
 PRESETS = ("paper", "ppo", "ppo-track", "ppo-jsrl", "ppo-rajs", "ppo-rajs-s")
 GUIDES = ("none", "baseline", "policy")
 ANNEALS = ("none", "success", "ramp")
-KL_MODES = ("early_stop", "adaptive_penalty")
+KL_MODES = ("early_stop", "early_stop_minibatch", "adaptive_penalty")
 REWARDS = ("terminal", "track")
 HANDOVERS = ("time", "time_to_go")
 
@@ -67,7 +67,10 @@ class TrainConfig:
     clip_coef: float = 0.2
     """PPO's surrogate clip ε."""
     kl_mode: str = "early_stop"
-    """"early_stop": stop the epochs once the approximate KL exceeds 1.5 × target_kl (SB3/CleanRL reading);
+    """"early_stop": stop the epochs once the approximate KL at the end of an epoch exceeds 1.5 × target_kl
+    (CleanRL's reading); "early_stop_minibatch": check before every gradient step instead (SB3's), which
+    bounds what one epoch can move a policy whose std has shrunk (at std 0.03 one epoch of lr 2e-4 reached
+    KL 7-16 and took ppo-rajs-s from 0.77 to 0.00 success in 4.5 M steps, docs/training.md);
     "adaptive_penalty": add kl_coef·KL(old‖new) to the loss and adapt kl_coef (RLlib's reading of kl_target)."""
     target_kl: float = 0.01
     """The KL target of either mode."""

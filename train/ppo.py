@@ -547,6 +547,9 @@ class Trainer:
                 with torch.no_grad():
                     approx_kl = float(((ratio - 1) - logratio).mean())
                     clipfracs.append(float(((ratio - 1.0).abs() > cfg.clip_coef).float().mean()))
+                if cfg.kl_mode == "early_stop_minibatch" and approx_kl > 1.5 * cfg.target_kl:
+                    stopped = True                      # SB3: this minibatch already drifted too far
+                    break
                 a = b_adv[i]
                 a = (a - a.mean()) / (a.std() + 1e-8)
                 pg_l = clipped_surrogate(ratio, a, cfg.clip_coef)
@@ -568,7 +571,7 @@ class Trainer:
                 nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
                 self.optimizer.step()
                 n_grad += 1
-            if cfg.kl_mode == "early_stop" and approx_kl > 1.5 * cfg.target_kl:
+            if stopped or (cfg.kl_mode == "early_stop" and approx_kl > 1.5 * cfg.target_kl):
                 stopped = True
                 break
         with torch.no_grad():
