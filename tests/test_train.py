@@ -601,5 +601,15 @@ def test_init_starts_a_new_runs_networks_from_another_runs_checkpoint(tmp_path, 
     fork = tmp_path / "fork"
     assert train_main(["--fork", str(dst), "--out", str(fork), "--steps", "160", "--no-progress"]) == 0
     assert step_offset(fork) == source.global_step
+    # a cascade one level further (--init from the warm-started run) counts both sources' steps
+    third = tmp_path / "third"
+    assert train_main(["--preset", "ppo-rajs-s", "--guide", str(dst / "policy.pt"), "--out", str(third),
+                       "--no-progress", "--set", 'handover="time"', *sets, "--steps", "64", "--init", str(dst)]) == 0
+    dst_steps = ckpt.load(dst / "checkpoint.pt").global_step
+    assert step_offset(third) == dst_steps + source.global_step
+    # the figure's own --offset overrides the record, one per run
+    from train.plot import main as plot_main
+    assert plot_main([str(third), str(src), "--offset", "5", "-o", str(tmp_path / "c.png")]) == 2
+    assert plot_main([str(third), str(src), "--offset", "5", "--offset", "0", "-o", str(tmp_path / "c.png")]) == 0
     # --init belongs to new runs only
     assert train_main(["--resume", str(dst), "--init", str(src), "--no-progress"]) == 2

@@ -249,6 +249,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.init:         # refused before the run folder exists
             try:
                 extra["initialized_from"] = ckpt.warm_start(trainer, Path(args.init) / CHECKPOINT)
+                # plant steps behind the source's first row too (a cascade of --init runs), for train.plot
+                from .plot import step_offset
+                extra["initialized_from"]["plant_steps_before"] = (
+                    extra["initialized_from"]["global_step"] + step_offset(args.init))
             except ckpt.CheckpointError as e:
                 print(f"rajs-train: error: --init: {e}", file=sys.stderr)
                 return 2

@@ -36,16 +36,17 @@ def read_metrics(path: str | Path) -> dict[str, list[float]]:
 
 
 def step_offset(path: str | Path) -> int:
-    """Plant steps before a run's first row: the source's global step for a run started with --init, else 0."""
+    """Plant steps before a run's first row: for a run started with --init, the source's global step plus
+    the source's own offset (recorded as plant_steps_before; older runs record the global step only), else 0."""
     cfg = Path(path) / "config.json"
     if not cfg.is_file():
         return 0
     init = json.loads(cfg.read_text()).get("initialized_from") or {}
-    return int(init.get("global_step", 0))
+    return int(init.get("plant_steps_before", init.get("global_step", 0)))
 
 
 def plot(runs: list[str], labels: list[str], out: str, f2: bool = False, max_steps: float | None = None,
-         min_steps: float | None = None, ymax: float = 1.0) -> None:
+         min_steps: float | None = None, ymax: float = 1.0, offsets: list[float] | None = None) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -55,9 +56,9 @@ def plot(runs: list[str], labels: list[str], out: str, f2: bool = False, max_ste
     n_ax = 2 if f2 else 1
     fig, axes = plt.subplots(1, n_ax, figsize=(6.4 * n_ax, 4.2), squeeze=False)
     ax = axes[0, 0]
-    for run, label in zip(runs, labels):
+    for k, (run, label) in enumerate(zip(runs, labels)):
         m = read_metrics(run)
-        offset = step_offset(run)
+        offset = int(offsets[k]) if offsets else step_offset(run)
         m["global_step"] = [s + offset for s in m["global_step"]]
         if max_steps is not None:
             keep = sum(1 for s in m["global_step"] if s <= max_steps)
@@ -102,18 +103,26 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-steps", type=float, help="draw each run up to this many plant steps (default: all)")
     p.add_argument("--min-steps", type=float, help="draw each run from this many plant steps on (default: all)")
     p.add_argument("--ymax", type=float, default=1.0, help="top of the success-rate axis (default: 1)")
+    p.add_argument("--offset", type=float, action="append", default=[],
+                   help="plant steps before each run's first row, one per run (default: from config.json's "
+                        "initialized_from; give it for a run whose source was itself warm-started before "
+                        "plant_steps_before was recorded)")
     p.add_argument("-o", "--output", required=True, help="PNG file to write")
     a = p.parse_args(argv)
     labels = a.label or [Path(r).name for r in a.runs]
     if len(labels) != len(a.runs):
         print("python -m train.plot: error: --label: give one per run or none", file=sys.stderr)
         return 2
+    if a.offset and len(a.offset) != len(a.runs):
+        print("python -m train.plot: error: --offset: give one per run or none", file=sys.stderr)
+        return 2
     out = Path(a.output)
     if out.is_dir() or not out.parent.is_dir():
         print(f"python -m train.plot: error: -o: {out} is a directory or its folder does not exist", file=sys.stderr)
         return 2
     try:
-        plot(a.runs, labels, str(out), f2=a.f2, max_steps=a.max_steps, min_steps=a.min_steps, ymax=a.ymax)
+        plot(a.runs, labels, str(out), f2=a.f2, max_steps=a.max_steps, min_steps=a.min_steps, ymax=a.ymax,
+             offsets=a.offset or None)
     except (FileNotFoundError, ValueError, KeyError) as e:
         print(f"python -m train.plot: error: {e}", file=sys.stderr)
         return 2
