@@ -24,9 +24,9 @@ rajs-eval --policy baseline --episodes "$EPISODES" --seed 0 --no-wind --json run
 banner "evaluate the baseline with nominal-aerodynamics feed-forward, told the true wind -> runs/baseline_ff.json"
 rajs-eval --policy baseline-ff --episodes "$EPISODES" --seed 0 --json runs/baseline_ff.json --no-progress
 
-banner "evaluate the PPO-RAJS policy (policies/ppo-rajs.pt; NOT converged, see docs/training.md) -> runs/ppo_rajs.json"
+banner "evaluate the PPO-RAJS policy (policies/ppo-rajs.pt, the cascade's first stage; see docs/training.md) -> runs/ppo_rajs.json"
 rajs-eval --policy policies/ppo-rajs.pt --episodes "$EPISODES" --seed 0 --json runs/ppo_rajs.json --no-progress --workers 2
-banner "evaluate the shipped PPO-RAJS-S policy (policies/ppo-rajs-s.pt, the exporter's default; NOT converged) -> runs/ppo_rajs_s.json"
+banner "evaluate the shipped PPO-RAJS-S policy (policies/ppo-rajs-s.pt, the exporter's default) -> runs/ppo_rajs_s.json"
 rajs-eval --policy policies/ppo-rajs-s.pt --episodes "$EPISODES" --seed 0 --json runs/ppo_rajs_s.json --no-progress --workers 2
 
 banner "export the shipped policy (policies/ppo-rajs-s.pt) to ONNX -> runs/ppo-rajs-s.onnx"
@@ -54,8 +54,8 @@ import json
 runs = [("PID baseline, wind U(0, 15) m/s", "runs/baseline.json", "8 %"),
         ("PID baseline, wind off", "runs/baseline_no_wind.json", "-"),
         ("baseline + nominal-aero feed-forward, told the wind", "runs/baseline_ff.json", "-"),
-        ("PPO-RAJS (not converged, docs/training.md)", "runs/ppo_rajs.json", "-"),
-        ("PPO-RAJS-S, shipped and exported (not converged)", "runs/ppo_rajs_s.json", "97.4 %")]
+        ("PPO-RAJS (the cascade's first stage)", "runs/ppo_rajs.json", "-"),
+        ("PPO-RAJS-S, shipped and exported", "runs/ppo_rajs_s.json", "97.4 %")]
 print(f"{'controller':<52} {'success':>8} {'landing':>8} {'mean F2':>8}   paper's success")
 for name, path, paper in runs:
     s = json.load(open(path))
@@ -77,9 +77,10 @@ p99 error (per constraint, within landings): the 99th percentile of |state - tar
   the constraint's unit (vy: the touchdown speed |vy|).
 The exported network is the shipped PPO-RAJS-S policy (policies/ppo-rajs-s.pt): runs/c is the C that
   flies it, checked bit for bit against its torch golden reference in the loop above.
-PPO-RAJS-S: a cascade (PPO-RAJS with the PID guide, then PPO-RAJS-S with that policy as guide), 280.5 M
-  plant steps; about 77 % of held-out starts, not the paper's 97.4 %: what still fails is lateral position
-  at touchdown (x, z within 5 m in about 88 % of landings); docs/training.md has where it stands and why.
+PPO-RAJS-S: a cascade (PPO-RAJS with the PID guide; PPO-RAJS-S generation 1 with that policy as guide;
+  generation 2 with generation 1 as guide and half its training episodes in 10-15 m/s of wind), 385.5 M
+  plant steps; 95.3 % of 10,000 held-out starts (paper 97.4 %); what still fails is the strongest wind
+  (about 87 % at 12.5-15 m/s) and the largest offsets; docs/training.md has where it stands and why.
 PPO-RAJS: the cascade's first stage and guide (about 30 %).
 Files: statistics runs/baseline.json, runs/baseline_no_wind.json, runs/baseline_ff.json, runs/ppo_rajs.json, runs/ppo_rajs_s.json,
   runs/c_loop.json, runs/pil_loop.json, runs/golden_loop.json;
