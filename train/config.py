@@ -123,9 +123,10 @@ class TrainConfig:
     (without it the early flight is forgotten: docs/training.md, the fifth run). 0: off."""
     high_wind_share: float = 0.0
     """Share of the training episodes whose mean wind speed is re-drawn from U(high_wind_min_mps, the
-    plant's maximum), heading kept: more practice where the unobserved wind costs precision (ppo-rajs-s.pt
-    lands 96-98 % of the starts below 10 m/s and 41 % at 10-15 m/s, docs/training.md). Evaluation keeps
-    the plant's U(min, max). 0: off (the plant's draw for every episode)."""
+    plant's maximum), heading kept: more practice where the unobserved wind costs precision (the fifth
+    run's policy, ppo-rajs-s-gen1.pt, lands 94-98 % of the starts below 10 m/s and 14 % at 12.5-15 m/s;
+    trained on from it with 0.5, 87 % there and 95.3 % overall: docs/training.md, the sixth run).
+    Evaluation keeps the plant's U(min, max). 0: off (the plant's draw for every episode)."""
     high_wind_min_mps: float = 10.0
     """Lower bound of the re-drawn wind speed of high_wind_share's episodes."""
     anneal: str = "success"
