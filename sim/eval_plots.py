@@ -21,7 +21,7 @@ from .core import RocketCore
 from .evaluate import PolicyFactory, fly_closing
 from .plot import plot as plot_trajectories
 from .plot import record
-from .stats import EvalStats
+from .stats import EvalStats, bin_label
 from .terminal import ACTION_NAMES, CONSTRAINED_NAMES, targets_and_ranges
 
 UNITS = {"x": "m", "z": "m", "vx": "m/s", "vy": "m/s", "vz": "m/s", "pitch": "deg", "yaw": "deg",
@@ -78,7 +78,7 @@ def success_by_start(stats: EvalStats, title: str, path: str) -> None:
         rows = [r for r in d[key] if r["episodes"]]
         if key in ("radius", "wind"):
             lim = "r0_m" if key == "radius" else "wind_mps"
-            names = [f"{r[lim][0]:g}-{'' if r[lim][1] is None else format(r[lim][1], 'g')}" for r in rows]
+            names = [bin_label(r, lim) for r in rows]
         else:
             names = [f"{0.5 * sum(r['angle_deg']):.0f}" for r in rows]
         p = np.array([r["success_rate"] for r in rows])

@@ -9,7 +9,7 @@ import numpy as np
 from .baseline import BaselineController
 from .config import PlantConfig
 from .core import RocketCore
-from .stats import EvalStats
+from .stats import EvalStats, bin_label
 
 
 class Policy(Protocol):
@@ -183,14 +183,10 @@ def format_table(stats: dict, title: str) -> str:
             lines.append(f"    {name:<12} {c['satisfaction_rate']:>12.4f}   {_ci(c['satisfaction_rate_ci95']):>16}"
                          f"   {c['p99_error']:>9.4f} {units[name]}")
     lines.append(f"  F2 (mean second-order fluctuation)  {stats['f2']:.5f}")
-    rows = [r for r in stats["by_start"]["radius"] if r["episodes"]]
-    if rows:
-        lines.append("  success by initial horizontal distance |r0|: " + ", ".join(
-            f"{r['r0_m'][0]:g}-{'' if r['r0_m'][1] is None else format(r['r0_m'][1], 'g')} m "
-            f"{r['success_rate']:.3f}" for r in rows))
-    rows = [r for r in stats["by_start"].get("wind", []) if r["episodes"]]
-    if rows:
-        lines.append("  success by mean wind speed (unobserved): " + ", ".join(
-            f"{r['wind_mps'][0]:g}-{'' if r['wind_mps'][1] is None else format(r['wind_mps'][1], 'g')} m/s "
-            f"{r['success_rate']:.3f}" for r in rows))
+    for key, lim, unit, what in (("radius", "r0_m", "m", "initial horizontal distance |r0|"),
+                                 ("wind", "wind_mps", "m/s", "mean wind speed (unobserved)")):
+        rows = [r for r in stats["by_start"].get(key, []) if r["episodes"]]
+        if rows:
+            lines.append(f"  success by {what}: " + ", ".join(
+                f"{bin_label(r, lim)} {unit} {r['success_rate']:.3f}" for r in rows))
     return "\n".join(lines)

@@ -158,6 +158,12 @@ def wind_bins(wind_mps: np.ndarray) -> np.ndarray:
     return np.searchsorted(np.array(WIND_EDGES_MPS[1:-1]), np.hypot(wind_mps[:, 0], wind_mps[:, 1]), side="right")
 
 
+def bin_label(row: dict, key: str) -> str:
+    """"lo-hi" of one row of a `by_start` list (key "r0_m" or "wind_mps"; "lo-" for the open last bin)."""
+    lo, hi = row[key]
+    return f"{lo:g}-{'' if hi is None else format(hi, 'g')}"
+
+
 def _binned(edges: tuple[float, ...], key: str, counts: list[list[int]]) -> list[dict]:
     return [{key: [edges[i], edges[i + 1] if math.isfinite(edges[i + 1]) else None],
              "episodes": int(e), "success_rate": int(s) / int(e) if e else None,
