@@ -17,8 +17,8 @@ from train import checkpoint as ckpt
 from train import policy as pf
 from train.cli import main as train_main
 from train.config import TrainConfig, TrainConfigError, preset
-from train.ppo import (RunningMeanStd, Trainer, adapt_kl_coef, anneal_beta, clipped_surrogate, gae,
-                       sample_guide_steps)
+from train.ppo import (RunningMeanStd, Trainer, adapt_kl_coef, anneal_beta, clipped_surrogate,
+                       consecutive_pairs, gae, sample_guide_steps, temporal_smoothness)
 
 TINY = dict(num_envs=16, rollout_steps=8, hidden=(16, 16), minibatch_size=32, update_epochs=2, torch_threads=1,
             fleet_envs=8)
@@ -423,6 +423,61 @@ def test_cascading_jump_start_smoke_with_a_policy_guide(tmp_path):
     assert float(rows[-1]["losses/smoothness"]) > 0
     back = ckpt.load(out / "checkpoint.pt")
     assert back.fleet is not None and back.fleet.guide is not None
+
+
+def test_consecutive_pairs_by_hand():
+    # env 0: the guide flies steps 0-1, the policy 2-4, the episode ends at 3 (a new one starts at 4)
+    # env 1: the policy flies every step, no end: every step but the rollout's first has a pair
+    valid = np.array([[0, 1], [0, 1], [1, 1], [1, 1], [1, 1]], dtype=float)
+    done = np.array([[0, 0], [0, 0], [0, 0], [1, 0], [0, 0]], dtype=float)
+    pair = consecutive_pairs(valid, done)
+    assert pair[:, 0].tolist() == [False, False, False, True, False]
+    assert pair[:, 1].tolist() == [False, True, True, True, True]
+
+
+def test_temporal_smoothness_is_f2_over_k_of_the_commands_it_produces():
+    # a' = a + k·μ without saturation: F2 = mean_i |a_t − 2a_{t−1} + a_{t−2}| = k·mean_i |μ_t − μ_{t−1}|
+    rng = np.random.default_rng(3)
+    k, mu = 0.4, rng.uniform(-0.2, 0.2, size=(50, ACTION_DIM))
+    a = np.cumsum(k * mu, axis=0)
+    f2 = np.abs(a[2:] - 2 * a[1:-1] + a[:-2]).mean()
+    m = torch.as_tensor(mu)
+    assert float(temporal_smoothness(m[2:], m[1:-1])) * k == pytest.approx(f2, rel=1e-12)
+    # the clamp: means beyond ±1 act as ±1, like the applied increment
+    assert float(temporal_smoothness(torch.tensor([[3.0] * 4]), torch.tensor([[1.0] * 4]))) == 0.0
+
+
+def test_f2_coef_lowers_the_temporal_term_of_the_same_batch():
+    # two trainers of one seed see the same rollout; the update with λ > 0 leaves consecutive mean
+    # increments closer together than the one without, and logs the term
+    def after_update(f2_coef):
+        tr = Trainer(tiny("ppo-rajs-s", guide="baseline", guide_policy="", f2_coef=f2_coef, smooth_coef=0.0,
+                          learning_rate=3e-3, update_epochs=4))
+        buf, _ = tr.rollout()
+        stats = tr.update(buf)
+        pair = consecutive_pairs(buf["valid"], buf["done"])
+        x = torch.as_tensor(buf["x"])
+        with torch.no_grad():
+            mu = tr.agent.actor_mean(x)
+        return float(temporal_smoothness(mu[1:][torch.as_tensor(pair[1:])], mu[:-1][torch.as_tensor(pair[1:])])), stats
+    plain, s0 = after_update(0.0)
+    smooth, s1 = after_update(50.0)
+    assert smooth < 0.5 * plain
+    assert s0["losses/temporal_smoothness"] == 0.0 and s1["losses/temporal_smoothness"] > 0
+    with pytest.raises(TrainConfigError, match="f2_coef"):
+        tiny("ppo", f2_coef=1.0)
+
+
+def test_a_fork_of_an_older_run_keeps_its_rows_under_the_new_metrics_header(tmp_path):
+    from train.cli import METRIC_KEYS, _truncate_metrics
+    old_keys = [k for k in METRIC_KEYS if k != "losses/temporal_smoothness"]
+    f = tmp_path / "metrics.csv"
+    f.write_text(",".join(old_keys) + "\n" + "\n".join(",".join(str(i if k == "iteration" else i * 10 if k ==
+                                                     "global_step" else 0.5) for k in old_keys) for i in (1, 2, 3)) + "\n")
+    _truncate_metrics(f, 2)
+    rows = list(csv.DictReader(open(f)))
+    assert list(rows[0]) == list(METRIC_KEYS) and [r["global_step"] for r in rows] == ["10", "20"]
+    assert rows[0]["losses/temporal_smoothness"] == "" and rows[1]["charts/f2"] == "0.5"
 
 
 def test_plot_draws_learning_curves_from_run_folders(tmp_path):

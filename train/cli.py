@@ -39,7 +39,7 @@ METRIC_KEYS = ("iteration", "global_step", "charts/success_rate", "charts/beta",
                "charts/landed", "charts/early_termination", "charts/f2", "charts/episodes",
                "charts/guide_only_episodes", "charts/action_std", "charts/learning_rate", "samples",
                "losses/policy_loss", "losses/value_loss", "losses/entropy", "losses/smoothness",
-               "losses/approx_kl", "losses/kl", "losses/kl_coef", "losses/clipfrac", "losses/explained_variance",
+               "losses/temporal_smoothness",               "losses/approx_kl", "losses/kl", "losses/kl_coef", "losses/clipfrac", "losses/explained_variance",
                "losses/grad_steps", "losses/early_stop", "time/rollout_s", "time/update_s", "charts/SPS",
                "time/wall_s")
 
@@ -51,7 +51,7 @@ RUNTIME_FIELDS = {"torch_threads", "checkpoint_minutes"}
 FORK_FIELDS = RUNTIME_FIELDS | {
     "learning_rate", "anneal_lr", "gamma", "gae_lambda", "update_epochs", "minibatch_size", "clip_coef",
     "kl_mode", "target_kl", "ent_coef", "vf_coef", "max_grad_norm", "anneal", "success_threshold",
-    "anneal_step", "anneal_ramp_steps", "smooth_coef", "success_bonus", "constraint_reward", "track_coef",
+    "anneal_step", "anneal_ramp_steps", "smooth_coef", "f2_coef", "success_bonus", "constraint_reward", "track_coef",
     "full_flight_beta", "full_flight_share", "handover_min_s", "guide_horizon_max_s", "rollout_steps",
     "high_wind_share", "high_wind_min_mps"}
 
@@ -133,11 +133,15 @@ def _fmt(v) -> str:
 
 
 def _truncate_metrics(path: Path, iterations: int) -> None:
-    """Keep the header and the rows up to the checkpoint's iteration (later rows are recomputed)."""
+    """Keep the rows up to the checkpoint's iteration (later rows are recomputed), under today's header:
+    a column an older run's file lacks is left empty in its rows, so the rows appended next line up."""
     if not path.exists():
         return
     rows = list(csv.reader(path.read_text().splitlines()))
-    kept = [rows[0]] + [r for r in rows[1:] if r and int(r[0]) <= iterations] if rows else []
+    header = rows[0] if rows else list(METRIC_KEYS)
+    col = {k: j for j, k in enumerate(header)}
+    kept = [list(METRIC_KEYS)] + [[r[col[k]] if k in col and col[k] < len(r) else "" for k in METRIC_KEYS]
+                                  for r in rows[1:] if r and int(r[0]) <= iterations]
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerows(kept)
     _write_text(path, buf.getvalue())

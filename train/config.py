@@ -146,6 +146,12 @@ class TrainConfig:
     """k of the incremental update a' = clip(a + k·Δa, −1, 1)."""
     smooth_coef: float = 0.0
     """ε of the smoothness loss ε·‖Δa‖² on the policy's mean increment (paper 0.01 for PPO-RAJS-S)."""
+    f2_coef: float = 0.0
+    """λ of a temporal smoothness loss λ·mean_i |μ_i(s_t) − μ_i(s_{t−1})| over consecutive steps the
+    exploration policy flew in one episode (μ the clamped mean increment; CAPS's temporal term, Mysore et al.
+    2021, in F2's L1 form). With a' = a + k·μ this is F2/k of the mean policy where no command saturates, so
+    it targets F2 directly, where ε·‖Δa‖² only shrinks the increments (0: off; a deviation from the paper,
+    docs/training.md gives the evidence)."""
     reward: str = "terminal"
     """"terminal" (the paper's: zero until the end, log-proximity on landings) or "track" (PPO-Track)."""
     track_coef: float = 0.05
@@ -194,7 +200,7 @@ class TrainConfig:
         for name in ("clip_coef", "target_kl", "init_std", "obs_clip", "max_grad_norm", "action_k"):
             if not getattr(self, name) > 0:
                 bad(name, f"must be > 0, got {getattr(self, name)}")
-        for name in ("ent_coef", "vf_coef", "kl_coef_init", "smooth_coef", "track_coef", "guide_horizon_max_s",
+        for name in ("ent_coef", "vf_coef", "kl_coef_init", "smooth_coef", "f2_coef", "track_coef", "guide_horizon_max_s",
                      "success_bonus", "constraint_reward",
                      "anneal_step", "checkpoint_minutes", "handover_min_s"):
             if getattr(self, name) < 0:
@@ -224,6 +230,8 @@ class TrainConfig:
             bad("guide_policy", f"a guide policy file is only used with guide = 'policy' (guide is {self.guide!r})")
         if self.smooth_coef > 0 and self.action_mode != "incremental":
             bad("smooth_coef", "the smoothness loss ε·‖Δa‖² needs action_mode = 'incremental'")
+        if self.f2_coef > 0 and self.action_mode != "incremental":
+            bad("f2_coef", "the temporal smoothness loss on consecutive increments needs action_mode = 'incremental'")
         if self.action_k > 2:
             bad("action_k", f"must lie in (0, 2], got {self.action_k}")
 

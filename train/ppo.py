@@ -11,7 +11,8 @@ One iteration:
         δ_t = r_t + γ·V(s_{t+1})·(1 − d_t) + γ·V(s_T)·[truncated_t] − V(s_t),   A_t = δ_t + γλ(1 − d_t)·A_{t+1},
      where d_t marks any episode end; a time-limit truncation bootstraps from the value of its last state.
   3. PPO update: clipped surrogate  L = −E[min(ρA, clip(ρ, 1 − ε, 1 + ε)A)]  (ρ = π/π_old), value MSE,
-     entropy bonus, optional smoothness ε_s·‖Δa‖² on the mean increment, and KL control: either an early
+     entropy bonus, optional smoothness ε_s·‖Δa‖² on the mean increment and λ·|μ(s_t) − μ(s_{t−1})| on
+     consecutive ones (F2's own form), and KL control: either an early
      stop once approx KL > 1.5·target (CleanRL/SB3), or RLlib's adaptive penalty β_KL·KL(π_old‖π) with
      β_KL ×1.5 when KL > 2·target and ×0.5 when KL < target/2 (the reading of the paper's table).
   4. β annealing: "success" (the paper's Algorithm 1)  β ← max(β − α·I(P ≥ P_thresh), 0)  once per
@@ -148,6 +149,21 @@ def gae(rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, boot: np.nda
 def clipped_surrogate(ratio: torch.Tensor, adv: torch.Tensor, clip_coef: float) -> torch.Tensor:
     """PPO's policy loss −E[min(ρ·A, clip(ρ, 1 − ε, 1 + ε)·A)]."""
     return torch.max(-adv * ratio, -adv * torch.clamp(ratio, 1 - clip_coef, 1 + clip_coef)).mean()
+
+
+def consecutive_pairs(valid: np.ndarray, dones: np.ndarray) -> np.ndarray:
+    """(T, N) mask of steps t whose step t − 1 the exploration policy flew in the same episode: both steps
+    valid (not the guide's) and no episode end at t − 1. Step 0 of a rollout has no pair."""
+    v = valid.astype(bool)
+    pair = np.zeros_like(v)
+    pair[1:] = v[1:] & v[:-1] & ~dones[:-1].astype(bool)
+    return pair
+
+
+def temporal_smoothness(mean: torch.Tensor, mean_prev: torch.Tensor) -> torch.Tensor:
+    """mean_i |μ_i(s_t) − μ_i(s_{t−1})| of the clamped mean increments: F2/k of the mean policy wherever
+    the command a' = clip(a + k·μ, −1, 1) does not saturate (F2 = mean_i |a_t − 2a_{t−1} + a_{t−2}|)."""
+    return (mean.clamp(-1, 1) - mean_prev.clamp(-1, 1)).abs().mean()
 
 
 def adapt_kl_coef(kl_coef: float, kl: float, target_kl: float) -> float:
@@ -523,6 +539,9 @@ class Trainer:
         b_adv = torch.as_tensor(adv[valid], dtype=torch.float32, device=dev)
         b_ret = torch.as_tensor(ret[valid], dtype=torch.float32, device=dev)
         b_val = buf["value"][valid]
+        if cfg.f2_coef > 0:                     # each sample's previous observation, for the F2 term
+            b_xp = torch.as_tensor(np.concatenate([buf["x"][:1], buf["x"][:-1]])[valid], device=dev)
+            b_pair = torch.as_tensor(consecutive_pairs(buf["valid"], buf["done"])[valid], device=dev)
         nb = b_x.shape[0]
         stats = {"samples": nb}
         if nb < 2:
@@ -535,7 +554,7 @@ class Trainer:
             self.optimizer.param_groups[0]["lr"] = frac * cfg.learning_rate
         n_mb = max(1, round(nb / cfg.minibatch_size))               # minibatches of about minibatch_size
         clipfracs, approx_kl, n_grad = [], 0.0, 0
-        pg_l = v_l = ent = smooth = kl_pen = torch.zeros(())
+        pg_l = v_l = ent = smooth = temporal = kl_pen = torch.zeros(())
         stopped = False
         for epoch in range(cfg.update_epochs):
             perm = torch.randperm(nb, generator=self.gen).to(dev)
@@ -560,6 +579,12 @@ class Trainer:
                     # ε·‖Δa‖² on the mean increment (the network output the exported policy applies)
                     smooth = (mean.clamp(-1, 1) ** 2).sum(-1).mean()
                     loss = loss + cfg.smooth_coef * smooth
+                if cfg.f2_coef > 0:
+                    # λ·mean|μ(s_t) − μ(s_{t−1})| over the minibatch's consecutive policy steps (CAPS, L1)
+                    has_prev = b_pair[i]
+                    if bool(has_prev.any()):
+                        temporal = temporal_smoothness(mean[has_prev], agent.actor_mean(b_xp[i][has_prev]))
+                        loss = loss + cfg.f2_coef * temporal
                 if cfg.kl_mode == "adaptive_penalty":
                     kl_pen = gaussian_kl(old_mean[i], old_logstd[i], mean, logstd).mean()
                     loss = loss + self.kl_coef * kl_pen
@@ -585,7 +610,8 @@ class Trainer:
         var_y = np.var(ret[valid])
         stats.update({
             "losses/policy_loss": float(pg_l.detach()), "losses/value_loss": float(v_l.detach()),
-            "losses/entropy": float(ent.detach()), "losses/smoothness": float(smooth.detach()), "losses/approx_kl": approx_kl, "losses/kl": kl_full,
+            "losses/entropy": float(ent.detach()), "losses/smoothness": float(smooth.detach()),
+            "losses/temporal_smoothness": float(temporal.detach()), "losses/approx_kl": approx_kl, "losses/kl": kl_full,
             "losses/kl_coef": self.kl_coef, "losses/clipfrac": float(np.mean(clipfracs)) if clipfracs else 0.0,
             "losses/explained_variance": float(1 - np.var(ret[valid] - b_val) / var_y) if var_y > 0 else float("nan"),
             "losses/grad_steps": n_grad, "losses/early_stop": int(stopped),
