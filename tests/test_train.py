@@ -447,25 +447,51 @@ def test_temporal_smoothness_is_f2_over_k_of_the_commands_it_produces():
     assert float(temporal_smoothness(torch.tensor([[3.0] * 4]), torch.tensor([[1.0] * 4]))) == 0.0
 
 
-def test_f2_coef_lowers_the_temporal_term_of_the_same_batch():
-    # two trainers of one seed see the same rollout; the update with λ > 0 leaves consecutive mean
-    # increments closer together than the one without, and logs the term
+def _pairs(tr, buf):
+    pair = torch.as_tensor(consecutive_pairs(buf["valid"], buf["done"]))
+    x = torch.as_tensor(buf["x"])
+    return x[:-1][pair[1:]], x[1:][pair[1:]]
+
+
+def test_f2_coef_lowers_the_f2_term_of_the_same_batch():
+    # two trainers of one seed see the same rollout; the update with λ > 0 leaves the F2 term of the
+    # batch's consecutive steps smaller than the one without, and logs it
     def after_update(f2_coef):
         tr = Trainer(tiny("ppo-rajs-s", guide="baseline", guide_policy="", f2_coef=f2_coef, smooth_coef=0.0,
                           learning_rate=3e-3, update_epochs=4))
         buf, _ = tr.rollout()
         stats = tr.update(buf)
-        pair = consecutive_pairs(buf["valid"], buf["done"])
-        x = torch.as_tensor(buf["x"])
         with torch.no_grad():
-            mu = tr.agent.actor_mean(x)
-        return float(temporal_smoothness(mu[1:][torch.as_tensor(pair[1:])], mu[:-1][torch.as_tensor(pair[1:])])), stats
+            return float(tr.f2_term(*_pairs(tr, buf))), stats
     plain, s0 = after_update(0.0)
     smooth, s1 = after_update(50.0)
     assert smooth < 0.5 * plain
     assert s0["losses/temporal_smoothness"] == 0.0 and s1["losses/temporal_smoothness"] > 0
     with pytest.raises(TrainConfigError, match="f2_coef"):
         tiny("ppo", f2_coef=1.0)
+
+
+def test_deterministic_successor_rebuilds_the_input_the_mean_policy_sees():
+    # with no exploration noise the rollout IS the mean policy's flight: the rebuilt next input equals the
+    # batch's (up to float32), and with noise it differs only in the applied-command columns
+    tr = Trainer(tiny("ppo-rajs-s", guide="baseline", guide_policy="", f2_coef=1.0))
+    tr.iterate()                                   # a non-trivial normalizer and policy
+    with torch.no_grad():
+        tr.agent.actor_logstd.fill_(-30.0)
+    buf, _ = tr.rollout()
+    xp, x = _pairs(tr, buf)
+    assert len(x) > 20
+    with torch.no_grad():
+        xh = tr.deterministic_successor(xp, x, tr.agent.actor_mean(xp))
+    assert torch.allclose(xh, x, atol=1e-4)
+    with torch.no_grad():
+        tr.agent.actor_logstd.fill_(math.log(0.3))
+    buf, _ = tr.rollout()
+    xp, x = _pairs(tr, buf)
+    with torch.no_grad():
+        xh = tr.deterministic_successor(xp, x, tr.agent.actor_mean(xp))
+    assert torch.equal(xh[:, :-ACTION_DIM], x[:, :-ACTION_DIM])
+    assert (xh[:, -ACTION_DIM:] - x[:, -ACTION_DIM:]).abs().max() > 1e-2
 
 
 def test_a_fork_of_an_older_run_keeps_its_rows_under_the_new_metrics_header(tmp_path):

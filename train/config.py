@@ -147,11 +147,12 @@ class TrainConfig:
     smooth_coef: float = 0.0
     """ε of the smoothness loss ε·‖Δa‖² on the policy's mean increment (paper 0.01 for PPO-RAJS-S)."""
     f2_coef: float = 0.0
-    """λ of a temporal smoothness loss λ·mean_i |μ_i(s_t) − μ_i(s_{t−1})| over consecutive steps the
+    """λ of a temporal smoothness loss λ·mean_i |μ_i(x̂_t) − μ_i(x_{t−1})| over consecutive steps the
     exploration policy flew in one episode (μ the clamped mean increment; CAPS's temporal term, Mysore et al.
-    2021, in F2's L1 form). With a' = a + k·μ this is F2/k of the mean policy where no command saturates, so
-    it targets F2 directly, where ε·‖Δa‖² only shrinks the increments (0: off; a deviation from the paper,
-    docs/training.md gives the evidence)."""
+    2021, in F2's L1 form), where x̂_t is the next input with the command the mean policy would have
+    applied (`Trainer.deterministic_successor`). With a' = a + k·μ this is F2/k of the mean policy where no
+    command saturates, so it targets F2 directly, where ε·‖Δa‖² only shrinks the increments (0: off; a
+    deviation from the paper, docs/training.md gives the evidence)."""
     reward: str = "terminal"
     """"terminal" (the paper's: zero until the end, log-proximity on landings) or "track" (PPO-Track)."""
     track_coef: float = 0.05

@@ -525,6 +525,24 @@ class Trainer:
         if self.guide is not None:
             self.guide.reset(idx)
 
+    def f2_term(self, x_prev: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """The F2 loss of consecutive policy inputs (normalized, as in the batch): mean|μ(x̂_t) − μ(x_{t−1})|
+        with x̂_t = `deterministic_successor` (the gradient flows through both μ's, as in the closed loop)."""
+        mu_prev = self.agent.actor_mean(x_prev)
+        return temporal_smoothness(self.agent.actor_mean(self.deterministic_successor(x_prev, x, mu_prev)), mu_prev)
+
+    def deterministic_successor(self, x_prev: torch.Tensor, x: torch.Tensor, mu_prev: torch.Tensor) -> torch.Tensor:
+        """x_t with its applied-command part replaced by the command the MEAN policy would have applied,
+        clip(a_{t−2} + k·μ(x_{t−1}), −1, 1). The batch's x_t carries the exploration noise there (the noisy
+        increment the plant applied), which the deterministic policy never sees: on the raw pair the F2
+        term mostly teaches insensitivity to the applied command, not a smooth flight (the seventh run)."""
+        cols = slice(self.obs_dim - ACTION_DIM, self.obs_dim)               # the applied command's columns
+        m = torch.as_tensor(self.obs_rms.mean[cols], dtype=x.dtype, device=x.device)
+        sd = torch.as_tensor(self.obs_rms.std[cols], dtype=x.dtype, device=x.device)
+        a_prev = x_prev[:, cols] * sd + m                                     # a_{t−2}, un-normalized
+        a_det = torch.clamp(a_prev + self.cfg.action_k * mu_prev.clamp(-1, 1), -1.0, 1.0)
+        return torch.cat([x[:, :cols.start], ((a_det - m) / sd).clamp(-self.cfg.obs_clip, self.cfg.obs_clip)], 1)
+
     # -------------------------------------------------------------------------- update
     def update(self, buf: dict[str, np.ndarray]) -> dict[str, float]:
         cfg, agent = self.cfg, self.agent
@@ -583,7 +601,7 @@ class Trainer:
                     # λ·mean|μ(s_t) − μ(s_{t−1})| over the minibatch's consecutive policy steps (CAPS, L1)
                     has_prev = b_pair[i]
                     if bool(has_prev.any()):
-                        temporal = temporal_smoothness(mean[has_prev], agent.actor_mean(b_xp[i][has_prev]))
+                        temporal = self.f2_term(b_xp[i][has_prev], b_x[i][has_prev])
                         loss = loss + cfg.f2_coef * temporal
                 if cfg.kl_mode == "adaptive_penalty":
                     kl_pen = gaussian_kl(old_mean[i], old_logstd[i], mean, logstd).mean()

@@ -1,0 +1,85 @@
+"""Where a controller's F2 comes from: by action channel and by part of the flight.
+
+    python bench/f2_parts.py --policy policies/ppo-rajs-s.pt [--episodes 1000] [--seed 1]
+
+F2 is the paper's smoothness measure, per episode (1/(T−2))·Σ_t mean_i |a_t − 2a_{t−1} + a_{t−2}| of the
+applied commands (`sim.core.RocketCore`, the figure `rajs-eval` reports as the mean over episodes). This
+flies the episodes (seed, 0..N−1, all at once in one batched core), records the applied commands, and
+splits the sum of the second differences by channel and by the fraction of each episode's flight time
+(0-25 %, ... 90-100 %), with the share of the largest 1 % of steps and how often each channel saturates.
+It says which part of the flight a smoothness loss has to act on. Diagnostic only (no figure is written).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from sim.config import PlantConfig
+from sim.core import RocketCore
+from sim.evaluate import baseline_factory
+from sim.terminal import ACTION_NAMES
+
+PHASES = ((0.0, 0.25), (0.25, 0.5), (0.5, 0.75), (0.75, 0.9), (0.9, 1.0))
+
+
+def fly(cfg: PlantConfig, factory, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """Applied commands (T, n, 4), the mask of steps whose second difference counts (T, n), and the
+    mean over episodes of the plant's own F2."""
+    core = RocketCore(cfg, num_envs=n)
+    core.reset(seed, np.arange(n))
+    ctl = factory(cfg, n)
+    applied, counted = [], []
+    while not core.done.all():
+        live = ~core.done
+        counted.append(live & (core.steps >= 2))       # the plant's rule: t ≥ 2 of the episode's commands
+        before = [core.applied.copy(), core._applied_prev.copy()]     # a_{t−1}, a_{t−2}
+        if ctl is None:                                                # the plant's own baseline flies
+            core.step(np.zeros((n, len(ACTION_NAMES))), use_baseline=np.ones(n, dtype=bool))
+        else:
+            core.step(ctl.act(core.observation(), applied=core.applied))
+        applied.append(np.stack([*before, core.applied.copy()]))       # ..., a_t
+    return np.array(applied), np.array(counted), float(core.episode_results()["f2"].mean())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--policy", default="policies/ppo-rajs-s.pt", help="policy file or 'baseline'")
+    ap.add_argument("--episodes", type=int, default=1000, help="episodes (default 1000)")
+    ap.add_argument("--seed", type=int, default=1, help="episode seed (default 1)")
+    a = ap.parse_args()
+    cfg = PlantConfig()
+    if a.policy == "baseline":
+        factory = baseline_factory
+    else:
+        from train.controller import policy_factory
+        factory, _ = policy_factory(a.policy)
+    triples, counted, f2_plant = fly(cfg, factory, a.episodes, a.seed)
+    a1, a2, a0 = triples[:, 0], triples[:, 1], triples[:, 2]           # a_{t−1}, a_{t−2}, a_t
+    second = np.abs(a0 - 2.0 * a1 + a2)                                 # (T, n, 4)
+    m = counted
+    per_step = second.mean(-1)
+    total = per_step[m].sum()
+    print(f"{a.policy}: {a.episodes} episodes of seed {a.seed}")
+    print(f"  F2, mean over episodes (rajs-eval's figure)   {f2_plant:.5f}")
+    print(f"  F2, mean over counted steps                   {per_step[m].mean():.5f}")
+    print("  by channel (mean over steps):  " + ", ".join(f"{name} {second[..., c][m].mean():.5f}"
+                                                        for c, name in enumerate(ACTION_NAMES)))
+    t = np.arange(m.shape[0])[:, None]
+    length = np.maximum(m.sum(0) + 2, 1)[None]                          # the episode's steps
+    frac = t / length
+    for lo, hi in PHASES:
+        s = m & (frac >= lo) & ((frac < hi) if hi < 1 else (frac <= hi))
+        print(f"  flight {lo:4.0%}-{hi:4.0%}: {per_step[s].sum() / total:6.1%} of the F2 sum, "
+              f"mean {per_step[s].mean() if s.any() else float('nan'):.5f}")
+    q = np.sort(per_step[m])
+    print(f"  steps: median {np.median(q):.5f}, p99 {np.quantile(q, 0.99):.5f}, largest 1 % carry "
+          f"{q[-max(len(q) // 100, 1):].sum() / total:.1%} of the sum")
+    sat = (np.abs(a1) >= 1.0)[m]
+    print("  saturated (|a| = 1) share of steps:  " + ", ".join(f"{name} {sat[:, c].mean():.3f}"
+                                                             for c, name in enumerate(ACTION_NAMES)))
+
+
+if __name__ == "__main__":
+    main()

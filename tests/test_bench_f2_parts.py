@@ -1,0 +1,30 @@
+"""bench/f2_parts.py: the commands it records give back the plant's own F2, episode by episode."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+
+from sim.config import PlantConfig
+from sim.evaluate import baseline_factory
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("f2_parts", ROOT / "bench" / "f2_parts.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_recorded_second_differences_reproduce_the_plants_f2():
+    mod = _module()
+    triples, counted, f2_plant = mod.fly(PlantConfig(), baseline_factory, 6, seed=4)
+    a1, a2, a0 = triples[:, 0], triples[:, 1], triples[:, 2]
+    per_step = np.abs(a0 - 2.0 * a1 + a2).mean(-1)
+    per_episode = np.where(counted, per_step, 0.0).sum(0) / np.maximum(counted.sum(0), 1)
+    assert counted.sum() > 6 * 100                       # whole flights were flown
+    assert np.isclose(per_episode.mean(), f2_plant, rtol=1e-9)
+    assert f2_plant > 0
