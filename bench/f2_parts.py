@@ -18,8 +18,9 @@ import numpy as np
 
 from sim.config import PlantConfig
 from sim.core import RocketCore
-from sim.evaluate import baseline_factory
+from sim.shard import factory_for
 from sim.terminal import ACTION_NAMES
+from train.eval_cli import resolve
 
 PHASES = ((0.0, 0.25), (0.25, 0.5), (0.5, 0.75), (0.75, 0.9), (0.9, 1.0))
 
@@ -50,11 +51,10 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1, help="episode seed (default 1)")
     a = ap.parse_args()
     cfg = PlantConfig()
-    if a.policy == "baseline":
-        factory = baseline_factory
-    else:
-        from train.controller import policy_factory
-        factory, _ = policy_factory(a.policy)
+    try:
+        factory = factory_for(a.policy, cfg, resolve)    # rajs-eval's names: baseline, baseline-ff, a file
+    except ValueError as e:
+        ap.error(str(e))
     triples, counted, f2_plant = fly(cfg, factory, a.episodes, a.seed)
     a1, a2, a0 = triples[:, 0], triples[:, 1], triples[:, 2]           # a_{t−1}, a_{t−2}, a_t
     second = np.abs(a0 - 2.0 * a1 + a2)                                 # (T, n, 4)

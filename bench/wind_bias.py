@@ -17,9 +17,11 @@ import argparse
 import numpy as np
 
 from sim.config import PlantConfig
-from sim.evaluate import baseline_factory, run_episodes
+from sim.evaluate import run_episodes
+from sim.shard import factory_for
 from sim.stats import WIND_EDGES_MPS, wind_bins
 from sim.terminal import CONSTRAINED_NAMES
+from train.eval_cli import resolve
 
 SHOWN = ("x", "z", "vx", "vz", "vy", "pitch", "yaw")
 
@@ -31,11 +33,10 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1, help="episode seed (default 1)")
     a = ap.parse_args()
     cfg = PlantConfig()
-    if a.policy == "baseline":
-        factory = baseline_factory
-    else:
-        from train.controller import policy_factory
-        factory, _ = policy_factory(a.policy)
+    try:
+        factory = factory_for(a.policy, cfg, resolve)    # rajs-eval's names: baseline, baseline-ff, a file
+    except ValueError as e:
+        ap.error(str(e))
     res = run_episodes(cfg, factory, a.episodes, a.seed)
     landed, ok, w = res["landed"], res["success"], res["wind_mps"]
     e = res["normalized_error"]

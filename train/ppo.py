@@ -11,8 +11,8 @@ One iteration:
         δ_t = r_t + γ·V(s_{t+1})·(1 − d_t) + γ·V(s_T)·[truncated_t] − V(s_t),   A_t = δ_t + γλ(1 − d_t)·A_{t+1},
      where d_t marks any episode end; a time-limit truncation bootstraps from the value of its last state.
   3. PPO update: clipped surrogate  L = −E[min(ρA, clip(ρ, 1 − ε, 1 + ε)A)]  (ρ = π/π_old), value MSE,
-     entropy bonus, optional smoothness ε_s·‖Δa‖² on the mean increment and λ·|μ(s_t) − μ(s_{t−1})| on
-     consecutive ones (F2's own form), and KL control: either an early
+     entropy bonus, optional smoothness ε_s·‖Δa‖² on the mean increment and λ·|μ(x̂_t) − μ(x_{t−1})| on
+     consecutive ones (F2/k; x̂_t the next input with the mean policy's own command), and KL control: either an early
      stop once approx KL > 1.5·target (CleanRL/SB3), or RLlib's adaptive penalty β_KL·KL(π_old‖π) with
      β_KL ×1.5 when KL > 2·target and ×0.5 when KL < target/2 (the reading of the paper's table).
   4. β annealing: "success" (the paper's Algorithm 1)  β ← max(β − α·I(P ≥ P_thresh), 0)  once per
@@ -598,7 +598,7 @@ class Trainer:
                     smooth = (mean.clamp(-1, 1) ** 2).sum(-1).mean()
                     loss = loss + cfg.smooth_coef * smooth
                 if cfg.f2_coef > 0:
-                    # λ·mean|μ(s_t) − μ(s_{t−1})| over the minibatch's consecutive policy steps (CAPS, L1)
+                    # λ·mean|μ(x̂_t) − μ(x_{t−1})| over the minibatch's consecutive policy steps (CAPS's temporal term, L1)
                     has_prev = b_pair[i]
                     if bool(has_prev.any()):
                         temporal = self.f2_term(b_xp[i][has_prev], b_x[i][has_prev])
