@@ -8,8 +8,10 @@
                `qemu-aarch64 -cpu cortex-a53` as a separate process; every control period the plant sends
                the observations over a pipe and waits for the commands (the harness is
                templates/harness_pil.c.j2). Our stand-in for the paper's hardware-in-the-loop test. Each
-               exchange must be answered within one control period, or the run stops with "hung"
-               (and a dead process with its exit status), reported as a PIL failure, not a policy one.
+               exchange is due within one control period: the exchanges answered later are counted
+               (`over_deadline` in the statistics; qemu on a shared machine is no real-time target), and
+               one unanswered for PIL_HANG_PERIODS periods stops the run with "hung" (a dead process with
+               its exit status), reported as a PIL failure, not a policy one.
                Rows are sent in exchanges of at most PIL_ROWS controllers, each a vehicle of its own.
 - `golden:FILE` the torch golden reference (`export.golden`) of a policy file's graph: the specification
                the C is checked against, flying the plant, so that C and PIL episodes can be compared
@@ -41,6 +43,7 @@ from export import cbuild
 PIL_ROWS = 64                  # controllers per exchange with the PIL process (each answered in one period)
 PIL_MAX_ROWS = 8192            # controllers one PIL process holds (the harness's state array)
 PIL_START_S = 10.0             # allowance for qemu's start-up before the first reply
+PIL_HANG_PERIODS = 10          # an exchange unanswered this many control periods means a hung process
 
 
 class LoopError(ValueError):
@@ -178,8 +181,10 @@ class PILController(_ReturnCodes):
     privileged = False
 
     def __init__(self, exe: str, n: int, period_s: float, timeout_s: float | None = None) -> None:
+        """timeout_s: how long an exchange may go unanswered before the process counts as hung
+        (PIL_HANG_PERIODS control periods unless given); the deadline of an exchange is one period."""
         self.n, self.period_s = n, period_s
-        self.timeout_s = period_s if timeout_s is None else timeout_s
+        self.timeout_s = PIL_HANG_PERIODS * period_s if timeout_s is None else timeout_s
         if n > PIL_MAX_ROWS:
             raise PILError(f"a PIL process serves at most {PIL_MAX_ROWS} controllers: use --batch-size {PIL_MAX_ROWS} "
                            f"or less")
@@ -258,7 +263,8 @@ class PILController(_ReturnCodes):
     def timing(self) -> dict:
         rt = np.array(self.round_trips)
         return {"exchanges": int(rt.size), "total_s": float(rt.sum()), "max_s": float(rt.max()) if rt.size else 0.0,
-                "rows_per_exchange": min(PIL_ROWS, self.n)}
+                "rows_per_exchange": min(PIL_ROWS, self.n), "over_deadline": int((rt > self.period_s).sum()),
+                "deadline_s": self.period_s}
 
     def close(self) -> None:
         proc = self.proc
@@ -331,7 +337,7 @@ def resolve(name: str, config):
         period = config.timing.control_period_s
         return ((lambda cfg, n: PILController(exe, n, period)),
                 f"generated C in {folder.path}, aarch64 build under qemu-aarch64 -cpu cortex-a53, one pipe "
-                f"exchange per control period (deadline {period:g} s)")
+                f"exchange per control period (deadline {period:g} s; hung after {PIL_HANG_PERIODS * period:g} s)")
     if name.startswith("golden:"):
         path = name.partition(":")[2]
         if not os.path.isfile(path):

@@ -66,7 +66,8 @@ same = strip(loop["c"]) == strip(loop["pil"]) == strip(loop["golden"])
 rt = loop["pil"]["loop_round_trip"]
 print(f"\nC in the loop, 100 episodes: host C, qemu PIL and torch golden statistics identical: {same}; "
       f"PIL round trip per exchange ({rt['rows_per_exchange']} controllers) mean {rt['mean_ms']:.2f} ms, "
-      f"max {rt['max_ms']:.2f} ms (deadline 100 ms)")
+      f"max {rt['max_ms']:.2f} ms; {rt['over_deadline']} of {rt['exchanges']} exchanges over the "
+      f"{rt['deadline_ms']:g} ms deadline (qemu on this machine, not a real-time target)")
 print("""
 success: the episode touched down with every Table I terminal tolerance met (|x|, |z| <= 5 m;
   |vx|, |vz| <= 1 m/s; -1 <= vy <= 0 m/s; pitch within 3 deg of vertical, |yaw| <= 3 deg;

@@ -210,7 +210,9 @@ def main(argv: list[str] | None = None, resolve=None) -> int:
     if "loop_round_trip" in stats:
         lp = stats["loop_round_trip"]
         description += (f"\n  round trip per exchange ({lp['rows_per_exchange']} controllers): mean "
-                        f"{lp['mean_ms']:.3f} ms, max {lp['max_ms']:.3f} ms over {lp['exchanges']} exchanges")
+                        f"{lp['mean_ms']:.3f} ms, max {lp['max_ms']:.3f} ms over {lp['exchanges']} exchanges"
+                        + ("" if lp.get("deadline_ms") is None else
+                           f", {lp['over_deadline']} over the {lp['deadline_ms']:g} ms deadline"))
     print(format_table(stats, f"{args.policy}: {description}\n  plant: {stats['plant']}\n"
                               f"  seed {args.seed}, {elapsed:.1f} s on {where} "
                               f"({args.episodes / elapsed:,.0f} episodes/s)"))

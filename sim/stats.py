@@ -223,11 +223,13 @@ class EvalStats:
     def add_loop_timing(self, t: dict) -> None:
         """Merge a controller's round-trip timing (exchanges, total_s, max_s, rows_per_exchange)."""
         if self.loop is None:
-            self.loop = {"exchanges": 0, "total_s": ExactSum(), "max_s": 0.0, "rows_per_exchange": 0}
+            self.loop = {"exchanges": 0, "total_s": ExactSum(), "max_s": 0.0, "rows_per_exchange": 0,
+                         "over_deadline": 0, "deadline_s": t.get("deadline_s")}
         self.loop["exchanges"] += t["exchanges"]
         self.loop["total_s"].add(np.array([t["total_s"]]))
         self.loop["max_s"] = max(self.loop["max_s"], t["max_s"])
         self.loop["rows_per_exchange"] = max(self.loop["rows_per_exchange"], t["rows_per_exchange"])
+        self.loop["over_deadline"] += t.get("over_deadline", 0)
 
     def add_return_codes(self, counts: dict[int, int]) -> None:
         """Merge a C controller's count of return codes per control step of a running episode."""
@@ -254,7 +256,8 @@ class EvalStats:
         if other.loop is not None:
             o = other.loop
             self.add_loop_timing({"exchanges": 0, "total_s": 0.0, "max_s": o["max_s"],
-                                  "rows_per_exchange": o["rows_per_exchange"]})
+                                  "rows_per_exchange": o["rows_per_exchange"], "over_deadline": o["over_deadline"],
+                                  "deadline_s": o["deadline_s"]})
             self.loop["exchanges"] += o["exchanges"]
             self.loop["total_s"].merge(o["total_s"])
         return self
@@ -311,5 +314,7 @@ class EvalStats:
             out["loop_round_trip"] = {
                 "exchanges": lp["exchanges"], "rows_per_exchange": lp["rows_per_exchange"],
                 "mean_ms": 1e3 * lp["total_s"].mean(lp["exchanges"]), "max_ms": 1e3 * lp["max_s"],
-                "note": "wall-clock time from sending a request to the last byte of its reply (varies run to run)"}
+                "over_deadline": lp["over_deadline"], "deadline_ms": None if lp["deadline_s"] is None else 1e3 * lp["deadline_s"],
+                "note": "wall-clock time from sending a request to the last byte of its reply (varies run to run); "
+                        "over_deadline: exchanges answered after one control period"}
         return out

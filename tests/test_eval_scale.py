@@ -240,7 +240,7 @@ def test_c_return_codes_are_counted_over_running_episodes(spec, c_folder):
 
 def _aarch64_program(tmp_path: Path, name: str, body: str) -> str:
     src = tmp_path / f"{name}.c"
-    src.write_text("#include <unistd.h>\n#include <stdio.h>\nint main(void) {" + body + "}\n")
+    src.write_text("#include <unistd.h>\n#include <stdio.h>\n#include <time.h>\nint main(void) {" + body + "}\n")
     exe = tmp_path / name
     subprocess.run(["aarch64-linux-gnu-gcc", "-static", "-O1", str(src), "-o", str(exe)], check=True)
     return str(exe)
@@ -254,14 +254,34 @@ def test_pil_crash_and_hang_are_reported_as_pil_failures(tmp_path, monkeypatch):
     with pytest.raises(loop.PILError, match=r"exited with status -11"):
         ctl.act(obs)
     monkeypatch.setattr(loop, "PIL_START_S", 0.3)
+    monkeypatch.setattr(loop, "PIL_HANG_PERIODS", 2)
     hang = _aarch64_program(tmp_path, "hang", "sleep(100); return 0;")
     ctl = loop.PILController(hang, 2, 0.1)
     import time
     t0 = time.perf_counter()
-    with pytest.raises(loop.PILError, match=r"hung: no reply within 0\.4"):
+    with pytest.raises(loop.PILError, match=r"hung: no reply within 0\.5"):   # 2 periods + the start allowance
         ctl.act(obs)
     assert time.perf_counter() - t0 < 3.0
     assert ctl.proc.poll() is not None                   # the hung process is gone
+
+
+def test_pil_exchange_answered_late_is_counted_not_fatal(tmp_path):
+    # a stand-in PIL process that answers every exchange of 2 rows correctly in form but 0.15 s late:
+    # over the 0.1 s deadline, under the hang limit; the run goes on and timing() counts the late ones
+    body = ("unsigned char b[8 + 2 + 2 * 13 * 4]; unsigned char r[2 * 20] = {0}; "
+            "for (;;) { size_t got = 0; while (got < sizeof b) { ssize_t k = read(0, b + got, sizeof b - got); "
+            "if (k <= 0) return 0; got += (size_t)k; } "
+            "struct timespec t = {0, 150000000}; nanosleep(&t, 0); if (write(1, r, sizeof r) != sizeof r) return 1; }")
+    slow = _aarch64_program(tmp_path, "slow", body)
+    ctl = loop.PILController(slow, 2, 0.1)
+    try:
+        for _ in range(3):
+            cmd = ctl.act(np.zeros((2, 13)))
+            assert cmd.shape == (2, 4)
+    finally:
+        ctl.close()
+    t = ctl.timing()
+    assert t["exchanges"] == 2 and t["over_deadline"] == 2 and t["deadline_s"] == 0.1   # the first is the start
 
 
 # --------------------------------------------------------------------------------- bad input
