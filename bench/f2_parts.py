@@ -12,15 +12,12 @@ It says which part of the flight a smoothness loss has to act on. Diagnostic onl
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 
 from sim.config import PlantConfig
 from sim.core import RocketCore
-from sim.shard import factory_for
 from sim.terminal import ACTION_NAMES
-from train.eval_cli import resolve
+from train.eval_cli import diagnostic_args
 
 PHASES = ((0.0, 0.25), (0.25, 0.5), (0.5, 0.75), (0.75, 0.9), (0.9, 1.0))
 
@@ -45,16 +42,7 @@ def fly(cfg: PlantConfig, factory, n: int, seed: int) -> tuple[np.ndarray, np.nd
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", default="policies/ppo-rajs-s.pt", help="policy file or 'baseline'")
-    ap.add_argument("--episodes", type=int, default=1000, help="episodes (default 1000)")
-    ap.add_argument("--seed", type=int, default=1, help="episode seed (default 1)")
-    a = ap.parse_args()
-    cfg = PlantConfig()
-    try:
-        factory = factory_for(a.policy, cfg, resolve)    # rajs-eval's names: baseline, baseline-ff, a file
-    except ValueError as e:
-        ap.error(str(e))
+    a, cfg, factory = diagnostic_args(__doc__.splitlines()[0], episodes=1000)
     triples, counted, f2_plant = fly(cfg, factory, a.episodes, a.seed)
     a1, a2, a0 = triples[:, 0], triples[:, 1], triples[:, 2]           # a_{t−1}, a_{t−2}, a_t
     second = np.abs(a0 - 2.0 * a1 + a2)                                 # (T, n, 4)

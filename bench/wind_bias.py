@@ -12,31 +12,18 @@ constraint that the wind breaks is named. Diagnostic only (no figure is written)
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 
-from sim.config import PlantConfig
 from sim.evaluate import run_episodes
-from sim.shard import factory_for
 from sim.stats import WIND_EDGES_MPS, wind_bins
 from sim.terminal import CONSTRAINED_NAMES
-from train.eval_cli import resolve
+from train.eval_cli import diagnostic_args
 
 SHOWN = ("x", "z", "vx", "vz", "vy", "pitch", "yaw")
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", default="policies/ppo-rajs-s.pt", help="policy file or 'baseline'")
-    ap.add_argument("--episodes", type=int, default=4000, help="episodes (default 4000)")
-    ap.add_argument("--seed", type=int, default=1, help="episode seed (default 1)")
-    a = ap.parse_args()
-    cfg = PlantConfig()
-    try:
-        factory = factory_for(a.policy, cfg, resolve)    # rajs-eval's names: baseline, baseline-ff, a file
-    except ValueError as e:
-        ap.error(str(e))
+    a, cfg, factory = diagnostic_args(__doc__.splitlines()[0], episodes=4000)
     res = run_episodes(cfg, factory, a.episodes, a.seed)
     landed, ok, w = res["landed"], res["success"], res["wind_mps"]
     e = res["normalized_error"]

@@ -39,7 +39,8 @@ METRIC_KEYS = ("iteration", "global_step", "charts/success_rate", "charts/beta",
                "charts/landed", "charts/early_termination", "charts/f2", "charts/episodes",
                "charts/guide_only_episodes", "charts/action_std", "charts/learning_rate", "samples",
                "losses/policy_loss", "losses/value_loss", "losses/entropy", "losses/smoothness",
-               "losses/temporal_smoothness",               "losses/approx_kl", "losses/kl", "losses/kl_coef", "losses/clipfrac", "losses/explained_variance",
+               "losses/temporal_smoothness", "losses/approx_kl", "losses/kl", "losses/kl_coef", "losses/clipfrac",
+               "losses/explained_variance",
                "losses/grad_steps", "losses/early_stop", "time/rollout_s", "time/update_s", "charts/SPS",
                "time/wall_s")
 

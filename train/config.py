@@ -229,10 +229,10 @@ class TrainConfig:
             bad("guide_policy", "guide = 'policy' needs a guide policy file (--guide FILE)")
         if self.guide != "policy" and self.guide_policy:
             bad("guide_policy", f"a guide policy file is only used with guide = 'policy' (guide is {self.guide!r})")
-        if self.smooth_coef > 0 and self.action_mode != "incremental":
-            bad("smooth_coef", "the smoothness loss ε·‖Δa‖² needs action_mode = 'incremental'")
-        if self.f2_coef > 0 and self.action_mode != "incremental":
-            bad("f2_coef", "the temporal smoothness loss on consecutive increments needs action_mode = 'incremental'")
+        for name, what in (("smooth_coef", "the smoothness loss ε·‖Δa‖²"),
+                           ("f2_coef", "the temporal smoothness loss on consecutive increments")):
+            if getattr(self, name) > 0 and self.action_mode != "incremental":
+                bad(name, f"{what} needs action_mode = 'incremental'")
         if self.action_k > 2:
             bad("action_k", f"must lie in (0, 2], got {self.action_k}")
 

@@ -30,6 +30,27 @@ def resolve(name: str, config):
                      f"hidden {list(spec.hidden)}), wind unobserved")
 
 
+def diagnostic_args(description: str, episodes: int, argv: list[str] | None = None):
+    """The bench/ diagnostics' command line: --policy (rajs-eval's names: a policy file, baseline,
+    baseline-ff), --episodes, --seed (default 1, the validation seed). Returns (args, plant config,
+    controller factory); a --policy that names nothing exits 2 with a one-line error naming it."""
+    import argparse
+
+    from sim.config import PlantConfig
+    from sim.shard import factory_for
+
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--policy", default="policies/ppo-rajs-s.pt", help="policy file or 'baseline'")
+    ap.add_argument("--episodes", type=int, default=episodes, help=f"episodes (default {episodes})")
+    ap.add_argument("--seed", type=int, default=1, help="episode seed (default 1)")
+    a = ap.parse_args(argv)
+    cfg = PlantConfig()
+    try:
+        return a, cfg, factory_for(a.policy, cfg, resolve)
+    except ValueError as e:
+        ap.error(str(e))
+
+
 def main(argv: list[str] | None = None) -> int:
     return eval_cli.main(argv, resolve=resolve)
 
