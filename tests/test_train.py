@@ -471,6 +471,24 @@ def test_f2_coef_lowers_the_f2_term_of_the_same_batch():
         tiny("ppo", f2_coef=1.0)
 
 
+def test_f2_min_altitude_m_limits_the_f2_loss_to_steps_flown_above_it():
+    # the same rollout updated three ways: with the gate above every altitude the F2 loss has no pair and
+    # the update equals the one without it, bit for bit; with the gate at 0 m it acts and the update differs
+    def params_after(**kw):
+        tr = Trainer(tiny("ppo-rajs-s", guide="baseline", guide_policy="", smooth_coef=0.0, **kw))
+        buf, _ = tr.rollout()
+        assert buf["altitude_m"][buf["valid"].astype(bool)].min() > 0      # y of every policy step, in metres
+        stats = tr.update(buf)
+        return torch.cat([p.detach().flatten() for p in tr.agent.parameters()]), stats
+    off, _ = params_after(f2_coef=0.0)
+    gated, s_gated = params_after(f2_coef=5.0, f2_min_altitude_m=1e6)
+    on, s_on = params_after(f2_coef=5.0, f2_min_altitude_m=0.0)
+    assert torch.equal(gated, off) and s_gated["losses/temporal_smoothness"] == 0.0
+    assert not torch.equal(on, off) and s_on["losses/temporal_smoothness"] > 0
+    with pytest.raises(TrainConfigError, match="f2_min_altitude_m"):
+        tiny("ppo-rajs-s", guide="baseline", guide_policy="", f2_min_altitude_m=-1.0)
+
+
 def test_deterministic_successor_rebuilds_the_input_the_mean_policy_sees():
     # with no exploration noise the rollout IS the mean policy's flight: the rebuilt next input equals the
     # batch's (up to float32), and with noise it differs only in the applied-command columns

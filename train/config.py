@@ -153,6 +153,10 @@ class TrainConfig:
     applied (`Trainer.deterministic_successor`). With a' = a + k·μ this is F2/k of the mean policy where no
     command saturates, so it targets F2 directly, where ε·‖Δa‖² only shrinks the increments (0: off; a
     deviation from the paper, docs/training.md gives the evidence)."""
+    f2_min_altitude_m: float = 0.0
+    """The F2 loss (f2_coef) acts only on steps flown above this altitude (m, the observation's y at step t);
+    0: on every step (the seventh run). The eighth run's evidence: 90 % of the F2 sum is flown above
+    ≈ 170 m, and the loss on the last seconds cost hard landings (docs/training.md)."""
     reward: str = "terminal"
     """"terminal" (the paper's: zero until the end, log-proximity on landings) or "track" (PPO-Track)."""
     track_coef: float = 0.05
@@ -201,7 +205,7 @@ class TrainConfig:
         for name in ("clip_coef", "target_kl", "init_std", "obs_clip", "max_grad_norm", "action_k"):
             if not getattr(self, name) > 0:
                 bad(name, f"must be > 0, got {getattr(self, name)}")
-        for name in ("ent_coef", "vf_coef", "kl_coef_init", "smooth_coef", "f2_coef", "track_coef", "guide_horizon_max_s",
+        for name in ("ent_coef", "vf_coef", "kl_coef_init", "smooth_coef", "f2_coef", "f2_min_altitude_m", "track_coef", "guide_horizon_max_s",
                      "success_bonus", "constraint_reward",
                      "anneal_step", "checkpoint_minutes", "handover_min_s"):
             if getattr(self, name) < 0:

@@ -407,7 +407,7 @@ class Trainer:
     def rollout(self) -> tuple[dict[str, np.ndarray], EpisodeLog]:
         cfg, core, agent = self.cfg, self.core, self.agent
         T, n = cfg.rollout_steps, cfg.num_envs
-        buf = {k: np.zeros((T, n)) for k in ("reward", "done", "boot", "value", "logp", "valid")}
+        buf = {k: np.zeros((T, n)) for k in ("reward", "done", "boot", "value", "logp", "valid", "altitude_m")}
         buf["x"] = np.zeros((T, n, self.obs_dim), dtype=np.float32)
         buf["xc"] = np.zeros((T, n, self.obs_dim + self.critic_extra), dtype=np.float32)
         buf["action"] = np.zeros((T, n, ACTION_DIM), dtype=np.float32)
@@ -459,7 +459,7 @@ class Trainer:
             buf["x"][t], buf["xc"][t], buf["action"][t] = xn, xc, action.numpy()
             buf["value"][t], buf["logp"][t] = value.numpy(), logp.numpy()
             buf["reward"][t], buf["done"][t], buf["boot"][t] = reward, ended, boot
-            buf["valid"][t] = flying
+            buf["valid"][t], buf["altitude_m"][t] = flying, obs[:, 1]
             raw_inputs.append(x_raw[flying])
             if ended.any():
                 self._finish(np.flatnonzero(ended), log, reward)
@@ -559,7 +559,8 @@ class Trainer:
         b_val = buf["value"][valid]
         if cfg.f2_coef > 0:                     # each sample's previous observation, for the F2 term
             b_xp = torch.as_tensor(np.concatenate([buf["x"][:1], buf["x"][:-1]])[valid], device=dev)
-            b_pair = torch.as_tensor(consecutive_pairs(buf["valid"], buf["done"])[valid], device=dev)
+            pair = consecutive_pairs(buf["valid"], buf["done"]) & (buf["altitude_m"] > cfg.f2_min_altitude_m)
+            b_pair = torch.as_tensor(pair[valid], device=dev)
         nb = b_x.shape[0]
         stats = {"samples": nb}
         if nb < 2:
@@ -599,6 +600,7 @@ class Trainer:
                     loss = loss + cfg.smooth_coef * smooth
                 if cfg.f2_coef > 0:
                     # λ·mean|μ(x̂_t) − μ(x_{t−1})| over the minibatch's consecutive policy steps (CAPS's temporal term, L1)
+                    # flown above f2_min_altitude_m
                     has_prev = b_pair[i]
                     if bool(has_prev.any()):
                         temporal = self.f2_term(b_xp[i][has_prev], b_x[i][has_prev])
