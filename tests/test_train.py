@@ -536,6 +536,44 @@ def test_plot_draws_learning_curves_from_run_folders(tmp_path):
     assert plot_main([str(tmp_path / "missing"), "-o", str(png)]) == 2
 
 
+def test_seed_band_averages_seeds_on_their_common_steps(tmp_path):
+    from train.plot import main as plot_main, seed_band
+
+    # y = x and y = x + 2 sampled on different grids: mean x + 1, band [x, x + 2], over x in [1, 9]
+    a = ([0.0, 2.0, 4.0, 6.0, 8.0, 10.0], [0.0, 2.0, 4.0, 6.0, 8.0, 10.0])
+    b = ([1.0, 3.0, 9.0], [3.0, 5.0, 11.0])
+    x, mean, lo, hi = seed_band([a, (b[0], b[1])], points=9)
+    assert x[0] == 1.0 and x[-1] == 9.0
+    np.testing.assert_allclose(mean, x + 1.0)
+    np.testing.assert_allclose(lo, x)
+    np.testing.assert_allclose(hi, x + 2.0)
+    # undefined (NaN) rows are dropped; seeds with no common range are refused
+    x, mean, _, _ = seed_band([([0.0, 1.0, 2.0], [float("nan"), 1.0, 2.0]), ([0.0, 2.0], [0.0, 2.0])], points=3)
+    assert x[0] == 1.0 and np.isfinite(mean).all()
+    with pytest.raises(ValueError, match="common range"):
+        seed_band([([0.0, 1.0], [0.0, 1.0]), ([2.0, 3.0], [0.0, 1.0])])
+    # through the command: two runs under one label draw as seeds
+    runs = []
+    for seed in (0, 1):
+        out = tmp_path / f"s{seed}"
+        assert train_main(["--preset", "ppo", "--seed", str(seed), "--steps", "64", "--out", str(out), "--no-progress",
+                           "--set", "num_envs=8", "--set", "rollout_steps=2", "--set", "hidden=[8,8]"]) == 0
+        rows = (out / "metrics.csv").read_text().splitlines()
+        # a tiny run has no moving success rate yet (fewer than 100 episodes): give it one to draw
+        head = rows[0].split(",")
+        col = head.index("charts/success_rate")
+        body = []
+        for i, r in enumerate(rows[1:]):
+            f = r.split(",")
+            f[col] = str(0.1 * i + seed)
+            body.append(",".join(f))
+        (out / "metrics.csv").write_text("\n".join([rows[0], *body]) + "\n")
+        runs.append(str(out))
+    png = tmp_path / "seeds.png"
+    assert plot_main([*runs, "--label", "ppo", "--label", "ppo", "-o", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_landing_shaping_adds_the_bonus_and_the_constraint_sum_on_landings_only():
     from sim.terminal import Reason
     tr = Trainer(tiny("ppo-rajs", success_bonus=2.0, constraint_reward=0.5))

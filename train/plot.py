@@ -6,7 +6,8 @@ Each RUN is a rajs-train run folder (its metrics.csv) or a metrics CSV. The succ
 success of episodes the exploration policy flew (`charts/success_rate`, the P that gates β); β is drawn
 dashed on a second axis where a run has a guide. A run started with `rajs-train --init SRC` (the cascading
 jump start) is drawn from the step its networks came from (config.json's initialized_from), so the x axis
-counts every plant step of the cascade.
+counts every plant step of the cascade. Runs given the same --label are seeds of one method: drawn as
+their mean success rate on a common step grid with the min-max band shaded, "(n seeds)" in the legend.
 """
 
 from __future__ import annotations
@@ -45,6 +46,27 @@ def step_offset(path: str | Path) -> int:
     return int(init.get("plant_steps_before", init.get("global_step", 0)))
 
 
+def seed_band(curves: list[tuple[list[float], list[float]]], points: int = 200):
+    """Seeds of one method on one step grid: (x, mean, min, max) of the runs' y interpolated at x, over
+    the steps every run covers (from the latest first step to the earliest last step). NaN rows (a moving
+    success rate not yet defined) are dropped before interpolating."""
+    import numpy as np
+
+    clean = []
+    for xs, ys in curves:
+        xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+        ok = np.isfinite(ys)
+        if ok.sum() < 2:
+            raise ValueError("a seed has fewer than two defined success rates")
+        clean.append((xs[ok], ys[ok]))
+    lo, hi = max(c[0][0] for c in clean), min(c[0][-1] for c in clean)
+    if not hi > lo:
+        raise ValueError("the seeds of one label cover no common range of steps")
+    grid = np.linspace(lo, hi, points)
+    ys = np.array([np.interp(grid, xs, y) for xs, y in clean])
+    return grid, ys.mean(0), ys.min(0), ys.max(0)
+
+
 def plot(runs: list[str], labels: list[str], out: str, f2: bool = False, max_steps: float | None = None,
          min_steps: float | None = None, ymax: float = 1.0, offsets: list[float] | None = None) -> None:
     import matplotlib
@@ -56,6 +78,7 @@ def plot(runs: list[str], labels: list[str], out: str, f2: bool = False, max_ste
     n_ax = 2 if f2 else 1
     fig, axes = plt.subplots(1, n_ax, figsize=(6.4 * n_ax, 4.2), squeeze=False)
     ax = axes[0, 0]
+    groups: dict[str, list] = {}
     for k, (run, label) in enumerate(zip(runs, labels)):
         m = read_metrics(run)
         offset = int(offsets[k]) if offsets else step_offset(run)
@@ -67,6 +90,18 @@ def plot(runs: list[str], labels: list[str], out: str, f2: bool = False, max_ste
             skip = sum(1 for s in m["global_step"] if s < min_steps)
             m = {k: v[skip:] for k, v in m.items()}
         x = [s / 1e6 for s in m["global_step"]]
+        groups.setdefault(label, []).append((x, m))
+    for label, members in groups.items():
+        x, m = members[0]
+        if len(members) > 1:                                # seeds of one method: mean and min-max band
+            gx, mean, lo, hi = seed_band([(xs, ms["charts/success_rate"]) for xs, ms in members])
+            line, = ax.plot(gx, mean, label=f"{label} ({len(members)} seeds)")
+            ax.fill_between(gx, lo, hi, color=line.get_color(), alpha=0.2, lw=0)
+            if f2:
+                fx, fm, flo, fhi = seed_band([(xs, ms["charts/f2"]) for xs, ms in members])
+                axes[0, 1].plot(fx, fm, label=f"{label} ({len(members)} seeds)", color=line.get_color())
+                axes[0, 1].fill_between(fx, flo, fhi, color=line.get_color(), alpha=0.2, lw=0)
+            continue
         line, = ax.plot(x, m["charts/success_rate"], label=label)
         if any(b > 0 for b in m.get("charts/beta", [])):
             ax2 = getattr(ax, "_beta_axis", None) or ax.twinx()
@@ -98,7 +133,8 @@ def plot(runs: list[str], labels: list[str], out: str, f2: bool = False, max_ste
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m train.plot", description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", help="run folders or metrics CSV files")
-    p.add_argument("--label", action="append", default=[], help="legend label per run (default: folder name)")
+    p.add_argument("--label", action="append", default=[],
+                   help="legend label per run (default: folder name); runs sharing a label are drawn as seeds")
     p.add_argument("--f2", action="store_true", help="add an F2 panel (paper Fig. 4)")
     p.add_argument("--max-steps", type=float, help="draw each run up to this many plant steps (default: all)")
     p.add_argument("--min-steps", type=float, help="draw each run from this many plant steps on (default: all)")
