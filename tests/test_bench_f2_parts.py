@@ -21,7 +21,8 @@ def _module():
 
 def test_recorded_second_differences_reproduce_the_plants_f2():
     mod = _module()
-    triples, counted, f2_plant = mod.fly(PlantConfig(), baseline_factory, 6, seed=4)
+    triples, counted, f2_plant, altitude = mod.fly(PlantConfig(), baseline_factory, 6, seed=4)
+    assert altitude.shape == counted.shape and altitude[0].min() > 1000.0        # flights start high
     a1, a2, a0 = triples[:, 0], triples[:, 1], triples[:, 2]
     per_step = np.abs(a0 - 2.0 * a1 + a2).mean(-1)
     per_episode = np.where(counted, per_step, 0.0).sum(0) / np.maximum(counted.sum(0), 1)
