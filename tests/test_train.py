@@ -445,6 +445,12 @@ def test_temporal_smoothness_is_f2_over_k_of_the_commands_it_produces():
     assert float(temporal_smoothness(m[2:], m[1:-1])) * k == pytest.approx(f2, rel=1e-12)
     # the clamp: means beyond ±1 act as ±1, like the applied increment
     assert float(temporal_smoothness(torch.tensor([[3.0] * 4]), torch.tensor([[1.0] * 4]))) == 0.0
+    # a 0/1 weight removes pairs from the sum but not from the count: the kept pair keeps its weight
+    pair_b = torch.tensor([[0.5] * 4, [0.0] * 4])
+    pair_a = torch.tensor([[0.1] * 4, [0.2] * 4])
+    full = temporal_smoothness(pair_b, pair_a)
+    assert float(temporal_smoothness(pair_b, pair_a, torch.tensor([1.0, 1.0]))) == pytest.approx(float(full))
+    assert float(temporal_smoothness(pair_b, pair_a, torch.tensor([1.0, 0.0]))) == pytest.approx(0.4 / 2)
 
 
 def _pairs(tr, buf):

@@ -160,10 +160,13 @@ def consecutive_pairs(valid: np.ndarray, dones: np.ndarray) -> np.ndarray:
     return pair
 
 
-def temporal_smoothness(mean: torch.Tensor, mean_prev: torch.Tensor) -> torch.Tensor:
+def temporal_smoothness(mean: torch.Tensor, mean_prev: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
     """mean_i |μ_i(s_t) − μ_i(s_{t−1})| of the clamped mean increments: F2/k of the mean policy wherever
-    the command a' = clip(a + k·μ, −1, 1) does not saturate (F2 = mean_i |a_t − 2a_{t−1} + a_{t−2}|)."""
-    return (mean.clamp(-1, 1) - mean_prev.clamp(-1, 1)).abs().mean()
+    the command a' = clip(a + k·μ, −1, 1) does not saturate (F2 = mean_i |a_t − 2a_{t−1} + a_{t−2}|).
+    With a per-pair weight (0/1: the pairs the loss acts on) the mean stays over all pairs, so a pair's
+    weight in the loss does not depend on how many others the weight removes."""
+    diff = (mean.clamp(-1, 1) - mean_prev.clamp(-1, 1)).abs()
+    return diff.mean() if weight is None else (diff.mean(-1) * weight).mean()
 
 
 def adapt_kl_coef(kl_coef: float, kl: float, target_kl: float) -> float:
@@ -525,11 +528,13 @@ class Trainer:
         if self.guide is not None:
             self.guide.reset(idx)
 
-    def f2_term(self, x_prev: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    def f2_term(self, x_prev: torch.Tensor, x: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
         """The F2 loss of consecutive policy inputs (normalized, as in the batch): mean|μ(x̂_t) − μ(x_{t−1})|
-        with x̂_t = `deterministic_successor` (the gradient flows through both μ's, as in the closed loop)."""
+        with x̂_t = `deterministic_successor` (the gradient flows through both μ's, as in the closed loop),
+        optionally weighted per pair (`temporal_smoothness`)."""
         mu_prev = self.agent.actor_mean(x_prev)
-        return temporal_smoothness(self.agent.actor_mean(self.deterministic_successor(x_prev, x, mu_prev)), mu_prev)
+        return temporal_smoothness(self.agent.actor_mean(self.deterministic_successor(x_prev, x, mu_prev)), mu_prev,
+                                   weight)
 
     def deterministic_successor(self, x_prev: torch.Tensor, x: torch.Tensor, mu_prev: torch.Tensor) -> torch.Tensor:
         """x_t with its applied-command part replaced by the command the MEAN policy would have applied,
@@ -559,8 +564,8 @@ class Trainer:
         b_val = buf["value"][valid]
         if cfg.f2_coef > 0:                     # each sample's previous observation, for the F2 term
             b_xp = torch.as_tensor(np.concatenate([buf["x"][:1], buf["x"][:-1]])[valid], device=dev)
-            pair = consecutive_pairs(buf["valid"], buf["done"]) & (buf["altitude_m"] > cfg.f2_min_altitude_m)
-            b_pair = torch.as_tensor(pair[valid], device=dev)
+            b_pair = torch.as_tensor(consecutive_pairs(buf["valid"], buf["done"])[valid], device=dev)
+            b_high = torch.as_tensor((buf["altitude_m"] > cfg.f2_min_altitude_m)[valid], dtype=torch.float32, device=dev)
         nb = b_x.shape[0]
         stats = {"samples": nb}
         if nb < 2:
@@ -600,10 +605,11 @@ class Trainer:
                     loss = loss + cfg.smooth_coef * smooth
                 if cfg.f2_coef > 0:
                     # λ·mean|μ(x̂_t) − μ(x_{t−1})| over the minibatch's consecutive policy steps (CAPS's temporal term, L1)
-                    # flown above f2_min_altitude_m
+                    # weighted 0/1 by "flown above f2_min_altitude_m", the mean still over all the pairs
                     has_prev = b_pair[i]
-                    if bool(has_prev.any()):
-                        temporal = self.f2_term(b_xp[i][has_prev], b_x[i][has_prev])
+                    w = b_high[i][has_prev]
+                    if bool((w > 0).any()):
+                        temporal = self.f2_term(b_xp[i][has_prev], b_x[i][has_prev], w)
                         loss = loss + cfg.f2_coef * temporal
                 if cfg.kl_mode == "adaptive_penalty":
                     kl_pen = gaussian_kl(old_mean[i], old_logstd[i], mean, logstd).mean()
