@@ -1,4 +1,4 @@
-"""bench/f2_parts.py: the commands it records give back the plant's own F2, episode by episode."""
+"""bench/f2_parts.py: the commands it records give back the plant's own F2, episode by episode; bench/touchdown_tail.py: what it counts as a hard touchdown."""
 from __future__ import annotations
 
 import importlib.util
@@ -29,3 +29,16 @@ def test_recorded_second_differences_reproduce_the_plants_f2():
     assert counted.sum() > 6 * 100                       # whole flights were flown
     assert np.isclose(per_episode.mean(), f2_plant, rtol=1e-9)
     assert f2_plant > 0
+
+
+def test_touchdown_tail_counts_landings_outside_the_speed_tolerance():
+    spec = importlib.util.spec_from_file_location("touchdown_tail", ROOT / "bench" / "touchdown_tail.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    from sim.terminal import CONSTRAINED_NAMES
+    vy = CONSTRAINED_NAMES.index("vy")
+    e = np.zeros((4, len(CONSTRAINED_NAMES)))
+    e[:, vy] = [0.5, 1.5, 3.0, 2.0]
+    res = {"landed": np.array([True, True, True, False]), "normalized_error": e}
+    # a soft landing, two hard ones, and a fast episode that never landed (not a touchdown)
+    assert mod.hard_touchdowns(res).tolist() == [False, True, True, False]
