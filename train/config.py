@@ -156,8 +156,8 @@ class TrainConfig:
     f2_min_altitude_m: float = 0.0
     """The F2 loss (f2_coef) acts only on steps flown above this altitude (m, the observation's y at step t;
     the others weigh 0 in its mean over all consecutive pairs, so each step above keeps the weight it has
-    without the gate); 0: on every step (the seventh run). The eighth run's evidence: 90 % of the F2 sum is flown above
-    ≈ 170 m, and the loss on the last seconds cost hard landings (docs/training.md)."""
+    without the gate); 0: on every step (the seventh run). The eighth run (docs/training.md): 93 % of the F2
+    sum is flown above 100 m; gated there, the loss left as many hard touchdowns as without the gate."""
     reward: str = "terminal"
     """"terminal" (the paper's: zero until the end, log-proximity on landings) or "track" (PPO-Track)."""
     track_coef: float = 0.05

@@ -565,7 +565,8 @@ class Trainer:
         if cfg.f2_coef > 0:                     # each sample's previous observation, for the F2 term
             b_xp = torch.as_tensor(np.concatenate([buf["x"][:1], buf["x"][:-1]])[valid], device=dev)
             b_pair = torch.as_tensor(consecutive_pairs(buf["valid"], buf["done"])[valid], device=dev)
-            b_high = torch.as_tensor((buf["altitude_m"] > cfg.f2_min_altitude_m)[valid], dtype=torch.float32, device=dev)
+            b_high = (torch.as_tensor((buf["altitude_m"] > cfg.f2_min_altitude_m)[valid], dtype=torch.float32, device=dev)
+                      if cfg.f2_min_altitude_m > 0 else None)                  # None: every pair (the seventh run)
         nb = b_x.shape[0]
         stats = {"samples": nb}
         if nb < 2:
@@ -607,8 +608,8 @@ class Trainer:
                     # λ·mean|μ(x̂_t) − μ(x_{t−1})| over the minibatch's consecutive policy steps (CAPS's temporal term, L1)
                     # weighted 0/1 by "flown above f2_min_altitude_m", the mean still over all the pairs
                     has_prev = b_pair[i]
-                    w = b_high[i][has_prev]
-                    if bool((w > 0).any()):
+                    w = b_high[i][has_prev] if b_high is not None else None
+                    if bool(has_prev.any()) if w is None else bool((w > 0).any()):
                         temporal = self.f2_term(b_xp[i][has_prev], b_x[i][has_prev], w)
                         loss = loss + cfg.f2_coef * temporal
                 if cfg.kl_mode == "adaptive_penalty":
