@@ -63,8 +63,10 @@ def main() -> None:
     frac = t / length
     for lo, hi in PHASES:
         s = m & (frac >= lo) & ((frac < hi) if hi < 1 else (frac <= hi))
+        first = np.minimum((lo * length[0]).astype(int), m.shape[0] - 1)     # each episode's first step of the part
+        y0 = np.median(altitude[first, np.arange(m.shape[1])])
         print(f"  flight {lo:4.0%}-{hi:4.0%}: {per_step[s].sum() / total:6.1%} of the F2 sum, "
-              f"mean {per_step[s].mean() if s.any() else float('nan'):.5f}")
+              f"mean {per_step[s].mean() if s.any() else float('nan'):.5f} (median altitude at its start {y0:.0f} m)")
     top = np.inf
     for lo in ALTITUDE_BANDS_M:
         s = m & (altitude >= lo) & (altitude < top)
