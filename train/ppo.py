@@ -609,7 +609,8 @@ class Trainer:
                     # weighted 0/1 by "flown above f2_min_altitude_m", the mean still over all the pairs
                     has_prev = b_pair[i]
                     w = b_high[i][has_prev] if b_high is not None else None
-                    if bool(has_prev.any()) if w is None else bool((w > 0).any()):
+                    acting = has_prev if w is None else w > 0           # the pairs the loss acts on
+                    if bool(acting.any()):
                         temporal = self.f2_term(b_xp[i][has_prev], b_x[i][has_prev], w)
                         loss = loss + cfg.f2_coef * temporal
                 if cfg.kl_mode == "adaptive_penalty":
