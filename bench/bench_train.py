@@ -3,7 +3,9 @@
 Both train the same (256, 256) tanh actor and critic on the same plant (`RocketLanding-v0`'s batched vector
 env, kinematic early termination on), with the same number of environments, rollout length, epochs and
 minibatch size, for the same number of iterations; plant steps per second are reported with updates
-included, and ours split into sampling (plant + policy forward) and update. SB3 is installed by this
+included, both split into sampling (plant + policy forward) and update. It ends with what equal work
+allows at most: the update's forward and backward passes alone (the matmul work any PPO pays for these
+epochs and minibatches) plus our sampling time, against SB3's time per iteration. SB3 is installed by this
 benchmark only (into the running venv, if missing); it is not a dependency of rajs.
 
     python bench/bench_train.py --iterations 8
@@ -97,7 +99,7 @@ def main() -> None:
     print(f"PPO, (256, 256) tanh actor and critic, {a.num_envs} envs x {a.rollout_steps} steps, {a.epochs} epochs, "
           f"minibatch {a.minibatch}, {a.iterations} iterations ({steps:,} plant steps), {a.threads} torch threads")
 
-    results = {}
+    results, per_iter = {}, {}
     for name in ("ppo", "ppo-rajs"):
         cfg = preset(name, num_envs=a.num_envs, rollout_steps=a.rollout_steps, update_epochs=a.epochs,
                      minibatch_size=a.minibatch, torch_threads=a.threads, target_kl=1e9)  # no early stop: equal work
@@ -111,6 +113,7 @@ def main() -> None:
             upd += m["time/update_s"]
         wall = time.perf_counter() - t0
         results[name] = (tr.global_step - s0) / wall
+        per_iter[name] = (roll / a.iterations, upd / a.iterations, tr)
         print(f"rajs {name:<9} {results[name]:>10,.0f} plant steps/s  (sampling {roll:.1f} s = "
               f"{100 * roll / wall:.0f} %, update {upd:.1f} s = {100 * upd / wall:.0f} %)", flush=True)
 
@@ -121,12 +124,58 @@ def main() -> None:
                 learning_rate=3e-4, gamma=0.995, gae_lambda=0.97, ent_coef=0.0, device="cpu", verbose=0,
                 policy_kwargs=dict(net_arch=dict(pi=[256, 256], vf=[256, 256]), activation_fn=nn.Tanh), seed=0)
     model.learn(total_timesteps=a.num_envs * a.rollout_steps)          # warm-up iteration
+    sb3_train = [0.0]
+    sb3_update = model.train
+
+    def timed_train() -> None:                        # SB3's update, timed apart from its rollouts
+        t = time.perf_counter()
+        sb3_update()
+        sb3_train[0] += time.perf_counter() - t
+
+    model.train = timed_train
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)
-    sb3 = steps / (time.perf_counter() - t0)
-    print(f"SB3 PPO         {sb3:>10,.0f} plant steps/s")
+    sb3_wall = time.perf_counter() - t0
+    sb3 = steps / sb3_wall
+    print(f"SB3 PPO         {sb3:>10,.0f} plant steps/s  (sampling {sb3_wall - sb3_train[0]:.1f} s = "
+          f"{100 * (sb3_wall - sb3_train[0]) / sb3_wall:.0f} %, update {sb3_train[0]:.1f} s = "
+          f"{100 * sb3_train[0] / sb3_wall:.0f} %)")
     for name, sps in results.items():
         print(f"ratio rajs {name} / SB3: {sps / sb3:.2f}x")
+
+    # What equal work allows at most: the update's network passes alone (forward + backward of both
+    # networks on every minibatch: the matmul work any PPO implementation pays for these epochs and
+    # minibatches in float32) plus our own sampling time. If this ceiling is below a goal, no faster
+    # update code reaches it at equal work; only less work (epochs, minibatches) or other hardware can.
+    roll_it, _, tr = per_iter["ppo"]
+    floor_it = network_pass_floor(tr, a.num_envs * a.rollout_steps, a.epochs, a.minibatch)
+    sb3_it = sb3_wall / a.iterations
+    print(f"floor: the update's forward + backward passes alone take {floor_it:.2f} s per iteration "
+          f"(SB3's whole update {sb3_train[0] / a.iterations:.2f} s, ours {per_iter['ppo'][1]:.2f} s)")
+    print(f"ceiling at equal work: SB3's {sb3_it:.2f} s per iteration / (our sampling {roll_it:.2f} s + that "
+          f"floor) = {sb3_it / (roll_it + floor_it):.2f}x")
+
+
+def network_pass_floor(tr, samples: int, epochs: int, minibatch: int, repeats: int = 3) -> float:
+    """Seconds per iteration of the update's network passes alone: epochs × ⌈samples / minibatch⌉
+    forward + backward passes of the trainer's actor and critic on minibatch rows (a sum as the loss,
+    no optimizer), best of `repeats`."""
+    import torch
+
+    agent = tr.agent
+    x = torch.randn(minibatch, tr.obs_dim)
+    xc = torch.randn(minibatch, tr.obs_dim + tr.critic_extra)
+    n = epochs * max(1, round(samples / minibatch))
+    best = float("inf")
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for _ in range(n):
+            loss = agent.actor_mean(x).sum() + agent.value(xc).sum()
+            agent.zero_grad(set_to_none=True)
+            loss.backward()
+        best = min(best, time.perf_counter() - t)
+    agent.zero_grad(set_to_none=True)
+    return best
 
 
 if __name__ == "__main__":
