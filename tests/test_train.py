@@ -495,6 +495,29 @@ def test_f2_min_altitude_m_limits_the_f2_loss_to_steps_flown_above_it():
         tiny("ppo-rajs-s", guide="baseline", guide_policy="", f2_min_altitude_m=-1.0)
 
 
+def test_f2_max_offset_m_limits_the_f2_loss_to_steps_flown_near_the_pad():
+    # a gate closer than any step leaves no pair (the update equals the one without the loss, bit for bit);
+    # a gate beyond every step keeps every pair (it equals the ungated loss's update, bit for bit); a gate
+    # between acts on part of the pairs and differs from both
+    def params_after(**kw):
+        tr = Trainer(tiny("ppo-rajs-s", guide="baseline", guide_policy="", smooth_coef=0.0, **kw))
+        buf, _ = tr.rollout()
+        off_m = buf["offset_m"][buf["valid"].astype(bool)]
+        stats = tr.update(buf)
+        return torch.cat([p.detach().flatten() for p in tr.agent.parameters()]), stats, off_m
+    off, _, off_m = params_after(f2_coef=0.0)
+    assert off_m.min() > 1.0 and off_m.max() < 1500.0          # hypot(x, z) of the policy's steps, in metres
+    none, s_none, _ = params_after(f2_coef=5.0, f2_max_offset_m=1e-3)
+    every, _, _ = params_after(f2_coef=5.0, f2_max_offset_m=1e6)
+    ungated, _, _ = params_after(f2_coef=5.0)
+    part, s_part, _ = params_after(f2_coef=5.0, f2_max_offset_m=float(np.median(off_m)))
+    assert torch.equal(none, off) and s_none["losses/temporal_smoothness"] == 0.0
+    assert torch.equal(every, ungated) and not torch.equal(every, off)
+    assert not torch.equal(part, off) and not torch.equal(part, ungated) and s_part["losses/temporal_smoothness"] > 0
+    with pytest.raises(TrainConfigError, match="f2_max_offset_m"):
+        tiny("ppo-rajs-s", guide="baseline", guide_policy="", f2_max_offset_m=-1.0)
+
+
 def test_deterministic_successor_rebuilds_the_input_the_mean_policy_sees():
     # with no exploration noise the rollout IS the mean policy's flight: the rebuilt next input equals the
     # batch's (up to float32), and with noise it differs only in the applied-command columns

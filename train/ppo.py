@@ -410,7 +410,8 @@ class Trainer:
     def rollout(self) -> tuple[dict[str, np.ndarray], EpisodeLog]:
         cfg, core, agent = self.cfg, self.core, self.agent
         T, n = cfg.rollout_steps, cfg.num_envs
-        buf = {k: np.zeros((T, n)) for k in ("reward", "done", "boot", "value", "logp", "valid", "altitude_m")}
+        buf = {k: np.zeros((T, n)) for k in ("reward", "done", "boot", "value", "logp", "valid", "altitude_m",
+                                              "offset_m")}
         buf["x"] = np.zeros((T, n, self.obs_dim), dtype=np.float32)
         buf["xc"] = np.zeros((T, n, self.obs_dim + self.critic_extra), dtype=np.float32)
         buf["action"] = np.zeros((T, n, ACTION_DIM), dtype=np.float32)
@@ -463,6 +464,7 @@ class Trainer:
             buf["value"][t], buf["logp"][t] = value.numpy(), logp.numpy()
             buf["reward"][t], buf["done"][t], buf["boot"][t] = reward, ended, boot
             buf["valid"][t], buf["altitude_m"][t] = flying, obs[:, 1]
+            buf["offset_m"][t] = np.hypot(obs[:, 0], obs[:, 2])         # horizontal distance from the pad
             raw_inputs.append(x_raw[flying])
             if ended.any():
                 self._finish(np.flatnonzero(ended), log, reward)
@@ -565,8 +567,14 @@ class Trainer:
         if cfg.f2_coef > 0:                     # each sample's previous observation, for the F2 term
             b_xp = torch.as_tensor(np.concatenate([buf["x"][:1], buf["x"][:-1]])[valid], device=dev)
             b_pair = torch.as_tensor(consecutive_pairs(buf["valid"], buf["done"])[valid], device=dev)
-            b_high = (torch.as_tensor((buf["altitude_m"] > cfg.f2_min_altitude_m)[valid], dtype=torch.float32, device=dev)
-                      if cfg.f2_min_altitude_m > 0 else None)                  # None: every pair (the seventh run)
+            b_gate = None                                               # None: every pair (the seventh run)
+            if cfg.f2_min_altitude_m > 0 or cfg.f2_max_offset_m > 0:   # 0/1: the steps the F2 loss acts on
+                keep = np.ones(valid.shape, dtype=bool)
+                if cfg.f2_min_altitude_m > 0:
+                    keep &= buf["altitude_m"] > cfg.f2_min_altitude_m
+                if cfg.f2_max_offset_m > 0:
+                    keep &= buf["offset_m"] <= cfg.f2_max_offset_m
+                b_gate = torch.as_tensor(keep[valid], dtype=torch.float32, device=dev)
         nb = b_x.shape[0]
         stats = {"samples": nb}
         if nb < 2:
@@ -606,9 +614,10 @@ class Trainer:
                     loss = loss + cfg.smooth_coef * smooth
                 if cfg.f2_coef > 0:
                     # λ·mean|μ(x̂_t) − μ(x_{t−1})| over the minibatch's consecutive policy steps (CAPS's temporal term, L1)
-                    # weighted 0/1 by "flown above f2_min_altitude_m", the mean still over all the pairs
+                    # weighted 0/1 by "flown above f2_min_altitude_m and within f2_max_offset_m", the mean
+                    # still over all the pairs
                     has_prev = b_pair[i]
-                    w = b_high[i][has_prev] if b_high is not None else None
+                    w = b_gate[i][has_prev] if b_gate is not None else None
                     acting = has_prev if w is None else w > 0           # the pairs the loss acts on
                     if bool(acting.any()):
                         temporal = self.f2_term(b_xp[i][has_prev], b_x[i][has_prev], w)
