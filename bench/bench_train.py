@@ -87,6 +87,7 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=4, help="epochs per iteration (default 4)")
     ap.add_argument("--minibatch", type=int, default=1024, help="minibatch size (default 1024)")
     ap.add_argument("--threads", type=int, default=2, help="torch threads for both (default 2)")
+    ap.add_argument("--profile", action="store_true", help="also print torch.profiler's table of one rajs update")
     a = ap.parse_args()
     import torch
     from torch import nn
@@ -114,8 +115,9 @@ def main() -> None:
         wall = time.perf_counter() - t0
         results[name] = (tr.global_step - s0) / wall
         per_iter[name] = (roll / a.iterations, upd / a.iterations, tr)
-        print(f"rajs {name:<9} {results[name]:>10,.0f} plant steps/s  (sampling {roll:.1f} s = "
-              f"{100 * roll / wall:.0f} %, update {upd:.1f} s = {100 * upd / wall:.0f} %)", flush=True)
+        print(f"rajs {name:<9} {results[name]:>10,.0f} plant steps/s  (per iteration: sampling "
+              f"{roll / a.iterations:.3f} s = {100 * roll / wall:.0f} %, update {upd / a.iterations:.3f} s = "
+              f"{100 * upd / wall:.0f} %; {(tr.global_step - s0) / a.iterations:,.0f} plant steps)", flush=True)
 
     ensure_sb3()
     from stable_baselines3 import PPO
@@ -137,8 +139,9 @@ def main() -> None:
     model.learn(total_timesteps=steps, reset_num_timesteps=False)
     sb3_wall = time.perf_counter() - t0
     sb3 = steps / sb3_wall
-    print(f"SB3 PPO         {sb3:>10,.0f} plant steps/s  (sampling {sb3_wall - sb3_train[0]:.1f} s = "
-          f"{100 * (sb3_wall - sb3_train[0]) / sb3_wall:.0f} %, update {sb3_train[0]:.1f} s = "
+    sb3_roll = sb3_wall - sb3_train[0]
+    print(f"SB3 PPO         {sb3:>10,.0f} plant steps/s  (per iteration: sampling {sb3_roll / a.iterations:.3f} s = "
+          f"{100 * sb3_roll / sb3_wall:.0f} %, update {sb3_train[0] / a.iterations:.3f} s = "
           f"{100 * sb3_train[0] / sb3_wall:.0f} %)")
     for name, sps in results.items():
         print(f"ratio rajs {name} / SB3: {sps / sb3:.2f}x")
@@ -150,16 +153,23 @@ def main() -> None:
     roll_it, _, tr = per_iter["ppo"]
     floor_it = network_pass_floor(tr, a.num_envs * a.rollout_steps, a.epochs, a.minibatch)
     sb3_it = sb3_wall / a.iterations
-    print(f"floor: the update's forward + backward passes alone take {floor_it:.2f} s per iteration "
-          f"(SB3's whole update {sb3_train[0] / a.iterations:.2f} s, ours {per_iter['ppo'][1]:.2f} s)")
-    print(f"ceiling at equal work: SB3's {sb3_it:.2f} s per iteration / (our sampling {roll_it:.2f} s + that "
-          f"floor) = {sb3_it / (roll_it + floor_it):.2f}x")
+    floor_bf16 = network_pass_floor(tr, a.num_envs * a.rollout_steps, a.epochs, a.minibatch, bfloat16=True)
+    print(f"floor: the update's forward + backward passes alone take {floor_it:.3f} s per iteration in float32 "
+          f"({floor_bf16:.3f} s under bfloat16 autocast; SB3's whole update {sb3_train[0] / a.iterations:.3f} s, "
+          f"ours {per_iter['ppo'][1]:.3f} s)")
+    print(f"ceiling at equal work in float32: SB3's {sb3_it:.3f} s per iteration / (our sampling {roll_it:.3f} s "
+          f"+ that floor) = {sb3_it / (roll_it + floor_it):.2f}x; with no sampling at all "
+          f"{sb3_it / floor_it:.2f}x; bfloat16 floor with our sampling {sb3_it / (roll_it + floor_bf16):.2f}x")
+    if a.profile:
+        profile_update(tr)
 
 
-def network_pass_floor(tr, samples: int, epochs: int, minibatch: int, repeats: int = 3) -> float:
-    """Seconds per iteration of the update's network passes alone: epochs × ⌈samples / minibatch⌉
-    forward + backward passes of the trainer's actor and critic on minibatch rows (a sum as the loss,
-    no optimizer), best of `repeats`."""
+def network_pass_floor(tr, samples: int, epochs: int, minibatch: int, repeats: int = 3,
+                       bfloat16: bool = False) -> float:
+    """Seconds per iteration of the update's network passes alone: epochs × round(samples / minibatch)
+    (the minibatch count of Trainer.update) forward + backward passes of the trainer's actor and critic on
+    minibatch rows (a sum as the loss, no optimizer), best of `repeats`; with bfloat16, the passes run
+    under torch.autocast (bfloat16 matmuls, float32 parameters)."""
     import torch
 
     agent = tr.agent
@@ -170,12 +180,23 @@ def network_pass_floor(tr, samples: int, epochs: int, minibatch: int, repeats: i
     for _ in range(repeats):
         t = time.perf_counter()
         for _ in range(n):
-            loss = agent.actor_mean(x).sum() + agent.value(xc).sum()
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bfloat16, cache_enabled=False):
+                loss = agent.actor_mean(x).float().sum() + agent.value(xc).float().sum()
             agent.zero_grad(set_to_none=True)
             loss.backward()
         best = min(best, time.perf_counter() - t)
     agent.zero_grad(set_to_none=True)
     return best
+
+
+def profile_update(tr) -> None:
+    """torch.profiler's table of one update of the trainer on a fresh rollout (--profile)."""
+    import torch
+
+    buf, _ = tr.rollout()
+    with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU]) as prof:
+        tr.update(buf)
+    print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=15))
 
 
 if __name__ == "__main__":

@@ -25,7 +25,11 @@ def test_network_pass_floor_counts_one_pass_per_minibatch_step():
     calls = {"actor": 0, "critic": 0}
     tr.agent.actor_mean.register_forward_hook(lambda *_: calls.__setitem__("actor", calls["actor"] + 1))
     tr.agent.critic.register_forward_hook(lambda *_: calls.__setitem__("critic", calls["critic"] + 1))
-    t = mod.network_pass_floor(tr, samples=64, epochs=3, minibatch=16, repeats=2)
+    t = mod.network_pass_floor(tr, samples=72, epochs=3, minibatch=16, repeats=2)
     assert math.isfinite(t) and t > 0
-    assert calls == {"actor": 3 * 4 * 2, "critic": 3 * 4 * 2}       # epochs × minibatches × repeats
+    # epochs × minibatches × repeats, minibatches = round(72 / 16) = 4 as in Trainer.update (not ceil's 5)
+    assert calls == {"actor": 3 * 4 * 2, "critic": 3 * 4 * 2}
     assert all(p.grad is None for p in tr.agent.parameters())
+    calls.update(actor=0, critic=0)
+    assert mod.network_pass_floor(tr, samples=72, epochs=1, minibatch=16, repeats=1, bfloat16=True) > 0
+    assert calls == {"actor": 4, "critic": 4} and all(p.grad is None for p in tr.agent.parameters())

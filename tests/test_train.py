@@ -498,22 +498,30 @@ def test_f2_min_altitude_m_limits_the_f2_loss_to_steps_flown_above_it():
 def test_f2_max_offset_m_limits_the_f2_loss_to_steps_flown_near_the_pad():
     # a gate closer than any step leaves no pair (the update equals the one without the loss, bit for bit);
     # a gate beyond every step keeps every pair (it equals the ungated loss's update, bit for bit); a gate
-    # between acts on part of the pairs and differs from both
+    # between acts on part of the pairs and differs from both; with f2_min_altitude_m both gates must hold
     def params_after(**kw):
         tr = Trainer(tiny("ppo-rajs-s", guide="baseline", guide_policy="", smooth_coef=0.0, **kw))
+        obs0 = tr.core.observation()
         buf, _ = tr.rollout()
-        off_m = buf["offset_m"][buf["valid"].astype(bool)]
+        assert np.array_equal(buf["offset_m"][0], np.hypot(obs0[:, 0], obs0[:, 2]))   # metres from the pad
+        flown = buf["valid"].astype(bool)
         stats = tr.update(buf)
-        return torch.cat([p.detach().flatten() for p in tr.agent.parameters()]), stats, off_m
-    off, _, off_m = params_after(f2_coef=0.0)
-    assert off_m.min() > 1.0 and off_m.max() < 1500.0          # hypot(x, z) of the policy's steps, in metres
-    none, s_none, _ = params_after(f2_coef=5.0, f2_max_offset_m=1e-3)
-    every, _, _ = params_after(f2_coef=5.0, f2_max_offset_m=1e6)
-    ungated, _, _ = params_after(f2_coef=5.0)
-    part, s_part, _ = params_after(f2_coef=5.0, f2_max_offset_m=float(np.median(off_m)))
-    assert torch.equal(none, off) and s_none["losses/temporal_smoothness"] == 0.0
-    assert torch.equal(every, ungated) and not torch.equal(every, off)
-    assert not torch.equal(part, off) and not torch.equal(part, ungated) and s_part["losses/temporal_smoothness"] > 0
+        return (torch.cat([p.detach().flatten() for p in tr.agent.parameters()]), stats,
+                buf["offset_m"][flown], buf["altitude_m"][flown])
+    no_loss, _, dist_m, alt_m = params_after(f2_coef=0.0)
+    none, s_none, _, _ = params_after(f2_coef=5.0, f2_max_offset_m=1e-3)
+    every, _, _, _ = params_after(f2_coef=5.0, f2_max_offset_m=1e6)
+    ungated, _, _, _ = params_after(f2_coef=5.0)
+    mid_d, mid_a = float(np.median(dist_m)), float(np.median(alt_m))
+    part, s_part, _, _ = params_after(f2_coef=5.0, f2_max_offset_m=mid_d)
+    assert torch.equal(none, no_loss) and s_none["losses/temporal_smoothness"] == 0.0
+    assert torch.equal(every, ungated) and not torch.equal(every, no_loss)
+    assert not torch.equal(part, no_loss) and not torch.equal(part, ungated) and s_part["losses/temporal_smoothness"] > 0
+    both, _, _, _ = params_after(f2_coef=5.0, f2_max_offset_m=mid_d, f2_min_altitude_m=mid_a)
+    alt_only, _, _, _ = params_after(f2_coef=5.0, f2_min_altitude_m=mid_a)
+    assert not torch.equal(both, part) and not torch.equal(both, alt_only) and not torch.equal(both, no_loss)
+    disjoint, _, _, _ = params_after(f2_coef=5.0, f2_max_offset_m=1e-3, f2_min_altitude_m=mid_a)
+    assert torch.equal(disjoint, no_loss)
     with pytest.raises(TrainConfigError, match="f2_max_offset_m"):
         tiny("ppo-rajs-s", guide="baseline", guide_policy="", f2_max_offset_m=-1.0)
 

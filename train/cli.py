@@ -52,7 +52,8 @@ RUNTIME_FIELDS = {"torch_threads", "checkpoint_minutes"}
 FORK_FIELDS = RUNTIME_FIELDS | {
     "learning_rate", "anneal_lr", "gamma", "gae_lambda", "update_epochs", "minibatch_size", "clip_coef",
     "kl_mode", "target_kl", "ent_coef", "vf_coef", "max_grad_norm", "anneal", "success_threshold",
-    "anneal_step", "anneal_ramp_steps", "smooth_coef", "f2_coef", "f2_min_altitude_m", "f2_max_offset_m", "success_bonus", "constraint_reward", "track_coef",
+    "anneal_step", "anneal_ramp_steps", "smooth_coef", "f2_coef", "f2_min_altitude_m", "f2_max_offset_m",
+    "success_bonus", "constraint_reward", "track_coef",
     "full_flight_beta", "full_flight_share", "handover_min_s", "guide_horizon_max_s", "rollout_steps",
     "high_wind_share", "high_wind_min_mps"}
 

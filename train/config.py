@@ -162,8 +162,9 @@ class TrainConfig:
     """The F2 loss (f2_coef) acts only on steps flown within this horizontal distance of the pad (m, the
     observation's hypot(x, z) at step t; the others weigh 0 in its mean over all consecutive pairs, as for
     f2_min_altitude_m, and both gates may be combined); 0: no such gate. The hard touchdowns of generation 3
-    are crashes of the far starts (bench/touchdown_tail.py: none below 400 m of initial offset), so this
-    leaves the divert of a far start unsmoothed until it has closed in (docs/training.md, the ninth run)."""
+    are crashes of the far starts (bench/touchdown_tail.py: none below 400 m of initial offset); the gate is on
+    the offset at step t, not the start's |r0|, so a far start's divert is left out of the loss until it has
+    closed in (docs/training.md, the ninth run, measures what that does)."""
     reward: str = "terminal"
     """"terminal" (the paper's: zero until the end, log-proximity on landings) or "track" (PPO-Track)."""
     track_coef: float = 0.05
@@ -212,7 +213,8 @@ class TrainConfig:
         for name in ("clip_coef", "target_kl", "init_std", "obs_clip", "max_grad_norm", "action_k"):
             if not getattr(self, name) > 0:
                 bad(name, f"must be > 0, got {getattr(self, name)}")
-        for name in ("ent_coef", "vf_coef", "kl_coef_init", "smooth_coef", "f2_coef", "f2_min_altitude_m", "f2_max_offset_m", "track_coef", "guide_horizon_max_s",
+        for name in ("ent_coef", "vf_coef", "kl_coef_init", "smooth_coef", "f2_coef", "f2_min_altitude_m",
+                     "f2_max_offset_m", "track_coef", "guide_horizon_max_s",
                      "success_bonus", "constraint_reward",
                      "anneal_step", "checkpoint_minutes", "handover_min_s"):
             if getattr(self, name) < 0:
