@@ -1,26 +1,15 @@
 """bench/f2_parts.py: the commands it records give back the plant's own F2, episode by episode; bench/touchdown_tail.py: what it counts as a hard touchdown."""
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 
 from sim.config import PlantConfig
 from sim.evaluate import baseline_factory
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _module():
-    spec = importlib.util.spec_from_file_location("f2_parts", ROOT / "bench" / "f2_parts.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+from tests.bench_helpers import bench_module
 
 
 def test_recorded_second_differences_reproduce_the_plants_f2():
-    mod = _module()
+    mod = bench_module("f2_parts")
     triples, counted, f2_plant, altitude = mod.fly(PlantConfig(), baseline_factory, 6, seed=4)
     assert altitude.shape == counted.shape and altitude[0].min() > 1000.0        # flights start high
     a1, a2, a0 = triples[:, 0], triples[:, 1], triples[:, 2]
@@ -32,9 +21,7 @@ def test_recorded_second_differences_reproduce_the_plants_f2():
 
 
 def test_touchdown_tail_counts_landings_outside_the_speed_tolerance():
-    spec = importlib.util.spec_from_file_location("touchdown_tail", ROOT / "bench" / "touchdown_tail.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = bench_module("touchdown_tail")
     from sim.terminal import CONSTRAINED_NAMES
     vy = CONSTRAINED_NAMES.index("vy")
     e = np.zeros((4, len(CONSTRAINED_NAMES)))

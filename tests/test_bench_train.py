@@ -2,25 +2,15 @@
 no gradient behind."""
 from __future__ import annotations
 
-import importlib.util
 import math
-from pathlib import Path
 
+from tests.bench_helpers import bench_module
 from train.config import preset
 from train.ppo import Trainer
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _module():
-    spec = importlib.util.spec_from_file_location("bench_train", ROOT / "bench" / "bench_train.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
 
 def test_network_pass_floor_counts_one_pass_per_minibatch_step():
-    mod = _module()
+    mod = bench_module("bench_train")
     tr = Trainer(preset("ppo", num_envs=16, rollout_steps=4, hidden=(8, 8), torch_threads=1))
     calls = {"actor": 0, "critic": 0}
     tr.agent.actor_mean.register_forward_hook(lambda *_: calls.__setitem__("actor", calls["actor"] + 1))
