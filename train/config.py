@@ -164,7 +164,8 @@ class TrainConfig:
     f2_min_altitude_m, and both gates may be combined); 0: no such gate. The hard touchdowns of generation 3
     are crashes of the far starts (bench/touchdown_tail.py: none below 400 m of initial offset); the gate is on
     the offset at step t, not the start's |r0|, so a far start's divert is left out of the loss until it has
-    closed in (docs/training.md, the ninth run, measures what that does)."""
+    closed in. The ninth run (300 m, docs/training.md): generation 3's success with its p99 touchdown
+    speed down from 6.17 to 1.08 m/s (the shipped generation 4)."""
     reward: str = "terminal"
     """"terminal" (the paper's: zero until the end, log-proximity on landings) or "track" (PPO-Track)."""
     track_coef: float = 0.05
