@@ -477,18 +477,27 @@ def test_f2_coef_lowers_the_f2_term_of_the_same_batch():
         tiny("ppo", f2_coef=1.0)
 
 
+def _f2_gated_update(**kw):
+    """One rollout and update of a tiny ppo-rajs-s run with the given F2 settings: (parameters after it, the
+    update's stats, the offset and altitude of the policy's steps). Checks the gates' inputs on the way: the
+    rollout records y (m, > 0 on every policy step) and hypot(x, z), the metres from the pad."""
+    tr = Trainer(tiny("ppo-rajs-s", guide="baseline", guide_policy="", smooth_coef=0.0, **kw))
+    obs0 = tr.core.observation()
+    buf, _ = tr.rollout()
+    flown = buf["valid"].astype(bool)
+    assert buf["altitude_m"][flown].min() > 0
+    assert np.array_equal(buf["offset_m"][0], np.hypot(obs0[:, 0], obs0[:, 2]))
+    stats = tr.update(buf)
+    return (torch.cat([p.detach().flatten() for p in tr.agent.parameters()]), stats,
+            buf["offset_m"][flown], buf["altitude_m"][flown])
+
+
 def test_f2_min_altitude_m_limits_the_f2_loss_to_steps_flown_above_it():
     # the same rollout updated three ways: with the gate above every altitude the F2 loss has no pair and
     # the update equals the one without it, bit for bit; with the gate at 0 m it acts and the update differs
-    def params_after(**kw):
-        tr = Trainer(tiny("ppo-rajs-s", guide="baseline", guide_policy="", smooth_coef=0.0, **kw))
-        buf, _ = tr.rollout()
-        assert buf["altitude_m"][buf["valid"].astype(bool)].min() > 0      # y of every policy step, in metres
-        stats = tr.update(buf)
-        return torch.cat([p.detach().flatten() for p in tr.agent.parameters()]), stats
-    off, _ = params_after(f2_coef=0.0)
-    gated, s_gated = params_after(f2_coef=5.0, f2_min_altitude_m=1e6)
-    on, s_on = params_after(f2_coef=5.0, f2_min_altitude_m=0.0)
+    off, _, _, _ = _f2_gated_update(f2_coef=0.0)
+    gated, s_gated, _, _ = _f2_gated_update(f2_coef=5.0, f2_min_altitude_m=1e6)
+    on, s_on, _, _ = _f2_gated_update(f2_coef=5.0, f2_min_altitude_m=0.0)
     assert torch.equal(gated, off) and s_gated["losses/temporal_smoothness"] == 0.0
     assert not torch.equal(on, off) and s_on["losses/temporal_smoothness"] > 0
     with pytest.raises(TrainConfigError, match="f2_min_altitude_m"):
@@ -499,28 +508,19 @@ def test_f2_max_offset_m_limits_the_f2_loss_to_steps_flown_near_the_pad():
     # a gate closer than any step leaves no pair (the update equals the one without the loss, bit for bit);
     # a gate beyond every step keeps every pair (it equals the ungated loss's update, bit for bit); a gate
     # between acts on part of the pairs and differs from both; with f2_min_altitude_m both gates must hold
-    def params_after(**kw):
-        tr = Trainer(tiny("ppo-rajs-s", guide="baseline", guide_policy="", smooth_coef=0.0, **kw))
-        obs0 = tr.core.observation()
-        buf, _ = tr.rollout()
-        assert np.array_equal(buf["offset_m"][0], np.hypot(obs0[:, 0], obs0[:, 2]))   # metres from the pad
-        flown = buf["valid"].astype(bool)
-        stats = tr.update(buf)
-        return (torch.cat([p.detach().flatten() for p in tr.agent.parameters()]), stats,
-                buf["offset_m"][flown], buf["altitude_m"][flown])
-    no_loss, _, dist_m, alt_m = params_after(f2_coef=0.0)
-    none, s_none, _, _ = params_after(f2_coef=5.0, f2_max_offset_m=1e-3)
-    every, _, _, _ = params_after(f2_coef=5.0, f2_max_offset_m=1e6)
-    ungated, _, _, _ = params_after(f2_coef=5.0)
+    no_loss, _, dist_m, alt_m = _f2_gated_update(f2_coef=0.0)
+    none, s_none, _, _ = _f2_gated_update(f2_coef=5.0, f2_max_offset_m=1e-3)
+    every, _, _, _ = _f2_gated_update(f2_coef=5.0, f2_max_offset_m=1e6)
+    ungated, _, _, _ = _f2_gated_update(f2_coef=5.0)
     mid_d, mid_a = float(np.median(dist_m)), float(np.median(alt_m))
-    part, s_part, _, _ = params_after(f2_coef=5.0, f2_max_offset_m=mid_d)
+    part, s_part, _, _ = _f2_gated_update(f2_coef=5.0, f2_max_offset_m=mid_d)
     assert torch.equal(none, no_loss) and s_none["losses/temporal_smoothness"] == 0.0
     assert torch.equal(every, ungated) and not torch.equal(every, no_loss)
     assert not torch.equal(part, no_loss) and not torch.equal(part, ungated) and s_part["losses/temporal_smoothness"] > 0
-    both, _, _, _ = params_after(f2_coef=5.0, f2_max_offset_m=mid_d, f2_min_altitude_m=mid_a)
-    alt_only, _, _, _ = params_after(f2_coef=5.0, f2_min_altitude_m=mid_a)
+    both, _, _, _ = _f2_gated_update(f2_coef=5.0, f2_max_offset_m=mid_d, f2_min_altitude_m=mid_a)
+    alt_only, _, _, _ = _f2_gated_update(f2_coef=5.0, f2_min_altitude_m=mid_a)
     assert not torch.equal(both, part) and not torch.equal(both, alt_only) and not torch.equal(both, no_loss)
-    disjoint, _, _, _ = params_after(f2_coef=5.0, f2_max_offset_m=1e-3, f2_min_altitude_m=mid_a)
+    disjoint, _, _, _ = _f2_gated_update(f2_coef=5.0, f2_max_offset_m=1e-3, f2_min_altitude_m=mid_a)
     assert torch.equal(disjoint, no_loss)
     with pytest.raises(TrainConfigError, match="f2_max_offset_m"):
         tiny("ppo-rajs-s", guide="baseline", guide_policy="", f2_max_offset_m=-1.0)
