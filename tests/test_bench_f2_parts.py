@@ -1,4 +1,4 @@
-"""bench/f2_parts.py: the commands it records give back the plant's own F2, episode by episode; bench/touchdown_tail.py: what it counts as a hard touchdown."""
+"""bench/f2_parts.py: the commands it records give back the plant's own F2, episode by episode; bench/touchdown_tail.py: what it counts as a hard touchdown; bench/failure_map.py: its wind × |r0| cells."""
 from __future__ import annotations
 
 import numpy as np
@@ -29,3 +29,19 @@ def test_touchdown_tail_counts_landings_outside_the_speed_tolerance():
     res = {"landed": np.array([True, True, True, False]), "normalized_error": e}
     # a soft landing, two hard ones, and a fast episode that never landed (not a touchdown)
     assert mod.hard_touchdowns(res).tolist() == [False, True, True, False]
+
+
+def test_failure_map_puts_each_episode_in_its_wind_and_start_cell():
+    mod = bench_module("failure_map")
+    # winds 3, 11, 14 m/s (as x, z components) and starts at 100, 500, 700 m; the last two episodes fail
+    res = {"wind_mps": np.array([[3.0, 0.0], [0.0, 11.0], [8.4, 11.2], [8.4, 11.2]]),
+           "initial_obs": np.array([[100.0, 2000.0, 0.0], [300.0, 2000.0, 400.0], [0.0, 2000.0, 700.0],
+                                    [0.0, 2000.0, 100.0]]),
+           "success": np.array([True, True, False, False])}
+    n, fail = mod.failure_grid(res)
+    assert n.shape == (len(mod.WIND_COARSE_EDGES_MPS) - 1, len(mod.RADIUS_COARSE_EDGES_M) - 1)
+    assert n.sum() == 4 and fail.sum() == 2
+    assert n[0, 0] == 1 and fail[0, 0] == 0              # 3 m/s, 100 m: a success
+    assert n[2, 2] == 1 and fail[2, 2] == 0              # 11 m/s, 500 m
+    assert n[3, 3] == 1 and fail[3, 3] == 1              # 14 m/s, 700 m: failed
+    assert n[3, 0] == 1 and fail[3, 0] == 1              # 14 m/s, 100 m: failed
