@@ -1,6 +1,6 @@
 """What a new user hits on the command line: --help texts, exit codes, conflicting flags, and output-path
 mistakes (refused before any work, one line naming the path, exit 2, nothing written) in rajs-eval,
-rajs-export onnx / c and python -m train.policy."""
+rajs-export onnx / c, python -m train.policy and python -m train.average."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import pytest
 from export import cli as export_cli
 from sim import atomic, eval_cli as sim_eval_cli
 from export import eval_cli
+from train import average as AV
 from train import policy as P
 from tests.export_helpers import DEFAULT_POLICY
 
@@ -30,6 +31,7 @@ def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentP
 
 
 PARSERS = {"rajs-eval": sim_eval_cli.build_parser(), "python -m train.policy": P.build_parser(),
+           "python -m train.average": AV.build_parser(),
            **{f"rajs-export {k}": v for k, v in _subparsers(export_cli.build_parser()).items()}}
 
 
@@ -136,6 +138,7 @@ def _commands(out: str) -> dict[str, tuple[object, list[str], str, str]]:
     return {
         "rajs-eval --json": (eval_cli.main, ["--episodes", "2", "--no-progress", "--json", out], "rajs-eval", "--json"),
         "train.policy -o": (P.main, ["--hidden", "8", "-o", out], "python -m train.policy", "-o"),
+        "train.average -o": (AV.main, [str(DEFAULT_POLICY), "-o", out], "python -m train.average", "-o"),
         "rajs-export onnx -o": (export_cli.main, ["onnx", "--policy", str(DEFAULT_POLICY), "-o", out],
                                 "rajs-export", "-o"),
         "rajs-export c -o": (export_cli.main, ["c", "--policy", str(DEFAULT_POLICY), "-o", out],
@@ -143,7 +146,7 @@ def _commands(out: str) -> dict[str, tuple[object, list[str], str, str]]:
     }
 
 
-FILE_OUTPUTS = ["rajs-eval --json", "train.policy -o", "rajs-export onnx -o"]
+FILE_OUTPUTS = ["rajs-eval --json", "train.policy -o", "train.average -o", "rajs-export onnx -o"]
 
 
 @pytest.mark.parametrize("cmd", sorted(_commands("x")))

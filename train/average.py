@@ -80,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "or policy files, in the order given; the last one's normalizer is kept")
     p.add_argument("--last", type=int, default=None, metavar="K",
                    help="average only the last K of the inputs' policies (default: all)")
-    p.add_argument("-o", "--output", required=True, metavar="FILE", help="policy file to write, atomically")
+    p.add_argument("-o", "--output", required=True, metavar="FILE", help="policy file to write, atomically; missing directories are created (required)")
     return p
 
 
