@@ -81,10 +81,11 @@ The exported network is the shipped PPO-RAJS-S policy (policies/ppo-rajs-s.pt): 
 PPO-RAJS-S: a cascade (PPO-RAJS with the PID guide; PPO-RAJS-S generation 1 with that policy as guide;
   generation 2 with generation 1 as guide and half its training episodes in 10-15 m/s of wind;
   generation 4, generation 2 with a loss on the step-to-step change of its increments within 300 m of
-  the pad), 424.4 M plant steps; 94.3 % of 10,000 held-out starts (paper 97.4 %) at mean F2 0.43x
-  PPO-RAJS's, p99 touchdown speed 1.08 m/s; what still fails is the strongest wind (about 82 % at
-  12.5-15 m/s) and the largest offsets; docs/training.md has where it stands and why (generation 2,
-  policies/ppo-rajs-s-gen2.pt: 95.3 % at F2 0.55x).
+  the pad), 424.4 M plant steps; the shipped file is the mean network of generation 4's 15 checkpoints
+  (python -m train.average): 95.9 % of 10,000 held-out starts (paper 97.4 %) at mean F2 0.46x
+  PPO-RAJS's, p99 touchdown speed 0.79 m/s; what still fails is the strongest wind (about 88 % at
+  12.5-15 m/s) and the largest offsets; docs/training.md has where it stands and why (generation 4's
+  best single checkpoint, policies/ppo-rajs-s-gen4.pt: 94.3 % at F2 0.43x).
 PPO-RAJS: the cascade's first stage and guide (about 30 %).
 Files: statistics runs/baseline.json, runs/baseline_no_wind.json, runs/baseline_ff.json, runs/ppo_rajs.json, runs/ppo_rajs_s.json,
   runs/c_loop.json, runs/pil_loop.json, runs/golden_loop.json;

@@ -87,11 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     try:
-        from sim.atomic import OutputPathError, check_output_file
-        try:
-            check_output_file(a.output, create_parents=True)
-        except OutputPathError as e:
-            raise ValueError(f"-o: {e}") from None
+        pf.check_output_option(a.output)
         if a.last is not None and a.last < 1:
             raise ValueError(f"--last: must be >= 1, got {a.last}")
         paths: list[Path] = []

@@ -308,15 +308,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def check_output_option(path: str, option: str = "-o") -> None:
+    """A policy file to be written at `path`: refused before any work (ValueError naming the option and
+    the path) when it cannot be (a directory, under a file, not writable); missing directories are fine."""
+    from sim.atomic import OutputPathError, check_output_file
+    try:
+        check_output_file(path, create_parents=True)
+    except OutputPathError as e:
+        raise ValueError(f"{option}: {e}") from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     prog = PROG
     a = build_parser().parse_args(argv)
     try:
-        from sim.atomic import OutputPathError, check_output_file
-        try:
-            check_output_file(a.output, create_parents=True)
-        except OutputPathError as e:
-            raise ValueError(f"-o: {e}") from None
+        check_output_option(a.output)
         from sim.config import PlantConfig
         spec = PolicySpec(hidden=tuple(a.hidden), activation=a.activation,
                           action_mode=ActionMode(mode=a.action_mode, k=a.k),
