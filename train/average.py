@@ -6,18 +6,21 @@
 Stochastic weight averaging (Izmailov et al., 2018, "Averaging Weights Leads to Wider Optima and Better
 Generalization") applied after the fact to the policies a run saved at its checkpoints
 (RUN/policies/policy-<global step>.pt, step order). Late in a run whose learning rate anneals, the
-checkpoints lie in one basin but each sits at a different point of PPO's noisy walk: on 2,000 episodes of
-seed 1 the last ten checkpoints of the ninth run range 0.9345-0.9525, and their mean network lands more
-than any of them (docs/training.md, "the tenth run"). Why it is exact to average them: every file computes
-W0·(x − m)/s + b0 in its first layer with its own running normalizer (m, s), so each is first folded into
-the layer (W0/s, b0 − W0·m/s), the folded layers and all later layers are averaged (float64, then float32),
-and the mean first layer is unfolded again with the LAST file's normalizer, which the written file keeps.
-Before the observation clip (±obs_clip in normalized units, the last file's) this is the mean network
-exactly; the tanh layers in between make the mean network a new function, not the mean of the functions,
-which is why the result must be evaluated (rajs-eval) like any other policy.
+checkpoints lie in one basin but each sits at a different point of PPO's noisy walk: the ninth run's last
+ten checkpoints succeed in 0.9345-0.9525 of the same 2,000 episodes of seed 1, and the mean network of
+all 15 of its checkpoints in 0.9586 of 10,000 episodes of seed 1, against 0.9464 for the best single
+checkpoint on the same episodes (docs/training.md, "the tenth run"). How the mean is taken: every file
+computes W0·(x − m)/s + b0 in its first layer with its own running normalizer (m, s), so each is first
+folded into the layer (W0/s, b0 − W0·m/s), the folded layers and all later layers are averaged (float64,
+then float32), and the mean first layer is unfolded again with the LAST file's normalizer, which the
+written file keeps. For observations that no file's normalizer clips (±obs_clip in normalized units),
+the first layer's pre-activation is then exactly the mean of the inputs' pre-activations; the tanh
+layers make the mean network a new function, not the mean of the functions, which is why the result
+must be evaluated (rajs-eval) like any other policy.
 
 Every input must have the same network shape, activation, clips, action mode and plant configuration;
-a file that differs is refused, naming it and the field. Nothing is written unless every input loads.
+a file that differs is refused, naming it and the field, and so is a file given twice (it would weigh
+double). Nothing is written unless every input loads.
 """
 
 from __future__ import annotations
@@ -44,24 +47,26 @@ def checkpoint_policies(run: Path) -> list[Path]:
     return files
 
 
-def _same_kind(ref: pf.Policy, other: pf.Policy, path: Path, ref_path: Path) -> None:
-    a, b = ref.spec, other.spec
-    for field in ("hidden", "activation", "obs_clip", "action_clip", "action_mode", "plant_config"):
-        if getattr(a, field) != getattr(b, field):
-            raise ValueError(f"{path}: {field} differs from {ref_path}'s; only policies of one kind can be averaged")
+KIND_FIELDS = ("hidden", "activation", "obs_clip", "action_clip", "action_mode", "plant_config")
 
 
-def average(policies: Sequence[pf.Policy], name: str | None = None) -> pf.Policy:
-    """The mean network of `policies` (same kind; see the module docstring), with the last one's normalizer."""
+def average(policies: Sequence[pf.Policy], name: str | None = None, sources: Sequence[str] | None = None) -> pf.Policy:
+    """The mean network of `policies` (see the module docstring), with the last one's normalizer. They must
+    be of one kind (`KIND_FIELDS`); a ValueError names the first that is not (by `sources`, or its index)."""
     if not policies:
         raise ValueError("nothing to average")
     last = policies[-1]
+    label = list(sources) if sources is not None else [f"policy {k}" for k in range(len(policies))]
+    for k, p in enumerate(policies[:-1]):
+        for field in KIND_FIELDS:
+            if getattr(p.spec, field) != getattr(last.spec, field):
+                raise ValueError(f"{label[k]}: {field} differs from {label[-1]}'s; "
+                                 "only policies of one kind can be averaged")
     f64 = torch.float64
     # W0·(x − m)/s + b0 = (W0/s)·x + (b0 − (W0/s)·m): the normalizer folded into the first layer
-    w0 = torch.stack([p.weights[0].to(f64) / p.obs_std.to(f64) for p in policies])
-    b0 = torch.stack([p.biases[0].to(f64) - (p.weights[0].to(f64) / p.obs_std.to(f64)) @ p.obs_mean.to(f64)
-                      for p in policies])
-    w0, b0 = w0.mean(0), b0.mean(0)
+    folded = [p.weights[0].to(f64) / p.obs_std.to(f64) for p in policies]
+    w0 = torch.stack(folded).mean(0)
+    b0 = torch.stack([p.biases[0].to(f64) - w @ p.obs_mean.to(f64) for p, w in zip(policies, folded)]).mean(0)
     m, s = last.obs_mean.to(f64), last.obs_std.to(f64)
     weights = [w0 * s] + [torch.stack([p.weights[i].to(f64) for p in policies]).mean(0)
                           for i in range(1, len(last.weights))]
@@ -74,7 +79,8 @@ def average(policies: Sequence[pf.Policy], name: str | None = None) -> pf.Policy
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Average the networks of several policy files (SWA).",
-                                epilog="Exit status: 0 on success, 2 on a usage or input error (nothing written).")
+                                epilog="Exit status: 0 on success, 2 on a usage or input error, 1 if the output cannot be written "
+                                       "(nothing written in either case).")
     p.add_argument("inputs", nargs="+", metavar="RUN_OR_POLICY",
                    help="a run folder (its checkpoint policies, RUN/policies/policy-*.pt, in step order) "
                         "or policy files, in the order given; the last one's normalizer is kept")
@@ -97,11 +103,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             paths = paths[-a.last:]
         if any(p.resolve() == Path(a.output).resolve() for p in paths):
             raise ValueError(f"-o: {a.output} is one of the inputs")
+        seen: set[Path] = set()
+        for p in paths:
+            if p.resolve() in seen:
+                raise ValueError(f"{p}: given twice (it would weigh double)")
+            seen.add(p.resolve())
         policies = [pf.load(p) for p in paths]
-        for p, pol in zip(paths[:-1], policies[:-1]):
-            _same_kind(policies[-1], pol, p, paths[-1])
         name = f"swa{len(paths)}:{policies[-1].spec.name}"[:64]
-        result = average(policies, name=name)
+        result = average(policies, name=name, sources=[str(p) for p in paths])
     except (ValueError, pf.PolicyFileError) as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2

@@ -165,7 +165,8 @@ class TrainConfig:
     are crashes of the far starts (bench/touchdown_tail.py: none below 400 m of initial offset); the gate is on
     the offset at step t, not the start's |r0|, so a far start's divert is left out of the loss until it has
     closed in. The ninth run (300 m, docs/training.md): generation 3's success with its p99 touchdown
-    speed down from 6.17 to 1.08 m/s (the shipped generation 4)."""
+    speed down from 6.17 to 1.08 m/s (generation 4, policies/ppo-rajs-s-gen4.pt; the shipped policy is the
+    mean of that run's checkpoints, python -m train.average)."""
     reward: str = "terminal"
     """"terminal" (the paper's: zero until the end, log-proximity on landings) or "track" (PPO-Track)."""
     track_coef: float = 0.05
