@@ -45,3 +45,15 @@ def test_failure_map_puts_each_episode_in_its_wind_and_start_cell():
     assert n[2, 2] == 1 and fail[2, 2] == 0              # 11 m/s, 500 m
     assert n[3, 3] == 1 and fail[3, 3] == 1              # 14 m/s, 700 m: failed
     assert n[3, 0] == 1 and fail[3, 0] == 1              # 14 m/s, 100 m: failed
+
+
+def test_robustness_conditions_are_flags_rajs_eval_accepts():
+    mod = bench_module("robustness")
+    from sim.eval_cli import build_parser
+    parser = build_parser()
+    names = [name for name, _ in mod.CONDITIONS]
+    assert len(set(names)) == len(names) and names[0] == "nominal" and mod.CONDITIONS[0][1] == []
+    for name, flags in mod.CONDITIONS:
+        a = parser.parse_args(["--policy", "baseline", *flags])       # argparse exits 2 on an unknown flag
+        for f in flags:
+            assert getattr(a, f.lstrip("-").replace("-", "_")) is True, (name, f)
