@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from sim.evaluate import run_episodes
+from sim.stats import wind_bins
 from sim.terminal import CONSTRAINED_NAMES
 from train.eval_cli import diagnostic_args
 
@@ -31,17 +32,10 @@ def _label(edges: tuple[float, ...], k: int) -> str:
     return f"{edges[k]:g}-{hi}"
 
 
-def wind_band(res: dict[str, np.ndarray]) -> np.ndarray:
-    """Per episode: its row of `WIND_COARSE_EDGES_MPS` (the mean wind's speed from its x, z components;
-    half-open bands, as `sim.stats.wind_bins`)."""
-    return np.searchsorted(np.array(WIND_COARSE_EDGES_MPS[1:-1]), np.hypot(res["wind_mps"][:, 0],
-                                                                           res["wind_mps"][:, 1]), side="right")
-
-
 def failure_grid(res: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """(episodes, failures) per cell, shape (wind bands, |r0| bands): rows `WIND_COARSE_EDGES_MPS`,
     columns `RADIUS_COARSE_EDGES_M`; a failure is any episode that is not a success."""
-    wb = wind_band(res)
+    wb = wind_bins(res["wind_mps"], WIND_COARSE_EDGES_MPS)
     r0 = np.hypot(res["initial_obs"][:, 0], res["initial_obs"][:, 2])
     rb = np.searchsorted(np.array(RADIUS_COARSE_EDGES_M[1:-1]), r0, side="right")
     shape = (len(WIND_COARSE_EDGES_MPS) - 1, len(RADIUS_COARSE_EDGES_M) - 1)
@@ -70,7 +64,7 @@ def main() -> None:
         cells.append(f"{rs:.3f} ({n[i].sum()}) [{fail[i].sum()}, {fail[i].sum() / total:.2f}]")
         print(f"  {_label(WIND_COARSE_EDGES_MPS, i):<9}" + "".join(f"{c:>28}" for c in cells))
     landed = res["landed"].astype(bool)
-    wb = wind_band(res)
+    wb = wind_bins(res["wind_mps"], WIND_COARSE_EDGES_MPS)
     ix, iz = CONSTRAINED_NAMES.index("x"), CONSTRAINED_NAMES.index("z")
     print("within landings, per wind band: share outside each constraint's tolerance; median |x|, |z| [m]")
     print(f"  {'wind':<9}{'landings':>9}  " + " ".join(f"{c:>10}" for c in CONSTRAINED_NAMES) + "   |x|    |z|")

@@ -153,9 +153,10 @@ def start_bins(initial_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rbin, dbin
 
 
-def wind_bins(wind_mps: np.ndarray) -> np.ndarray:
-    """Per episode: the bin of the true mean wind's speed (`WIND_EDGES_MPS`) from its (x, z) components."""
-    return np.searchsorted(np.array(WIND_EDGES_MPS[1:-1]), np.hypot(wind_mps[:, 0], wind_mps[:, 1]), side="right")
+def wind_bins(wind_mps: np.ndarray, edges: tuple[float, ...] = WIND_EDGES_MPS) -> np.ndarray:
+    """Per episode: the bin of the true mean wind's speed (`edges`, half-open, the last one open) from its
+    (x, z) components."""
+    return np.searchsorted(np.array(edges[1:-1]), np.hypot(wind_mps[:, 0], wind_mps[:, 1]), side="right")
 
 
 def bin_label(row: dict, key: str) -> str:

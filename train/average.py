@@ -34,9 +34,9 @@ from typing import Sequence
 import torch
 
 from . import policy as pf
+from .cli import HISTORY            # a run's checkpoint policies: RUN/policies/policy-<global step>.pt
 
 PROG = "python -m train.average"
-HISTORY = "policies"                # a run's checkpoint policies (train.cli.HISTORY)
 
 
 def checkpoint_policies(run: Path) -> list[Path]:
@@ -101,13 +101,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             paths += checkpoint_policies(item) if item.is_dir() else [item]
         if a.last is not None:
             paths = paths[-a.last:]
-        if any(p.resolve() == Path(a.output).resolve() for p in paths):
+        resolved = [p.resolve() for p in paths]
+        if Path(a.output).resolve() in resolved:
             raise ValueError(f"-o: {a.output} is one of the inputs")
         seen: set[Path] = set()
-        for p in paths:
-            if p.resolve() in seen:
+        for p, r in zip(paths, resolved):
+            if r in seen:
                 raise ValueError(f"{p}: given twice (it would weigh double)")
-            seen.add(p.resolve())
+            seen.add(r)
         policies = [pf.load(p) for p in paths]
         name = f"swa{len(paths)}:{policies[-1].spec.name}"[:64]
         result = average(policies, name=name, sources=[str(p) for p in paths])
