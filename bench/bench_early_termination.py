@@ -31,7 +31,7 @@ class _Random:
     def reset(self, env_indices=None) -> None:
         pass
 
-    def act(self, obs, applied=None, wind=None):
+    def act(self, obs, wind=None):
         self.t += 1
         if self.t % self.hold == 0:
             self.a = self.rng.uniform(-1, 1, (self.n, 4))
@@ -44,7 +44,7 @@ class _Stuck:
     def reset(self, env_indices=None) -> None:
         pass
 
-    def act(self, obs, applied=None, wind=None):
+    def act(self, obs, wind=None):
         a = np.zeros((obs.shape[0], 4))
         a[:, 3] = 0.0                # 70 % throttle: neither the full burn nor the floor
         return a

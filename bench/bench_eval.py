@@ -41,9 +41,9 @@ class Timed:
     def compact(self, keep) -> None:
         self.inner.compact(keep)
 
-    def act(self, obs, applied=None, wind=None):
+    def act(self, obs, wind=None):
         t0 = time.perf_counter()
-        out = self.inner.act(obs, applied=applied, wind=wind)
+        out = self.inner.act(obs, wind=wind)
         self.clock[0] += time.perf_counter() - t0
         return out
 

@@ -55,7 +55,8 @@ def main() -> None:
         c.restore(np.arange(a.episodes), snap)
     ttg = pol_core.baseline.time_to_go(pol_core.observation()[:, 1])
     t0 = pol_core.time_s.copy()
-    pol = fly(pol_core, lambda obs, core: ctl.act(obs, applied=core.applied))
+    ctl.handover(None, pol_core.applied)              # the policy continues from the guide's last command
+    pol = fly(pol_core, lambda obs, core: ctl.act(obs))
     gd = fly(gd_core, None)
     flown = pol["time_s"] - t0
     print(f"run {a.run}: β {tr.beta:.3f}, {a.episodes} handover states, policy flies {flown.mean():.1f} s on average "

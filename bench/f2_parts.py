@@ -39,7 +39,7 @@ def fly(cfg: PlantConfig, factory, n: int, seed: int) -> tuple[np.ndarray, np.nd
         if ctl is None:                                                # the plant's own baseline flies
             core.step(np.zeros((n, len(ACTION_NAMES))), use_baseline=np.ones(n, dtype=bool))
         else:
-            core.step(ctl.act(obs, applied=core.applied))
+            core.step(ctl.act(obs))
         applied.append(np.stack([*before, core.applied.copy()]))       # ..., a_t
     return (np.array(applied), np.array(counted), float(core.episode_results()["f2"].mean()),
             np.array(altitude))

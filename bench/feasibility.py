@@ -26,7 +26,7 @@ def fly(config: PlantConfig, gains: BaselineGains, episodes: int, seed: int) -> 
     obs = core.reset(seed)
     ctl = BaselineController(config, episodes, gains)
     while not core.done.all():
-        obs, *_ = core.step(ctl.act(obs, applied=core.applied))
+        obs, *_ = core.step(ctl.act(obs))
     return core.episode_results(np.arange(episodes))
 
 

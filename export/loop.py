@@ -169,7 +169,7 @@ class CController(_ReturnCodes):
         self.states, self.n = states, len(keep)
         self.active = np.ones(self.n, dtype=bool)
 
-    def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
+    def act(self, obs: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
         cmd, rc = self.lib.step(self.states, np.asarray(obs, np.float32), self.active)
         self._count(rc)
         return cmd.astype(np.float64)
@@ -232,7 +232,7 @@ class PILController(_ReturnCodes):
                 buf += chunk
         return bytes(buf)
 
-    def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
+    def act(self, obs: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
         obs32 = np.ascontiguousarray(obs, dtype=np.float32)
         cmd = np.zeros((self.n, 4), np.float64)
         rcs = np.zeros(self.n, np.int32)
@@ -303,7 +303,7 @@ class GoldenLoop(_ReturnCodes):
     def compact(self, keep: np.ndarray) -> None:
         self.ref.applied = self.ref.applied[keep]
 
-    def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
+    def act(self, obs: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
         cmd, rc = self.ref.step(np.asarray(obs, np.float32))
         self._count(rc)
         return cmd.astype(np.float64)

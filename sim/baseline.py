@@ -140,16 +140,21 @@ class BaselineController:
         v_high = np.sqrt(self._v_sw**2 + 2 * g.a1_ref_mps2 * np.maximum(h - self._y_sw, 0.0))
         return t_final + (v_low - v_gate) / g.a2_ref_mps2 + (v_high - abs(self._v_sw)) / g.a1_ref_mps2
 
-    def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
-        """Commands (N, 4) in [−1, 1] from observations (N, 13).
+    def handover(self, env_indices: np.ndarray | None, command: np.ndarray) -> None:
+        """Take over in env_indices from another controller: its last command becomes this one's (for the
+        slew limits and the mass estimate)."""
+        idx = slice(None) if env_indices is None else env_indices
+        self.last_action[idx] = np.clip(np.asarray(command, dtype=np.float64), -1.0, 1.0)
 
-        applied: the commands the plant applied last step (defaults to this controller's last output);
+    def act(self, obs: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
+        """Commands (N, 4) in [−1, 1] from observations (N, 13) and the controller's own last command.
+
         wind: (N, 2) true mean wind, used only by the privileged feed-forward variant.
         """
         g, c = self.gains, self.config
         v, e, act_cfg = c.vehicle, c.engine, c.actuator
         dt = self.dt
-        prev = self.last_action if applied is None else applied
+        prev = self.last_action
         x, y, z, vx, vy, vz = (obs[:, k] for k in range(6))
         pitch, yaw, roll = obs[:, 6] * _DEG, obs[:, 7] * _DEG, obs[:, 8] * _DEG
         pitch_rate, yaw_rate, roll_rate = obs[:, 9] * _DEG, obs[:, 10] * _DEG, obs[:, 11] * _DEG
@@ -159,7 +164,7 @@ class BaselineController:
         n_engines = np.where(stage2, 1.0, 3.0)
         floor = e.throttle_floor
 
-        # Mass estimate from the controller's own (applied) throttle history: ṁ = −T/(Isp·g0).
+        # Mass estimate from the controller's own throttle history: ṁ = −T/(Isp·g0).
         thr_prev = floor + (1 - floor) * 0.5 * (prev[:, 3] + 1.0)
         thrust_prev = n_engines * thr_prev * e.max_thrust_per_engine_n
         self.mass_kg = np.maximum(self.mass_kg - thrust_prev / (e.isp_s * G0_MPS2) * dt, v.dry_mass_kg)

@@ -222,9 +222,9 @@ class RocketCore:
         bad = ~np.isfinite(a).all(axis=1) & ~mask
         if bad.any():
             raise ValueError(f"action: NaN or Inf for environment indices {np.flatnonzero(bad).tolist()}")
-        # The baseline observes every step (its integrators and mass estimate stay current), so a
-        # handover to it at any step is bumpless whatever flew before.
-        guide = self.baseline.act(self.observation(), applied=self.applied)   # unprivileged: no wind
+        # The built-in baseline observes every step (its integrators stay current) and keeps its own
+        # command state, like every controller (unprivileged: no wind).
+        guide = self.baseline.act(self.observation())
         a = np.where(mask[:, None], guide, a)
         a = np.clip(a, -1.0, 1.0)
         c = self.config

@@ -15,13 +15,15 @@ from .stats import EvalStats, bin_label
 class Policy(Protocol):
     """Maps (N, 13) observations to (N, 4) commands; reset(idx) starts new episodes.
 
-    `privileged = True` marks a policy that may be told the true wind (analysis only).
+    A controller keeps its own command state (its last command, its integrators): what the plant applied
+    is never fed back to it, as on the flight computer, where the C step function sees only the
+    observation. `privileged = True` marks a policy that may be told the true wind (analysis only).
     """
 
     privileged: bool
 
     def reset(self, env_indices: np.ndarray | None = None) -> None: ...
-    def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray: ...
+    def act(self, obs: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray: ...
 
 
 PolicyFactory = Callable[[PlantConfig, int], "Policy | None"]  # None: fly the plant's built-in baseline
@@ -53,7 +55,7 @@ def fly(core: RocketCore, policy: "Policy | None", on_step: Callable[[np.ndarray
             running = getattr(policy, "set_running", None)
             if running is not None:      # a C controller counts its return codes over running episodes only
                 running(~core.done)
-            obs, *_ = core.step(policy.act(obs, applied=core.applied, wind=wind))
+            obs, *_ = core.step(policy.act(obs, wind=wind))
         if on_step is not None:
             on_step(core.applied)
 

@@ -39,7 +39,7 @@ def test_policy_object_equals_the_builtin_baseline():
     obs_a, obs_b = a.reset(seed=9), b.reset(seed=9)
     ctl = BaselineController(cfg, 5)
     while not a.done.all():
-        obs_a, *_ = a.step(ctl.act(obs_a, applied=a.applied))
+        obs_a, *_ = a.step(ctl.act(obs_a))
         obs_b, *_ = b.step(np.zeros((5, 4)), use_baseline=np.ones(5, bool))
     np.testing.assert_array_equal(a.terminal_obs, b.terminal_obs)
 
@@ -90,12 +90,14 @@ def test_feed_forward_variant_uses_the_wind_and_only_it_is_told():
     ff = BaselineController(cfg, 8, wind_feedforward=True)
     plain = BaselineController(cfg, 8)
     assert ff.privileged and not plain.privileged
-    with_wind = ff.act(obs, applied=core.applied, wind=core.wind_mps)
+    ff.handover(None, core.applied)
+    with_wind = ff.act(obs, wind=core.wind_mps)
     ff.reset()
-    calm = ff.act(obs, applied=core.applied, wind=np.zeros((8, 2)))
+    ff.handover(None, core.applied)
+    calm = ff.act(obs, wind=np.zeros((8, 2)))
     assert np.abs(with_wind[:, :2] - calm[:, :2]).max() > 1e-3
     with pytest.raises(ValueError, match="wind"):
-        ff.act(obs, applied=core.applied)
+        ff.act(obs)
 
 
 def test_stage_flag_is_latched_like_the_plants():

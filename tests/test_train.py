@@ -212,7 +212,8 @@ def test_incremental_policy_matches_the_exported_step_function():
     obs = tr.obs_rms.mean[:13] + tr.obs_rms.std[:13] * rng.standard_normal((n, 13))
     applied = rng.uniform(-1, 1, (n, ACTION_DIM))
     ctl = PolicyController(policy, n)
-    ours = ctl.act(obs, applied=applied)
+    ctl.handover(None, applied)
+    ours = ctl.act(obs)
     # The trainer's own rule on the network's mean output.
     y = ctl.network(obs, applied)
     np.testing.assert_allclose(ours, np.clip(applied + 0.4 * np.clip(y, -1, 1), -1, 1))
@@ -658,7 +659,9 @@ def test_fork_starts_a_new_run_from_a_checkpoint_with_changed_update_fields(tmp_
     assert back.cfg.learning_rate == 1e-4 and back.global_step == int(rows[-1]["global_step"])
     # a resumed fork keeps its record of the source
     assert train_main(["--resume", str(dst), "--steps", "160", "--no-progress"]) == 0
-    assert json.loads((dst / "config.json").read_text())["forked_from"]["run"] == str(src)
+    forked = json.loads((dst / "config.json").read_text())["forked_from"]
+    assert forked["run"] == "../src"            # relative to the run folder, never absolute
+    assert forked["checkpoint_sha256"] and len(forked["checkpoint_sha256"]) == 64
 
 
 def test_full_flight_share_grows_as_beta_falls_below_full_flight_beta():

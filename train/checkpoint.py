@@ -17,7 +17,7 @@ import torch
 
 from sim.atomic import atomic_write
 
-from .config import TrainConfig, TrainConfigError
+from .config import NETWORK_FIELDS, TrainConfig, TrainConfigError
 from .policy import read_blob
 from .ppo import RunningMeanStd, Trainer
 
@@ -69,6 +69,7 @@ def save(tr: Trainer, path: str | Path) -> None:
         "obs_rms_count": tr.obs_rms.count, "pending_count": tr.pending[2], "numpy_rng": tr.rng.bit_generator.state,
         "fleet_next_episode": tr.fleet.next_episode if tr.fleet is not None else None,
         "fleet_counters": [tr.fleet.guide_only, tr.fleet.steps_flown] if tr.fleet is not None else None,
+        "provenance": tr.provenance,
     }
     blob = {"format": FORMAT, "metadata": json.dumps(meta, sort_keys=True), "agent": tr.agent.state_dict(),
             "optimizer": tr.optimizer.state_dict(), "torch_generator": tr.gen.get_state(), "arrays": _arrays(tr)}
@@ -103,18 +104,29 @@ def read_metadata(path: str | Path) -> tuple[dict, dict]:
     return meta, blob
 
 
+def sha256(path: str | Path) -> str:
+    """The sha256 of a file's bytes, hex."""
+    import hashlib
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu",
-         runtime: dict | None = None) -> Trainer:
+         runtime: dict | None = None, guide: str | Path | None = None) -> Trainer:
     """A Trainer restored from a checkpoint. Refuses (CheckpointError naming the file) a corrupt or truncated
     file, another preset than `expect_preset`, a plant configuration other than this code's, and any tensor
     whose name, shape or dtype does not match a freshly built trainer of the stored configuration.
-    runtime: overrides of fields that do not change the computation (torch threads, checkpoint interval)."""
+    runtime: overrides of fields that do not change the computation (torch threads, checkpoint interval).
+    guide: the guide policy file to use instead of the recorded one (a relative recorded path is read from
+    the checkpoint's folder); a guide whose sha256 differs from the recorded one is refused."""
     from sim.config import PlantConfig
 
     path = Path(path)
     meta, blob = read_metadata(path)
     try:
-        cfg = TrainConfig.from_dict({**meta["train_config"], **(runtime or {})})
+        changes = dict(runtime or {})
+        if guide is not None:
+            changes["guide_policy"] = str(guide)
+        cfg = TrainConfig.from_dict({**meta["train_config"], **changes})
     except (KeyError, TypeError, TrainConfigError) as e:
         raise CheckpointError(f"{path}: invalid training configuration: {e}") from None
     if expect_preset is not None and cfg.preset != expect_preset:
@@ -122,8 +134,18 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
     plant = PlantConfig().replace(termination={"early_termination": cfg.early_termination})
     if not _same_plant(plant, meta):
         raise CheckpointError(f"{path}: made with a different plant configuration than this code's")
+    from .ppo import guide_path
+    gfile = guide_path(cfg, path.parent)
+    want = meta.get("provenance", {}).get("guide_sha256")
+    if gfile is not None:
+        if not gfile.is_file():
+            raise CheckpointError(f"{path}: its guide policy {gfile} does not exist (give the guide file)")
+        if want and sha256(gfile) != want:
+            raise CheckpointError(f"{path}: guide {gfile} has sha256 {sha256(gfile)[:12]}..., the run's guide "
+                                  f"had {want[:12]}...")
     try:
-        tr = Trainer(cfg, plant, device=device)
+        tr = Trainer(cfg, plant, device=device, base_dir=path.parent)
+        tr.provenance = dict(meta.get("provenance", {}))
         tr.agent.load_state_dict(blob["agent"])
         tr.optimizer.load_state_dict(blob["optimizer"])
         tr.gen.set_state(blob["torch_generator"])
@@ -169,8 +191,22 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
     return tr
 
 
-# Fields that fix the networks' shapes and inputs: a warm start needs the source run's values.
-_NETWORK_FIELDS = ("hidden", "action_mode", "privileged_critic")
+
+def check_warm_start(cfg: TrainConfig, path: str | Path) -> dict:
+    """Refuse (CheckpointError naming the file and the field) a warm-start source whose networks or plant
+    differ from what a run of `cfg` needs, before any run folder exists; returns its metadata."""
+    from sim.config import PlantConfig
+    path = Path(path)
+    meta, _ = read_metadata(path)
+    src = meta.get("train_config", {})
+    for name in sorted(NETWORK_FIELDS):
+        have, want = src.get(name), cfg.to_dict().get(name)
+        if json.dumps(have) != json.dumps(want):
+            raise CheckpointError(f"{path}: networks of {name} = {have!r}; this run needs {want!r}")
+    plant = PlantConfig().replace(termination={"early_termination": cfg.early_termination})
+    if not _same_plant(plant, meta):
+        raise CheckpointError(f"{path}: made with a different plant configuration than this run's")
+    return meta
 
 
 def warm_start(tr: Trainer, path: str | Path) -> dict:
@@ -179,17 +215,13 @@ def warm_start(tr: Trainer, path: str | Path) -> dict:
     Copies the actor, its log-std, the critic, their Adam moments (the new run's learning rate kept) and the
     observation normalizer into `tr`; everything else of the new run (β, guide, environments, generators,
     step counters) stays fresh. (A fresh Adam moves every weight by about the learning rate in its first
-    steps, whatever its gradient: measured on a warm-started ppo-rajs-s run, whole-flight success fell
-    from 0.30 to 0.12 in 8 M steps.) Refuses
-    (CheckpointError naming the file) a checkpoint of another network shape, action mode or plant
-    configuration. Returns where the networks came from, for the run's config.json."""
+    steps, whatever its gradient.) Refuses (CheckpointError naming the file) a checkpoint of another network
+    shape, action mode or plant configuration. Returns where the networks came from, for the run's
+    config.json (with the checkpoint's sha256)."""
     path = Path(path)
+    check_warm_start(tr.cfg, path)
     meta, blob = read_metadata(path)
     src = meta.get("train_config", {})
-    for name in _NETWORK_FIELDS:
-        have, want = src.get(name), tr.cfg.to_dict().get(name)
-        if json.dumps(have) != json.dumps(want):
-            raise CheckpointError(f"{path}: networks of {name} = {have!r}; this run needs {want!r}")
     if not _same_plant(tr.plant, meta):
         raise CheckpointError(f"{path}: made with a different plant configuration than this run's")
     try:
@@ -203,4 +235,4 @@ def warm_start(tr: Trainer, path: str | Path) -> dict:
     except (KeyError, TypeError, ValueError, RuntimeError) as e:
         raise CheckpointError(f"{path}: does not fit this run's networks: {type(e).__name__}: {e}") from None
     return {"checkpoint": str(path), "preset": src.get("preset"), "iteration": int(meta["iteration"]),
-            "global_step": int(meta["global_step"])}
+            "global_step": int(meta["global_step"]), "checkpoint_sha256": sha256(path)}

@@ -4,11 +4,16 @@
     rajs-train --resume RUN [--steps N]
     rajs-train --fork RUN --out NEW --set learning_rate=1e-4 [--steps N]
     rajs-train --preset ppo-rajs-s --guide RUN/policy.pt --init RUN --seed 0 --steps N --out NEW
+    rajs-train --recipe recipes/ppo-rajs-s.toml --seed 0 --out DIR [--until STAGE] [--from STAGE --init RUN]
+    rajs-train --resume DIR          (a run folder or a recipe folder)
 
-The run folder holds config.json (training and plant configuration, the command), metrics.csv (one row
-per iteration, CleanRL's charts/ and losses/ names), checkpoint.pt (every --checkpoint-minutes, at the
-end and on SIGINT/SIGTERM), policy.pt (the deterministic policy, written with each checkpoint) and
-policies/policy-<global step>.pt (a copy of it per checkpoint).
+The run folder holds config.json (training and plant configuration, the command, provenance),
+metrics.csv (one row per iteration, CleanRL's charts/ and losses/ names), checkpoint.pt (every
+checkpoint_steps plant steps, at the end, every checkpoint_minutes as a safety copy and on
+SIGINT/SIGTERM), policy.pt (the deterministic policy, written with each checkpoint), guide.pt (a copy of
+the guide policy, for guide = "policy") and policies/policy-<global step>.pt (the policy of each
+step-cadence checkpoint). A recipe folder holds recipe.toml (the recipe run), recipe.json (seed and
+partial-run options) and one run folder per stage (train/recipe.py).
 """
 
 from __future__ import annotations
@@ -30,9 +35,9 @@ from sim.atomic import atomic_write
 
 from . import checkpoint as ckpt
 from . import policy as pf
-from .config import PRESETS, TrainConfig, TrainConfigError, preset
+from .config import FORK_FIELDS, PRESETS, RUNTIME_FIELDS, TrainConfig, TrainConfigError, preset
 
-CONFIG, METRICS, CHECKPOINT, POLICY = "config.json", "metrics.csv", "checkpoint.pt", "policy.pt"
+CONFIG, METRICS, CHECKPOINT, POLICY, GUIDE = "config.json", "metrics.csv", "checkpoint.pt", "policy.pt", "guide.pt"
 HISTORY = "policies"          # policy-<global step>.pt of every checkpoint
 METRIC_KEYS = ("iteration", "global_step", "charts/success_rate", "charts/beta", "charts/guide_horizon_s",
                "charts/episode_success", "charts/episodic_return", "charts/episodic_length_s", "charts/guided_s",
@@ -44,18 +49,6 @@ METRIC_KEYS = ("iteration", "global_step", "charts/success_rate", "charts/beta",
                "losses/grad_steps", "losses/early_stop", "time/rollout_s", "time/update_s", "charts/SPS",
                "time/wall_s")
 
-
-# Fields that change how fast a run goes, not what it computes: a resumed run may set them.
-RUNTIME_FIELDS = {"torch_threads", "checkpoint_minutes"}
-# Fields a fork (a new run that starts from another run's checkpoint) may change: the update, the anneal
-# and the reward terms; not what shapes the state (networks, environments, guide, action mode, plant).
-FORK_FIELDS = RUNTIME_FIELDS | {
-    "learning_rate", "anneal_lr", "gamma", "gae_lambda", "update_epochs", "minibatch_size", "clip_coef",
-    "kl_mode", "target_kl", "ent_coef", "vf_coef", "max_grad_norm", "anneal", "success_threshold",
-    "anneal_step", "anneal_ramp_steps", "smooth_coef", "f2_coef", "f2_min_altitude_m", "f2_max_offset_m",
-    "success_bonus", "constraint_reward", "track_coef",
-    "full_flight_beta", "full_flight_share", "handover_min_s", "guide_horizon_max_s", "rollout_steps",
-    "high_wind_share", "high_wind_min_mps"}
 
 
 class UsageError(ValueError):
@@ -80,6 +73,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="torch device for the networks")
     p.add_argument("--set", metavar="FIELD=VALUE", action="append", default=[],
                    help="override a TrainConfig field (JSON value), e.g. --set num_envs=2048; repeatable")
+    p.add_argument("--recipe", metavar="FILE", help="run a recipe (recipes/*.toml): every stage in order, each in "
+                                                  "OUT/<stage>/ (with --seed and --out)")
+    p.add_argument("--until", metavar="STAGE", help="recipe: stop after this stage")
+    p.add_argument("--from", dest="from_stage", metavar="STAGE",
+                   help="recipe: start at this stage; --init RUN (a run folder or checkpoint file) stands for "
+                        "the earlier stage it forks or warm-starts from, and skipped stages' outputs are their "
+                        "published files")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (log a line per checkpoint)")
     return p
 
@@ -157,9 +157,107 @@ def _tensorboard(run: Path):
     return SummaryWriter(str(run / "tb"))
 
 
+def _copy_guide(src: Path, run: Path) -> str:
+    """Copy a guide policy into the run folder (guide.pt) and return its sha256: the run folder then
+    holds everything it needs, by a path relative to itself."""
+    data = src.read_bytes()
+    _write_bytes(run / GUIDE, data)
+    import hashlib
+    return hashlib.sha256(data).hexdigest()
+
+
+def train_loop(trainer, run: Path, total: int, progress: bool = True) -> int:
+    """Iterate `trainer` to `total` plant steps, writing metrics rows and checkpoints into `run`.
+
+    Checkpoints land at fixed plant steps (the first iteration at or past each multiple of
+    checkpoint_steps, and the end), each with its policy kept in policies/; safety checkpoints every
+    checkpoint_minutes and on SIGINT/SIGTERM write checkpoint.pt only. Returns the exit status
+    (0 done, 128 + signal when stopped by one, 1 on a non-finite loss)."""
+    cfg = trainer.cfg
+    trainer.total_steps = total
+    stop = {"signal": None}
+
+    def on_signal(signum, frame):
+        stop["signal"] = signum
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    tb = _tensorboard(run)
+
+    def checkpoint(keep_policy: bool) -> None:
+        pf.save(trainer.policy(name=f"{cfg.preset} seed {cfg.seed}"), run / POLICY)
+        if keep_policy:
+            # the policy of every step-cadence checkpoint is kept (a few hundred kB each): a run that later
+            # degrades still has its best policy, and averaging/selection sees the same files on any machine
+            (run / HISTORY).mkdir(exist_ok=True)
+            _write_bytes(run / HISTORY / f"policy-{trainer.global_step:012d}.pt", (run / POLICY).read_bytes())
+        ckpt.save(trainer, run / CHECKPOINT)     # last: a kill before it resumes from the previous one
+
+    every = cfg.checkpoint_steps
+    next_ckpt = (trainer.global_step // every + 1) * every
+    t_start, t_ckpt = time.perf_counter(), time.perf_counter()
+    bar = tqdm(total=total, initial=min(trainer.global_step, total), unit="step", unit_scale=True,
+               disable=not progress, file=sys.stderr, dynamic_ncols=True)
+    rc = 0
+    try:
+        with open(run / METRICS, "a", newline="") as mf:
+            while trainer.global_step < total and stop["signal"] is None:
+                m = trainer.iterate()
+                m["time/wall_s"] = time.perf_counter() - t_start
+                mf.write(",".join(_fmt(m.get(k, float("nan"))) for k in METRIC_KEYS) + "\n")
+                mf.flush()
+                if tb is not None:
+                    for k, v in m.items():
+                        if "/" in k and isinstance(v, (int, float)):
+                            tb.add_scalar(k, v, m["global_step"])
+                bar.update(min(m["global_step"], total) - bar.n)
+                sr = m["charts/success_rate"]
+                bar.set_postfix_str(f"SPS {m['charts/SPS']:,.0f} P {sr:.3f} β {m['charts/beta']:.3f} "
+                                    f"H̄β {m['charts/guide_horizon_s']:.1f}s R {m['charts/episodic_return']:.2f} "
+                                    f"kl {m.get('losses/approx_kl', float('nan')):.4f}", refresh=False)
+                due = trainer.global_step >= next_ckpt
+                safety = cfg.checkpoint_minutes > 0 and time.perf_counter() - t_ckpt >= 60 * cfg.checkpoint_minutes
+                if (due or safety) and trainer.global_step < total:
+                    checkpoint(keep_policy=due)
+                    t_ckpt = time.perf_counter()
+                    next_ckpt = (trainer.global_step // every + 1) * every
+                    if not progress:
+                        print(f"iteration {m['iteration']} step {m['global_step']:,} P {sr:.3f} "
+                              f"beta {m['charts/beta']:.3f} return {m['charts/episodic_return']:.3f}", flush=True)
+        checkpoint(keep_policy=trainer.global_step >= total)
+    except FloatingPointError as e:
+        print(f"rajs-train: error: {e}; the last good checkpoint in {run} is kept", file=sys.stderr)
+        rc = 1
+    finally:
+        bar.close()
+        if tb is not None:
+            tb.close()
+        for s, h in old.items():
+            signal.signal(s, h)
+    if rc == 0:
+        how = f"stopped by signal {stop['signal']}" if stop["signal"] else "done"
+        print(f"rajs-train: {how}: {trainer.global_step:,} steps, {trainer.iteration} iterations, "
+              f"success rate {(sum(trainer.window) / len(trainer.window)) if trainer.window else 0.0:.3f}, beta {trainer.beta:.3f}; "
+              f"policy {run / POLICY}, checkpoint {run / CHECKPOINT}")
+        if stop["signal"]:
+            rc = 128 + stop["signal"]
+    return rc
+
+
+def write_config(run: Path, trainer, total: int, command: list[str], extra: dict) -> None:
+    """config.json: the training and plant configuration, the total steps, the command and the record of
+    where the run came from (paths relative to the run, or hashes)."""
+    _write_text(run / CONFIG, json.dumps({"train_config": trainer.cfg.to_dict(), "plant_config": trainer.plant.to_dict(),
+                                          "steps": total, "command": command, "provenance": trainer.provenance,
+                                          **extra}, indent=2) + "\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.recipe or (args.resume and (Path(args.resume) / "recipe.toml").is_file()) or args.until or args.from_stage:
+        from . import recipe
+        return recipe.main_from_args(args, argv)
     extra: dict = {}          # config.json's record of where a forked run came from (kept on resume)
+    guide_src: Path | None = None
     try:
         if args.resume and args.fork:
             raise UsageError("--resume and --fork: choose one")
@@ -186,8 +284,8 @@ def main(argv: list[str] | None = None) -> int:
             trainer = ckpt.load(run / CHECKPOINT, device=args.device, runtime=runtime)
             cfg = trainer.cfg
         elif args.fork:
-            if args.guide or args.preset:
-                raise UsageError("--fork: keeps the source run's preset and guide; --preset and --guide are refused")
+            if args.preset:
+                raise UsageError("--fork: keeps the source run's preset; --preset is refused")
             if args.out is None:
                 raise UsageError("--fork: needs --out NEW (the source run is left as it is)")
             src, run = Path(args.fork), Path(args.out)
@@ -201,17 +299,23 @@ def main(argv: list[str] | None = None) -> int:
             if bad:
                 raise UsageError(f"--set {bad[0]}: a fork keeps what shapes the run's state; only "
                                  f"{sorted(FORK_FIELDS)} may change")
+            if args.guide and not Path(args.guide).is_file():
+                raise UsageError(f"--guide: {args.guide} is not a file")
             src_saved, total = _saved_config(src, args.steps)
             if "initialized_from" in src_saved:      # a fork of a warm-started run came from there too
                 extra["initialized_from"] = src_saved["initialized_from"]
-            trainer = ckpt.load(src / CHECKPOINT, device=args.device, runtime=changes)
+            trainer = ckpt.load(src / CHECKPOINT, device=args.device, runtime=changes,
+                                guide=Path(args.guide).resolve() if args.guide else None)
             ckpt.use_configured_lr(trainer)                   # Adam's stored lr is the source run's
+            guide_src = trainer.guide_file
             cfg = trainer.cfg
-            extra["forked_from"] = {"run": str(src), "iteration": trainer.iteration,
-                                    "global_step": trainer.global_step, "changes": changes}
+            extra["forked_from"] = {"run": os.path.relpath(src.resolve(), run.resolve()),
+                                    "iteration": trainer.iteration,
+                                    "global_step": trainer.global_step, "changes": changes,
+                                    "checkpoint_sha256": ckpt.sha256(src / CHECKPOINT)}
         else:
             if not args.preset:
-                raise UsageError("--preset: required (or --resume DIR)")
+                raise UsageError("--preset: required (or --resume DIR, or --recipe FILE)")
             if args.steps is None or args.out is None:
                 raise UsageError("--steps and --out: required for a new run")
             run = Path(args.out)
@@ -221,7 +325,8 @@ def main(argv: list[str] | None = None) -> int:
                 if not Path(args.guide).is_file():
                     raise UsageError(f"--guide: {args.guide} is not a file")
                 pf.load(args.guide)          # refuse a bad guide before any work starts
-                overrides.update(guide="policy", guide_policy=str(Path(args.guide).resolve()))
+                guide_src = Path(args.guide)
+                overrides.update(guide="policy", guide_policy=GUIDE)
             elif args.preset == "ppo-rajs-s":
                 raise UsageError("--guide: ppo-rajs-s needs a trained guide policy (e.g. policies/ppo-rajs.pt)")
             cfg = preset(args.preset, seed=args.seed, **overrides)
@@ -229,6 +334,8 @@ def main(argv: list[str] | None = None) -> int:
             trainer = None
             if args.init and not (Path(args.init) / CHECKPOINT).is_file():
                 raise UsageError(f"--init: {Path(args.init) / CHECKPOINT} does not exist")
+            if args.init:
+                ckpt.check_warm_start(cfg, Path(args.init) / CHECKPOINT)
         if total < 1:
             raise UsageError(f"--steps: must be >= 1, got {total}")
         if args.device == "cuda":
@@ -245,92 +352,35 @@ def main(argv: list[str] | None = None) -> int:
     from .ppo import Trainer
     if args.fork:
         run.mkdir(parents=True, exist_ok=True)
+        if guide_src is not None:
+            trainer.provenance["guide_sha256"] = _copy_guide(guide_src, run)
+            trainer.cfg = cfg = cfg.replace(guide_policy=GUIDE)
         if (src / METRICS).is_file():          # the curve goes on from the source's rows
             _write_text(run / METRICS, (src / METRICS).read_text())
             _truncate_metrics(run / METRICS, trainer.iteration)
         else:
             (run / METRICS).write_text(",".join(METRIC_KEYS) + "\n")
     elif trainer is None:
-        trainer = Trainer(cfg, device=args.device)
-        if args.init:         # refused before the run folder exists
-            try:
-                extra["initialized_from"] = ckpt.warm_start(trainer, Path(args.init) / CHECKPOINT)
-                # plant steps behind the source's first row too (a cascade of --init runs), for train.plot
-                from .plot import step_offset
-                extra["initialized_from"]["plant_steps_before"] = (
-                    extra["initialized_from"]["global_step"] + step_offset(args.init))
-            except ckpt.CheckpointError as e:
-                print(f"rajs-train: error: --init: {e}", file=sys.stderr)
-                return 2
         run.mkdir(parents=True, exist_ok=True)
+        provenance = {"seed": cfg.seed}
+        if guide_src is not None:
+            provenance["guide_sha256"] = _copy_guide(guide_src, run)
+        trainer = Trainer(cfg, device=args.device, base_dir=run)
+        trainer.provenance = provenance
+        if args.init:
+            extra["initialized_from"] = ckpt.warm_start(trainer, Path(args.init) / CHECKPOINT)
+            extra["initialized_from"]["checkpoint"] = os.path.relpath(
+                (Path(args.init) / CHECKPOINT).resolve(), run.resolve())
+            trainer.provenance["init_sha256"] = extra["initialized_from"]["checkpoint_sha256"]
+            # plant steps behind the source's first row too (a cascade of --init runs), for train.plot
+            from .plot import step_offset
+            extra["initialized_from"]["plant_steps_before"] = (
+                extra["initialized_from"]["global_step"] + step_offset(args.init))
         (run / METRICS).write_text(",".join(METRIC_KEYS) + "\n")
     else:
         _truncate_metrics(run / METRICS, trainer.iteration)
-    trainer.total_steps = total
-    _write_text(run / CONFIG, json.dumps({"train_config": cfg.to_dict(), "plant_config": trainer.plant.to_dict(),
-                                          "steps": total, "command": ["rajs-train", *(argv if argv is not None else sys.argv[1:])],
-                                          **extra},
-                                         indent=2) + "\n")
-    stop = {"signal": None}
-
-    def on_signal(signum, frame):
-        stop["signal"] = signum
-
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    tb = _tensorboard(run)
-
-    def checkpoint() -> None:
-        ckpt.save(trainer, run / CHECKPOINT)
-        pf.save(trainer.policy(name=f"{cfg.preset} seed {cfg.seed}"), run / POLICY)
-        # the policy of every checkpoint is kept (a few hundred kB each): a run that later degrades
-        # still has its best policy to evaluate
-        (run / HISTORY).mkdir(exist_ok=True)
-        _write_bytes(run / HISTORY / f"policy-{trainer.global_step:012d}.pt", (run / POLICY).read_bytes())
-
-    t_start, t_ckpt = time.perf_counter(), time.perf_counter()
-    bar = tqdm(total=total, initial=min(trainer.global_step, total), unit="step", unit_scale=True,
-               disable=args.no_progress, file=sys.stderr, dynamic_ncols=True)
-    rc = 0
-    try:
-        with open(run / METRICS, "a", newline="") as mf:
-            while trainer.global_step < total and stop["signal"] is None:
-                m = trainer.iterate()
-                m["time/wall_s"] = time.perf_counter() - t_start
-                mf.write(",".join(_fmt(m.get(k, float("nan"))) for k in METRIC_KEYS) + "\n")
-                mf.flush()
-                if tb is not None:
-                    for k, v in m.items():
-                        if "/" in k and isinstance(v, (int, float)):
-                            tb.add_scalar(k, v, m["global_step"])
-                bar.update(min(m["global_step"], total) - bar.n)
-                sr = m["charts/success_rate"]
-                bar.set_postfix_str(f"SPS {m['charts/SPS']:,.0f} P {sr:.3f} β {m['charts/beta']:.3f} "
-                                    f"H̄β {m['charts/guide_horizon_s']:.1f}s R {m['charts/episodic_return']:.2f} "
-                                    f"kl {m.get('losses/approx_kl', float('nan')):.4f}", refresh=False)
-                if time.perf_counter() - t_ckpt >= 60 * cfg.checkpoint_minutes:
-                    checkpoint()
-                    t_ckpt = time.perf_counter()
-                    if args.no_progress:
-                        print(f"iteration {m['iteration']} step {m['global_step']:,} P {sr:.3f} "
-                              f"beta {m['charts/beta']:.3f} return {m['charts/episodic_return']:.3f}", flush=True)
-        checkpoint()
-    except FloatingPointError as e:
-        print(f"rajs-train: error: {e}; the last good checkpoint in {run} is kept", file=sys.stderr)
-        rc = 1
-    finally:
-        bar.close()
-        if tb is not None:
-            tb.close()
-        for s, h in old.items():
-            signal.signal(s, h)
-    if rc == 0:
-        how = f"stopped by signal {stop['signal']}" if stop["signal"] else "done"
-        print(f"rajs-train: {how}: {trainer.global_step:,} steps, {trainer.iteration} iterations, "
-              f"success rate {(sum(trainer.window) / len(trainer.window)) if trainer.window else 0.0:.3f}, beta {trainer.beta:.3f}; "
-              f"policy {run / POLICY}, checkpoint {run / CHECKPOINT}")
-        if stop["signal"]:
-            rc = 128 + stop["signal"]
-    return rc
+    write_config(run, trainer, total, ["rajs-train", *(argv if argv is not None else sys.argv[1:])], extra)
+    return train_loop(trainer, run, total, progress=not args.no_progress)
 
 
 if __name__ == "__main__":

@@ -35,6 +35,27 @@ REWARDS = ("terminal", "track")
 HANDOVERS = ("time", "time_to_go")
 
 
+SECTIONS = ("run", "ppo", "network", "curriculum", "reward", "smoothness", "runtime")
+"""The sections a recipe stage's overrides are grouped in (`[stage.ppo]`, `[stage.curriculum]`, ...);
+"run" (preset, seed) is set by the stage's preset and the command's --seed, not by an override."""
+
+CHANGES = ("fixed", "network", "state", "fork", "runtime")
+"""When a field may change, from strictest to loosest:
+- "fixed":   set once by the preset and the seed;
+- "network": fixes the networks' shapes and inputs: a warm start (--init) needs the source run's value;
+- "state":   shapes the run's state (environments, guide, buffers): kept by a fork;
+- "fork":    the update, the anneal and the reward terms: a fork (a new run from another run's
+             checkpoint) may change it;
+- "runtime": how fast a run goes, or how often it checkpoints, not what it computes: a resumed run may
+             change it."""
+
+
+def _f(default: Any, section: str, change: str) -> Any:
+    """A TrainConfig field with its section and its change class (see SECTIONS, CHANGES)."""
+    assert section in SECTIONS and change in CHANGES
+    return dataclasses.field(default=default, metadata={"section": section, "change": change})
+
+
 class TrainConfigError(ValueError):
     """A training configuration value is invalid; the message names the field."""
 
@@ -43,122 +64,122 @@ class TrainConfigError(ValueError):
 class TrainConfig:
     """Hyperparameters of one PPO(-RAJS) run. Units in names; steps are plant control steps (0.1 s)."""
 
-    preset: str = "ppo-rajs"
+    preset: str = _f("ppo-rajs", "run", "fixed")
     """Which of PRESETS this configuration was built from (recorded; checked on resume)."""
-    seed: int = 0
+    seed: int = _f(0, "run", "fixed")
     """Seeds the networks, the action noise, the guide horizons and the training episodes' initial states."""
-    num_envs: int = 1024
+    num_envs: int = _f(1024, "ppo", "state")
     """Environments stepped at once by the batched plant."""
-    rollout_steps: int = 20
+    rollout_steps: int = _f(20, "ppo", "fork")
     """Control steps per environment per iteration; an iteration collects num_envs × rollout_steps plant steps
     (guide steps included), of which only the exploration policy's enter the PPO batch."""
-    learning_rate: float = 3e-4
+    learning_rate: float = _f(3e-4, "ppo", "fork")
     """Adam step size (the paper's 3e-4)."""
-    anneal_lr: bool = False
+    anneal_lr: bool = _f(False, "ppo", "fork")
     """Linearly anneal the learning rate to 0 over --steps (CleanRL's option)."""
-    gamma: float = 0.995
+    gamma: float = _f(0.995, "ppo", "fork")
     """Discount factor γ."""
-    gae_lambda: float = 0.97
+    gae_lambda: float = _f(0.97, "ppo", "fork")
     """GAE λ."""
-    update_epochs: int = 4
+    update_epochs: int = _f(4, "ppo", "fork")
     """Passes over the batch per iteration (RLlib's num_sgd_iter: the paper's "30 gradient iterations")."""
-    minibatch_size: int = 1024
+    minibatch_size: int = _f(1024, "ppo", "fork")
     """Samples per gradient step."""
-    clip_coef: float = 0.2
+    clip_coef: float = _f(0.2, "ppo", "fork")
     """PPO's surrogate clip ε."""
-    kl_mode: str = "early_stop"
+    kl_mode: str = _f("early_stop", "ppo", "fork")
     """"early_stop": stop the epochs once the approximate KL at the end of an epoch exceeds 1.5 × target_kl
     (CleanRL's reading); "early_stop_minibatch": check before every gradient step instead (SB3's), which
     bounds what one epoch can move a policy whose std has shrunk (at std 0.03 one epoch of lr 2e-4 reached
     KL 7-16 and took ppo-rajs-s from 0.77 to 0.00 success in 4.5 M steps, docs/training.md);
     "adaptive_penalty": add kl_coef·KL(old‖new) to the loss and adapt kl_coef (RLlib's reading of kl_target)."""
-    target_kl: float = 0.01
+    target_kl: float = _f(0.01, "ppo", "fork")
     """The KL target of either mode."""
-    kl_coef_init: float = 0.2
+    kl_coef_init: float = _f(0.2, "ppo", "state")
     """Initial KL penalty coefficient (adaptive_penalty; RLlib's default)."""
-    ent_coef: float = 0.0
+    ent_coef: float = _f(0.0, "ppo", "fork")
     """Entropy bonus coefficient (paper 0.007; 0 learned faster in the pilot, see docs/training.md)."""
-    vf_coef: float = 0.5
+    vf_coef: float = _f(0.5, "ppo", "fork")
     """Value-loss weight."""
-    max_grad_norm: float = 0.5
+    max_grad_norm: float = _f(0.5, "ppo", "fork")
     """Global gradient-norm clip."""
-    hidden: tuple[int, ...] = (256, 256)
+    hidden: tuple[int, ...] = _f((256, 256), "network", "network")
     """Hidden layer sizes of the policy and value networks (tanh). The policy's is the exported shape."""
-    init_std: float = 0.3
+    init_std: float = _f(0.3, "network", "state")
     """Initial standard deviation of the Gaussian policy (state-independent log-std)."""
-    privileged_critic: bool = True
+    privileged_critic: bool = _f(True, "network", "network")
     """Give the value network the true wind (asymmetric actor-critic); the policy never sees it."""
-    obs_clip: float = 10.0
+    obs_clip: float = _f(10.0, "network", "state")
     """Normalized observations are clipped to ±obs_clip (stored in the policy file)."""
-    guide: str = "baseline"
+    guide: str = _f("baseline", "curriculum", "state")
     """Who flies the first H of an episode: "none", the PID "baseline", or a trained "policy" (--guide FILE)."""
-    guide_policy: str = ""
+    guide_policy: str = _f("", "curriculum", "state")
     """Path of the guide policy file when guide = "policy"."""
-    guide_horizon_max_s: float = 30.0
+    guide_horizon_max_s: float = _f(30.0, "curriculum", "fork")
     """H̄ in seconds of flight: H ~ U(0, H̄·β) per episode. Flights here last 25-28 s, so H̄ = 30 s lets the
     curriculum start at touchdown; the paper's 18 leaves the policy at least the last 8 s (docs/training.md)."""
-    guide_fleet: bool = True
+    guide_fleet: bool = _f(True, "curriculum", "state")
     """Fly the guide in a separate fleet that leaves snapshots_per_flight handover snapshots per flight, and
     start the training episodes from them (same handover distribution, K-fold fewer guide steps); False:
     every training episode flies its own guide prefix (Algorithm 1 literally)."""
-    fleet_envs: int = 256
+    fleet_envs: int = _f(256, "curriculum", "state")
     """Environments of the guide fleet."""
-    snapshots_per_flight: int = 8
+    snapshots_per_flight: int = _f(8, "curriculum", "state")
     """K: handover points drawn per guide flight."""
-    handover: str = "time"
+    handover: str = _f("time", "curriculum", "state")
     """When the policy takes over. "time" (the paper's): after H ~ U(0, H̄·β) seconds of flight. "time_to_go"
     (a reverse curriculum): once the guide's planned time to go falls to τ ~ U(0, τ̄), τ̄ = handover_min_s +
     (H̄ − handover_min_s)·(1 − β), so at β = 1 the policy flies only the last seconds and at β = 0 all of it."""
-    handover_min_s: float = 2.0
+    handover_min_s: float = _f(2.0, "curriculum", "fork")
     """τ̄ at β = 1 for handover = "time_to_go" (seconds of flight left to the policy at most)."""
-    full_flight_beta: float = 0.0
+    full_flight_beta: float = _f(0.0, "curriculum", "fork")
     """β_f for handover = "time_to_go": below it, a share 1 − β/β_f of the episodes is flown whole by the
     policy (the rest hands over at τ ~ U(0, τ̄(β)) as above), so the episodes reach Table I's whole flights
     gradually instead of all at once at β = 0 (where τ ~ U(0, H̄) still hands most of them over
     mid-flight). 0: off (the jump at β = 0; docs/training.md, the fourth run)."""
-    full_flight_share: float = 0.0
+    full_flight_share: float = _f(0.0, "curriculum", "fork")
     """For handover = "time_to_go": a share of the episodes flown whole by the policy at every β (drawn
     independently of full_flight_beta's), so a learner warm-started from a policy that already flies whole
     descents (rajs-train --init) keeps the early flight in its batch while the curriculum trains the end
     (without it the early flight is forgotten: docs/training.md, the fifth run). 0: off."""
-    high_wind_share: float = 0.0
+    high_wind_share: float = _f(0.0, "curriculum", "fork")
     """Share of the training episodes whose mean wind speed is re-drawn from U(high_wind_min_mps, the
     plant's maximum), heading kept: more practice where the unobserved wind costs precision (the fifth
     run's policy, ppo-rajs-s-gen1.pt, lands 94-98 % of the starts below 10 m/s and 14 % at 12.5-15 m/s;
     trained on from it with 0.5, 87 % there and 95.3 % overall: docs/training.md, the sixth run).
     Evaluation keeps the plant's U(min, max). 0: off (the plant's draw for every episode)."""
-    high_wind_min_mps: float = 10.0
+    high_wind_min_mps: float = _f(10.0, "curriculum", "fork")
     """Lower bound of the re-drawn wind speed of high_wind_share's episodes."""
-    anneal: str = "success"
+    anneal: str = _f("success", "curriculum", "fork")
     """How β falls: "none" (JSRL), "success" (paper: β ← max(β − α·I(P ≥ P_thresh), 0) per iteration)
     or "ramp" (the paper's alternative: β = clip(1 − steps/anneal_ramp_steps, 0, 1))."""
-    success_threshold: float = 0.3
+    success_threshold: float = _f(0.3, "curriculum", "fork")
     """P_thresh of the success-gated anneal."""
-    anneal_step: float = 1.0 / 1500.0
+    anneal_step: float = _f(1.0 / 1500.0, "curriculum", "fork")
     """α: the β decrement per iteration whose moving success P ≥ P_thresh."""
-    success_window: int = 1000
+    success_window: int = _f(1000, "curriculum", "state")
     """Episodes in the moving success rate P (only episodes the exploration policy flew a part of)."""
-    anneal_ramp_steps: int = 40_000_000
+    anneal_ramp_steps: int = _f(40_000_000, "curriculum", "fork")
     """Plant steps over which the ramp takes β from 1 to 0."""
-    action_mode: str = "absolute"
+    action_mode: str = _f("absolute", "network", "network")
     """"absolute" (the network outputs the command) or "incremental" (it outputs Δa)."""
-    action_k: float = 0.4
+    action_k: float = _f(0.4, "network", "state")
     """k of the incremental update a' = clip(a + k·Δa, −1, 1)."""
-    smooth_coef: float = 0.0
+    smooth_coef: float = _f(0.0, "smoothness", "fork")
     """ε of the smoothness loss ε·‖Δa‖² on the policy's mean increment (paper 0.01 for PPO-RAJS-S)."""
-    f2_coef: float = 0.0
+    f2_coef: float = _f(0.0, "smoothness", "fork")
     """λ of a temporal smoothness loss λ·mean_i |μ_i(x̂_t) − μ_i(x_{t−1})| over consecutive steps the
     exploration policy flew in one episode (μ the clamped mean increment; CAPS's temporal term, Mysore et al.
     2021, in F2's L1 form), where x̂_t is the next input with the command the mean policy would have
     applied (`Trainer.deterministic_successor`). With a' = a + k·μ this is F2/k of the mean policy where no
     command saturates, so it targets F2 directly, where ε·‖Δa‖² only shrinks the increments (0: off; a
     deviation from the paper, docs/training.md gives the evidence)."""
-    f2_min_altitude_m: float = 0.0
+    f2_min_altitude_m: float = _f(0.0, "smoothness", "fork")
     """The F2 loss (f2_coef) acts only on steps flown above this altitude (m, the observation's y at step t;
     the others weigh 0 in its mean over all consecutive pairs, so each step above keeps the weight it has
     without the gate); 0: on every step (the seventh run). The eighth run (docs/training.md): 93 % of the F2
     sum is flown above 100 m; gated there, the loss left as many hard touchdowns as without the gate."""
-    f2_max_offset_m: float = 0.0
+    f2_max_offset_m: float = _f(0.0, "smoothness", "fork")
     """The F2 loss (f2_coef) acts only on steps flown within this horizontal distance of the pad (m, the
     observation's hypot(x, z) at step t; the others weigh 0 in its mean over all consecutive pairs, as for
     f2_min_altitude_m, and both gates may be combined); 0: no such gate. The hard touchdowns of generation 3
@@ -167,26 +188,32 @@ class TrainConfig:
     closed in. The ninth run (300 m, docs/training.md): generation 3's success with its p99 touchdown
     speed down from 6.17 to 1.08 m/s (generation 4, policies/ppo-rajs-s-gen4.pt; the shipped policy is the
     mean of that run's checkpoints, python -m train.average)."""
-    reward: str = "terminal"
+    reward: str = _f("terminal", "reward", "state")
     """"terminal" (the paper's: zero until the end, log-proximity on landings) or "track" (PPO-Track)."""
-    track_coef: float = 0.05
+    track_coef: float = _f(0.05, "reward", "fork")
     """Weight per second of flight of the quadratic tracking penalty (reward = "track")."""
-    success_bonus: float = 0.0
+    success_bonus: float = _f(0.0, "reward", "fork")
     """Added to the terminal reward of a successful landing (0: the paper's reward). A deviation: the
     paper's log(1 + p·max e) changes by < 0.1 between 1 and 2 tolerances, so crossing into success
     carries almost no signal; docs/training.md gives the evidence."""
-    constraint_reward: float = 0.0
+    constraint_reward: float = _f(0.0, "reward", "fork")
     """Weight w of w·max(b − Σ_i log(1 + p·e_i), 0) added on landings (0: the paper's reward). The sum over
     the nine constraints sees every constraint, where max e sees only the worst one (a landing tilted 5°
     scores like an upright one while a lateral error dominates); it is largest (b) for a landing on target
     in every constraint, 2.64 with all nine at their tolerance, zero only far outside (all nine beyond
     about 4.8 tolerances, or one beyond about 320)."""
-    early_termination: bool = True
+    early_termination: bool = _f(True, "reward", "state")
     """End episodes from which success is kinematically impossible (y <= y_min(vy))."""
-    torch_threads: int = 2
+    torch_threads: int = _f(2, "runtime", "runtime")
     """torch intra-op threads: 2 of this machine's 2 cores update 1.6× faster than 1 (docs/training.md)."""
-    checkpoint_minutes: float = 5.0
-    """Wall-clock minutes between checkpoints (and one at the end and on SIGINT/SIGTERM)."""
+    checkpoint_steps: int = _f(2_500_000, "runtime", "runtime")
+    """Plant steps between checkpoints: at the end of the first iteration at or past each multiple of it
+    (and at the run's end) the run writes checkpoint.pt and keeps that checkpoint's policy as
+    policies/policy-<global step>.pt, so which checkpoint policies exist does not depend on the machine's
+    speed."""
+    checkpoint_minutes: float = _f(5.0, "runtime", "runtime")
+    """Wall-clock minutes between safety checkpoints (checkpoint.pt only, never a checkpoint policy: what
+    they hold depends on the machine's speed) and one on SIGINT/SIGTERM; 0: none between the step ones."""
 
     def __post_init__(self) -> None:
         def bad(name: str, msg: str) -> None:
@@ -200,7 +227,7 @@ class TrainConfig:
             bad("preset", f"must be one of {PRESETS}, got {self.preset!r}")
         for name in ("num_envs", "rollout_steps", "update_epochs", "minibatch_size", "success_window",
                      "fleet_envs", "snapshots_per_flight",
-                     "anneal_ramp_steps", "torch_threads"):
+                     "anneal_ramp_steps", "torch_threads", "checkpoint_steps"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 bad(name, f"must be a positive integer, got {v!r}")
@@ -274,6 +301,26 @@ class TrainConfig:
 
     def replace(self, **changes: Any) -> "TrainConfig":
         return dataclasses.replace(self, **changes)
+
+
+def fields_where(*, change: str | None = None, section: str | None = None) -> frozenset[str]:
+    """Names of the TrainConfig fields of one change class and/or one section."""
+    return frozenset(f.name for f in dataclasses.fields(TrainConfig)
+                     if (change is None or f.metadata["change"] == change)
+                     and (section is None or f.metadata["section"] == section))
+
+
+RUNTIME_FIELDS = fields_where(change="runtime")
+"""Fields a resumed run may set."""
+FORK_FIELDS = RUNTIME_FIELDS | fields_where(change="fork")
+"""Fields a fork may change."""
+NETWORK_FIELDS = fields_where(change="network")
+"""Fields a warm start (--init) must share with its source run."""
+
+
+def section_of(name: str) -> str:
+    """The section of a TrainConfig field (KeyError for an unknown name)."""
+    return {f.name: f.metadata["section"] for f in dataclasses.fields(TrainConfig)}[name]
 
 
 def preset(name: str, **overrides: Any) -> TrainConfig:

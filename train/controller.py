@@ -1,9 +1,13 @@
 """A policy file flying the plant: the deterministic controller of a trained (or untrained) policy.
 
 Used by `rajs-eval --policy PATH` and as the guide of cascading jump start. Absolute mode: the command
-is the network's clipped output. Incremental mode: the network sees the 13 observations and the applied
+is the network's clipped output. Incremental mode: the network sees the 13 observations and its own last
 command, outputs Δa, and the command becomes clip(a + k·Δa, −1, 1), as the exported C step function does.
-The network runs in float32 torch (the C is checked against its own golden reference elsewhere).
+Like the C, the controller keeps its own command state: reset() sets it to the policy's reset action,
+handover() to the command a guide left (or the reset action, as the policy file says), and nothing the
+plant reports replaces it (under a computation delay the plant applies an older command than the one the
+controller sent, and the C never sees that). The network runs in float32 torch (the C is checked against
+its own golden reference elsewhere).
 """
 
 from __future__ import annotations
@@ -40,6 +44,15 @@ class PolicyController:
         idx = slice(None) if env_indices is None else env_indices
         self.applied[idx] = self.reset_action
 
+    def handover(self, env_indices: np.ndarray | None, command: np.ndarray) -> None:
+        """A guide-to-policy handover in env_indices: the command state becomes the guide's last command
+        (clipped to [−1, 1]) for handover = "guide_command", the reset action for "reset_action"."""
+        idx = slice(None) if env_indices is None else env_indices
+        if self.policy.spec.action_mode.handover == "guide_command":
+            self.applied[idx] = np.clip(np.asarray(command, dtype=np.float64), -1.0, 1.0)
+        else:
+            self.applied[idx] = self.reset_action
+
     def compact(self, keep: np.ndarray) -> None:
         """Keep only the environments `keep` (in that order): the evaluation's batch shrank."""
         self.applied = self.applied[keep]
@@ -53,11 +66,8 @@ class PolicyController:
         with torch.inference_mode():
             return self.module(torch.as_tensor(x, dtype=torch.float32)).double().numpy()[:n]
 
-    def act(self, obs: np.ndarray, applied: np.ndarray | None = None, wind: np.ndarray | None = None) -> np.ndarray:
-        """Commands (N, 4). `applied` (the plant's applied command) replaces the held one if given, so a
-        handover from another controller continues from the command it left (handover = guide_command)."""
-        if applied is not None:
-            self.applied = np.asarray(applied, dtype=np.float64).copy()
+    def act(self, obs: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
+        """Commands (N, 4) from observations (N, 13) and the controller's own command state."""
         y = self.network(obs, self.applied)
         if self.incremental:
             cmd = np.clip(self.applied + self.k * y, -1.0, 1.0)

@@ -77,6 +77,9 @@ class PolicySpec:
     plant_config: dict[str, Any] = field(default_factory=dict)
     name: str = "untrained"
     seed: int | None = None
+    provenance: dict[str, Any] = field(default_factory=dict)
+    """Where the network came from (recipe, stage, seed, plant steps, the sha256 of its guide and init);
+    recorded, never used in computing an action."""
 
     def __post_init__(self) -> None:
         if not self.hidden or not all(isinstance(h, int) and not isinstance(h, bool) and 1 <= h <= 4096
@@ -92,6 +95,8 @@ class PolicySpec:
             raise ValueError(f"name: need at most 64 characters from [A-Za-z0-9_ .:/+=-], got {self.name!r}")
         if self.seed is not None and (isinstance(self.seed, bool) or not isinstance(self.seed, int)):
             raise ValueError(f"seed: must be an integer or null, got {self.seed!r}")
+        if not isinstance(self.provenance, dict):
+            raise ValueError("provenance: must be a mapping")
         if not isinstance(self.plant_config, dict):
             raise ValueError("plant_config: must be a mapping (PlantConfig.to_dict())")
 
@@ -114,6 +119,7 @@ class PolicySpec:
             "obs_names": list(OBS_NAMES) + ([f"applied_{n}" for n in ACT_NAMES] if am.incremental else []),
             "act_names": list(ACT_NAMES),
             "plant_config": self.plant_config,
+            **({"provenance": self.provenance} if self.provenance else {}),
         }
 
     @classmethod
@@ -124,7 +130,8 @@ class PolicySpec:
                    action_mode=ActionMode(mode=am["mode"], k=float(am["k"]),
                                           reset_action=tuple(float(v) for v in am["reset_action"]),
                                           handover=am["handover"]),
-                   plant_config=d["plant_config"], name=d.get("name", ""), seed=d.get("seed"))
+                   plant_config=d["plant_config"], name=d.get("name", ""), seed=d.get("seed"),
+                   provenance=d.get("provenance", {}))
         if d["obs_dim"] != spec.obs_dim or d["act_dim"] != ACT_DIM:
             raise ValueError(f"obs_dim/act_dim {d['obs_dim']}/{d['act_dim']} disagree with the action mode "
                              f"(expected {spec.obs_dim}/{ACT_DIM})")

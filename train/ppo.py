@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,6 +46,14 @@ from .controller import PolicyController
 # Training episodes draw their initial states from this plant seed offset + the run seed, so that the
 # evaluation seeds users pick (0, 1, 2, ...) are never seen in training.
 TRAIN_SEED_OFFSET = 1_000_000
+
+
+def guide_path(cfg: TrainConfig, base_dir: str | Path | None) -> Path | None:
+    """The guide policy file of a guide = "policy" run: cfg.guide_policy, relative to base_dir if relative."""
+    if cfg.guide != "policy":
+        return None
+    p = Path(cfg.guide_policy)
+    return p if p.is_absolute() or base_dir is None else Path(base_dir) / p
 
 
 # ------------------------------------------------------------------------------------ networks
@@ -262,7 +271,7 @@ class GuideFleet:
         self.targets = np.zeros((self.g, self.k), dtype=np.int64)     # handover step per point (time)
         self.taus = np.zeros((self.g, self.k))                        # handover time to go per point
         self.pending = np.zeros((self.g, self.k), dtype=bool)         # points not yet emitted
-        self.guide = PolicyController(pf.load(cfg.guide_policy), self.g) if cfg.guide == "policy" else None
+        self.guide = PolicyController(pf.load(trainer.guide_file), self.g) if cfg.guide == "policy" else None
         self.queue: dict[str, np.ndarray] = {}
         self.guide_only = 0
         self.steps_flown = 0
@@ -319,7 +328,7 @@ class GuideFleet:
             self.pending &= ~due
         g = self.g
         if self.guide is not None:
-            _, _, term, trunc, _ = core.step(self.guide.act(obs, applied=core.applied))
+            _, _, term, trunc, _ = core.step(self.guide.act(obs))
         else:
             _, _, term, trunc, _ = core.step(np.zeros((g, ACTION_DIM)), use_baseline=np.ones(g, dtype=bool))
         self.steps_flown += g
@@ -334,8 +343,13 @@ class GuideFleet:
 class Trainer:
     """Holds the plant, the agent and every piece of state a checkpoint must restore."""
 
-    def __init__(self, cfg: TrainConfig, plant: PlantConfig | None = None, device: str = "cpu") -> None:
+    def __init__(self, cfg: TrainConfig, plant: PlantConfig | None = None, device: str = "cpu",
+                 base_dir: str | Path | None = None) -> None:
+        """base_dir: the folder a relative cfg.guide_policy is read from (the run folder); default: the
+        working directory."""
         self.cfg = cfg
+        self.guide_file = guide_path(cfg, base_dir)
+        self.provenance: dict = {}        # recipe, stage, seed and the guide's and init's sha256 (recorded)
         self.device = torch.device(device)
         plant = plant if plant is not None else PlantConfig()
         if cfg.early_termination != plant.termination.early_termination:
@@ -361,7 +375,7 @@ class Trainer:
         self.guide = None
         self.use_fleet = cfg.guide != "none" and cfg.guide_fleet
         if cfg.guide == "policy" and not self.use_fleet:
-            self.guide = PolicyController(pf.load(cfg.guide_policy), cfg.num_envs)
+            self.guide = PolicyController(pf.load(self.guide_file), cfg.num_envs)
         n = cfg.num_envs
         self.plant_seed = TRAIN_SEED_OFFSET + cfg.seed
         self.core = RocketCore(self.plant, n)
@@ -444,7 +458,7 @@ class Trainer:
             if cfg.guide == "baseline":
                 use_baseline = ~flying
             elif self.guide is not None:              # a policy guide flying its prefix in this core
-                g = self.guide.act(obs, applied=core.applied)
+                g = self.guide.act(obs)
                 cmd = np.where(flying[:, None], cmd, g)
             _, reward, terminated, truncated, info = core.step(cmd, use_baseline=use_baseline)
             if self.track_ref is not None:
@@ -702,7 +716,8 @@ class Trainer:
         spec = pf.PolicySpec(hidden=tuple(cfg.hidden), activation="tanh", obs_clip=cfg.obs_clip, action_clip=1.0,
                              action_mode=am, plant_config=self.plant.replace(
                                  termination={"early_termination": False}).to_dict(),
-                             name=name or cfg.preset, seed=None)
+                             name=name or cfg.preset, seed=None,
+                             provenance={**self.provenance, "plant_steps": self.global_step})
         lins = [m for m in self.agent.actor_mean if isinstance(m, nn.Linear)]
         return pf.Policy(spec=spec,
                          weights=tuple(l.weight.detach().cpu().float().clone() for l in lins),

@@ -1,0 +1,263 @@
+"""Recipes (train/recipe.py): the smoke recipe end to end from a folder outside the checkout, resume after a
+kill mid-stage (the same metrics and policy bytes as the uninterrupted run), --from/--init and --until,
+bad recipes refused before any work naming file, stage and key, guides checked by sha256, checkpoint
+policies at the same plant steps whatever the machine's speed, and the shipped recipe's own checks."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import os
+import shutil
+import signal
+from pathlib import Path
+
+import pytest
+
+from train import checkpoint as ckpt
+from train import policy as pf
+from train import recipe as R
+from train.cli import main as train_main
+from train.ppo import Trainer
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "recipes" / "smoke.toml"
+SHIPPED = ROOT / "recipes" / "ppo-rajs-s.toml"
+STAGES = ("rajs", "rajs-fork", "pick", "cascade", "mean")
+TIME_COLUMNS = ("time/rollout_s", "time/update_s", "time/wall_s", "charts/SPS")
+
+
+def _rows(run: Path) -> list[dict]:
+    with open(run / "metrics.csv", newline="") as f:
+        return [{k: v for k, v in r.items() if k not in TIME_COLUMNS} for r in csv.DictReader(f)]
+
+
+def _outputs(out: Path) -> dict[str, bytes]:
+    """Every policy file a recipe folder holds, by path relative to it."""
+    return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*.pt"))
+            if "inputs" not in p.parts and p.name != "checkpoint.pt"}
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory) -> Path:
+    """The smoke recipe run once, uninterrupted, from a folder outside the checkout."""
+    here = tmp_path_factory.mktemp("elsewhere")
+    cwd = os.getcwd()
+    os.chdir(here)
+    try:
+        assert train_main(["--recipe", str(SMOKE), "--seed", "0", "--out", "run", "--no-progress"]) == 0
+    finally:
+        os.chdir(cwd)
+    return here / "run"
+
+
+def test_the_smoke_recipe_runs_every_stage_kind_with_provenance(smoke_run: Path) -> None:
+    for stage in STAGES:
+        assert (smoke_run / stage / "policy.pt").is_file(), stage
+    recipe_sha = hashlib.sha256(SMOKE.read_bytes()).hexdigest()
+    mean = pf.load(smoke_run / "mean" / "policy.pt")
+    assert mean.spec.provenance["recipe_sha256"] == recipe_sha and mean.spec.provenance["stage"] == "mean"
+    assert mean.spec.provenance["sources"] == [p.name for p in sorted((smoke_run / "cascade" / "policies").glob("*.pt"))][-2:]
+    cascade = pf.load(smoke_run / "cascade" / "policy.pt").spec.provenance
+    # the guide is the select stage's output, the init the fork stage's final checkpoint: by sha256
+    assert cascade["guide_sha256"] == hashlib.sha256((smoke_run / "pick" / "policy.pt").read_bytes()).hexdigest()
+    assert cascade["init_sha256"] == hashlib.sha256((smoke_run / "rajs-fork" / "checkpoint.pt").read_bytes()).hexdigest()
+    assert cascade["seed"] == 0 and cascade["plant_steps"] == ckpt.load(smoke_run / "cascade" / "checkpoint.pt").global_step
+    chosen = json.loads((smoke_run / "pick" / "selection.json").read_text())["chosen"]
+    assert pf.load(smoke_run / "pick" / "policy.pt").spec.provenance["selected_from"] == chosen
+    # the fork continues its source's global step; no absolute path anywhere in a run folder's records
+    fork = json.loads((smoke_run / "rajs-fork" / "config.json").read_text())
+    assert fork["forked_from"]["stage"] == "rajs"
+    assert fork["forked_from"]["global_step"] == ckpt.load(smoke_run / "rajs" / "checkpoint.pt").global_step
+    for cfg in smoke_run.glob("*/config.json"):
+        text = cfg.read_text()
+        assert str(smoke_run) not in text and str(ROOT) not in text, cfg
+    # each stage is a run folder rajs-train --resume accepts (the recipe's guide is inside the folder)
+    assert json.loads((smoke_run / "cascade" / "config.json").read_text())["train_config"]["guide_policy"] == "guide.pt"
+
+
+def _run_interrupted(tmp_path: Path, monkeypatch, stage_iterations: int, how: str) -> Path:
+    """Run the smoke recipe, dying at the given iteration of the fork stage (counting from its start)."""
+    out = tmp_path / "b"
+    real = Trainer.iterate
+    calls = {"n": 0}
+
+    def iterate(self):
+        if self.cfg.rollout_steps == 12:           # the fork stage
+            calls["n"] += 1
+            if calls["n"] == stage_iterations:
+                if how == "sigterm":
+                    os.kill(os.getpid(), signal.SIGTERM)
+                else:
+                    raise RuntimeError("killed")    # like kill -9: no final checkpoint is written
+        return real(self)
+
+    monkeypatch.setattr(Trainer, "iterate", iterate)
+    if how == "sigterm":
+        assert train_main(["--recipe", str(SMOKE), "--seed", "0", "--out", str(out), "--no-progress"]) == 128 + signal.SIGTERM
+    else:
+        with pytest.raises(RuntimeError, match="killed"):
+            train_main(["--recipe", str(SMOKE), "--seed", "0", "--out", str(out), "--no-progress"])
+    monkeypatch.setattr(Trainer, "iterate", real)
+    assert not (out / "mean").exists()
+    return out
+
+
+@pytest.mark.parametrize("how", ["kill", "sigterm"])
+def test_resume_after_a_kill_mid_stage_gives_the_uninterrupted_results(smoke_run, tmp_path, monkeypatch, how) -> None:
+    out = _run_interrupted(tmp_path, monkeypatch, 9, how)
+    assert train_main(["--resume", str(out), "--no-progress"]) == 0
+    for stage in ("rajs", "rajs-fork", "cascade"):
+        assert _rows(out / stage) == _rows(smoke_run / stage), stage
+    assert _outputs(out) == _outputs(smoke_run)
+
+
+def test_checkpoint_policies_land_at_the_same_plant_steps_on_a_slow_machine(smoke_run, tmp_path, monkeypatch) -> None:
+    # a machine so slow that every iteration takes an hour: safety checkpoints after each one, but the
+    # checkpoint policies (what select and average see) are the same files
+    import train.cli as cli
+    clock = {"t": 0.0}
+
+    def slow() -> float:
+        clock["t"] += 3600.0
+        return clock["t"]
+
+    monkeypatch.setattr(cli.time, "perf_counter", slow)
+    out = tmp_path / "slow"
+    assert train_main(["--recipe", str(SMOKE), "--seed", "0", "--out", str(out), "--no-progress"]) == 0
+    assert _outputs(out) == _outputs(smoke_run)
+
+
+def test_from_with_init_and_until_run_part_of_the_recipe(smoke_run, tmp_path, capsys) -> None:
+    out = tmp_path / "part"
+    assert train_main(["--recipe", str(SMOKE), "--seed", "0", "--out", str(out), "--no-progress",
+                       "--from", "rajs-fork", "--init", str(smoke_run / "rajs"), "--until", "pick"]) == 0
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["inputs", "pick", "rajs-fork"]
+    assert _rows(out / "rajs-fork") == _rows(smoke_run / "rajs-fork")
+    for stage in ("rajs-fork", "pick"):
+        assert (out / stage / "policy.pt").read_bytes() == (smoke_run / stage / "policy.pt").read_bytes()
+    # the init checkpoint was copied into the recipe folder; --resume (and a later --until) go on from there
+    assert train_main(["--resume", str(out), "--until", "cascade", "--no-progress"]) == 0
+    assert (out / "cascade" / "policy.pt").read_bytes() == (smoke_run / "cascade" / "policy.pt").read_bytes()
+    # an --init checkpoint that is not the stage the --from stage forks from is refused before any work
+    capsys.readouterr()
+    bad = tmp_path / "bad"
+    assert train_main(["--recipe", str(SMOKE), "--seed", "0", "--out", str(bad), "--no-progress",
+                       "--from", "rajs-fork", "--init", str(smoke_run / "cascade")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not a checkpoint of stage rajs" in err and not bad.exists()
+    # another seed's checkpoint is refused too
+    assert train_main(["--recipe", str(SMOKE), "--seed", "1", "--out", str(bad), "--no-progress",
+                       "--from", "rajs-fork", "--init", str(smoke_run / "rajs")]) == 2
+    assert "seed" in capsys.readouterr().err and not bad.exists()
+    # --from a stage whose source is skipped, without --init
+    assert train_main(["--recipe", str(SMOKE), "--seed", "0", "--out", str(bad), "--no-progress",
+                       "--from", "rajs-fork"]) == 2
+    assert "--init" in capsys.readouterr().err and not bad.exists()
+
+
+def _mutate(text: str, old: str, new: str) -> str:
+    assert old in text, old
+    return text.replace(old, new, 1)
+
+
+BAD = [
+    ("unknown key", ('name = "rajs"\nkind = "train"', 'name = "rajs"\nkind = "train"\nsped = 3'), ("rajs", "sped")),
+    ("unknown top-level key", ('name = "smoke"', 'name = "smoke"\nrecipie = 1'), ("recipie",)),
+    ("field in the wrong section", ("[stage.ppo]\nnum_envs = 16", "[stage.reward]\nnum_envs = 16"), ("rajs", "reward.num_envs")),
+    ("unknown field", ("minibatch_size = 32\nupdate_epochs = 2\n[stage.network]\nhidden = [16, 16]\n[stage.curriculum]\nfleet_envs = 8\n[stage.runtime]\ntorch_threads = 1\n\n[[stage]]\nname = \"rajs-fork\"",
+                        "minibatch_size = 32\nupdate_epochs = 2\nlearnin_rate = 1\n[stage.network]\nhidden = [16, 16]\n[stage.curriculum]\nfleet_envs = 8\n[stage.runtime]\ntorch_threads = 1\n\n[[stage]]\nname = \"rajs-fork\""),
+     ("rajs", "ppo.learnin_rate")),
+    ("invalid value", ("learning_rate = 1e-4", "learning_rate = -1.0"), ("rajs-fork", "ppo.learning_rate")),
+    ("a fork changing the state", ("learning_rate = 1e-4", "num_envs = 32"), ("rajs-fork", "ppo.num_envs")),
+    ("bad stage reference", ('guide = "pick"', 'guide = "pik"'), ("cascade", "guide", "pik")),
+    ("a reference to a later stage", ('fork = "rajs"', 'fork = "cascade"'), ("rajs-fork", "fork", "cascade")),
+    ("a cycle (a stage naming itself)", ('init = "rajs-fork"', 'init = "cascade"'), ("cascade", "init")),
+    ("select from a select stage", ('from = "cascade"', 'from = "pick"'), ("mean", "from")),
+    ("validation on an evaluation seed", ("validation_seed = 1", "validation_seed = 0"), ("pick", "validation_seed")),
+    ("two names", ('name = "cascade"', 'name = "pick"'), ("pick", "name")),
+    ("missing steps", ("steps = 600\n", ""), ("cascade", "steps")),
+    ("missing file", ('guide = "pick"', 'guide = { file = "policies/nowhere.pt", sha256 = "' + "0" * 64 + '" }'),
+     ("cascade", "guide", "policies/nowhere.pt")),
+    ("hash mismatch", ('guide = "pick"', 'guide = { file = "policies/untrained.pt", sha256 = "' + "0" * 64 + '" }'),
+     ("cascade", "guide", "sha256", "policies/untrained.pt")),
+    ("absolute file", ('guide = "pick"', 'guide = { file = "/etc/passwd", sha256 = "' + "0" * 64 + '" }'),
+     ("cascade", "guide", "absolute")),
+]
+
+
+@pytest.mark.parametrize("what,edit,needles", BAD, ids=[b[0] for b in BAD])
+def test_bad_recipes_are_refused_before_any_work_naming_file_stage_and_key(what, edit, needles, tmp_path, capsys) -> None:
+    rdir = tmp_path / "recipes"
+    rdir.mkdir()
+    (tmp_path / "policies").mkdir()
+    shutil.copy(ROOT / "policies" / "untrained.pt", tmp_path / "policies" / "untrained.pt")
+    bad = rdir / "bad.toml"
+    bad.write_text(_mutate(SMOKE.read_text(), *edit))
+    out = tmp_path / "out"
+    assert train_main(["--recipe", str(bad), "--seed", "0", "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("rajs-train: error: ") and "Traceback" not in err, err
+    for n in (*needles,) + (("bad.toml",) if what != "unknown top-level key" else ("bad.toml",)):
+        assert n in err, (n, err)
+    assert not out.exists()
+
+
+def test_a_guide_file_is_used_only_with_its_sha256_and_a_swapped_guide_is_refused_on_resume(tmp_path, capsys) -> None:
+    rdir = tmp_path / "recipes"
+    rdir.mkdir()
+    (tmp_path / "policies").mkdir()
+    guide = tmp_path / "policies" / "g.pt"
+    pf.save(pf.untrained(pf.PolicySpec(hidden=(16, 16), action_mode=pf.ActionMode("incremental", 0.4, (0, 0, 0, -1.0))), 0), guide)
+    h = hashlib.sha256(guide.read_bytes()).hexdigest()
+    text = SMOKE.read_text().split("[[stage]]\nname = \"mean\"")[0]
+    text = _mutate(text, 'guide = "pick"', f'guide = {{ file = "policies/g.pt", sha256 = "{h}" }}')
+    (rdir / "g.toml").write_text(text)
+    out = tmp_path / "out"
+    assert train_main(["--recipe", str(rdir / "g.toml"), "--seed", "0", "--out", str(out), "--no-progress",
+                       "--from", "cascade", "--init", str(_fork_checkpoint(tmp_path, rdir / "g.toml"))]) == 0
+    assert pf.load(out / "cascade" / "policy.pt").spec.provenance["guide_sha256"] == h
+    # the stage's copy of its guide swapped for another network: the stage's checkpoint refuses it
+    other = pf.untrained(pf.PolicySpec(hidden=(16, 16), action_mode=pf.ActionMode("incremental", 0.4, (0, 0, 0, -1.0))), 1)
+    pf.save(other, out / "cascade" / "guide.pt")
+    with pytest.raises(ckpt.CheckpointError, match="sha256"):
+        ckpt.load(out / "cascade" / "checkpoint.pt")
+
+
+def _fork_checkpoint(tmp_path: Path, recipe: Path) -> Path:
+    """rajs-fork's checkpoint of a recipe (the smoke recipe's first two stages)."""
+    out = tmp_path / "src"
+    assert train_main(["--recipe", str(recipe), "--seed", "0", "--out", str(out), "--no-progress",
+                       "--until", "rajs-fork"]) == 0
+    return out / "rajs-fork" / "checkpoint.pt"
+
+
+def test_usage_mistakes_of_the_recipe_options(tmp_path, capsys) -> None:
+    for argv, needle in ((["--recipe", str(SMOKE), "--seed", "0"], "--out"),
+                         (["--recipe", str(SMOKE), "--out", str(tmp_path / "o"), "--set", "gamma=0.9"], "--set"),
+                         (["--until", "rajs", "--out", str(tmp_path / "o")], "--recipe"),
+                         (["--recipe", str(SMOKE), "--out", str(tmp_path / "o"), "--until", "nope"], "nope"),
+                         (["--recipe", str(SMOKE), "--out", str(tmp_path / "o"), "--from", "mean", "--until", "rajs"], "--until"),
+                         (["--recipe", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o")], "none.toml")):
+        assert train_main([*argv, "--no-progress"]) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and needle in err, (argv, err)
+        assert not (tmp_path / "o").exists()
+
+
+def test_the_shipped_recipe_is_the_committed_cascade() -> None:
+    recipe = R.load(SHIPPED)
+    assert [s.kind for s in recipe.stages] == ["train"] * 5 + ["select", "train", "train", "average"]
+    # the committed starting checkpoint is the recipe's gen2 stage (every non-runtime field equal), and the
+    # last stage's plan resolves from it: its guide (gen2's, generation 1) is the published file
+    start = ROOT / "policies" / "checkpoints" / "ppo-rajs-s-gen2-s0.pt"
+    R._check_made_by(recipe, "gen2", 0, start)
+    p = R.plan(recipe, 0, Path("/nonexistent-out"), "gen4", None, start)
+    assert p.run == ["gen4", "ppo-rajs-s"] and p.outputs["gen1"] == ROOT / "policies" / "ppo-rajs-s-gen1.pt"
+    # every published file matches its sha256
+    for st in recipe.stages:
+        if st.published is not None:
+            assert ckpt.sha256(recipe.root / st.published.file) == st.published.sha256, st.name
+    with pytest.raises(R.RecipeError, match="seed"):
+        R._check_made_by(recipe, "gen2", 1, start)
