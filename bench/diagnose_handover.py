@@ -45,8 +45,8 @@ def main() -> None:
     if a.beta is not None:
         tr.beta = a.beta
     tr.fleet.queue = {}
-    tr.fleet._start(np.arange(tr.fleet.g))            # fresh flights at this β
-    snap = tr.fleet.pop(a.episodes)
+    tr.fleet.start(np.arange(tr.fleet.g), tr.beta)    # fresh flights at this β
+    snap = tr.fleet.pop(a.episodes, tr.beta)
     plant = tr.plant.replace(termination={"early_termination": False})
     ctl = PolicyController(tr.policy(), a.episodes)
     pol_core, gd_core = RocketCore(plant, a.episodes), RocketCore(plant, a.episodes)

@@ -24,7 +24,7 @@ rajs-eval --policy baseline --episodes "$EPISODES" --seed 0 --no-wind --json run
 banner "evaluate the baseline with nominal-aerodynamics feed-forward, told the true wind -> runs/baseline_ff.json"
 rajs-eval --policy baseline-ff --episodes "$EPISODES" --seed 0 --json runs/baseline_ff.json --no-progress
 
-banner "evaluate the PPO-RAJS policy (policies/ppo-rajs.pt, the cascade's first stage; see docs/training.md) -> runs/ppo_rajs.json"
+banner "evaluate the PPO-RAJS policy (policies/ppo-rajs.pt, the cascade's first stage; recipes/ppo-rajs-s.toml) -> runs/ppo_rajs.json"
 rajs-eval --policy policies/ppo-rajs.pt --episodes "$EPISODES" --seed 0 --json runs/ppo_rajs.json --no-progress --workers 2
 banner "evaluate the shipped PPO-RAJS-S policy (policies/ppo-rajs-s.pt, the exporter's default) -> runs/ppo_rajs_s.json"
 rajs-eval --policy policies/ppo-rajs-s.pt --episodes "$EPISODES" --seed 0 --json runs/ppo_rajs_s.json --no-progress --workers 2
@@ -84,8 +84,9 @@ PPO-RAJS-S: a cascade (PPO-RAJS with the PID guide; PPO-RAJS-S generation 1 with
   the pad), 424.4 M plant steps; the shipped file is the mean network of generation 4's 15 checkpoints
   (python -m train.average): 95.9 % of 10,000 held-out starts (paper 97.4 %) at mean F2 0.46x
   PPO-RAJS's, p99 touchdown speed 0.79 m/s; what still fails is the strongest wind (about 88 % at
-  12.5-15 m/s) and the largest offsets; docs/training.md has where it stands and why (generation 4's
-  best single checkpoint, policies/ppo-rajs-s-gen4.pt: 94.3 % at F2 0.43x).
+  12.5-15 m/s) and the largest offsets (generation 4's best single checkpoint,
+  policies/ppo-rajs-s-gen4.pt: 94.3 % at F2 0.43x). One command remakes it:
+  rajs-train --recipe recipes/ppo-rajs-s.toml --seed 0 --out RUN (docs/training.md, "Reproduce a result").
 PPO-RAJS: the cascade's first stage and guide (about 30 %).
 Files: statistics runs/baseline.json, runs/baseline_no_wind.json, runs/baseline_ff.json, runs/ppo_rajs.json, runs/ppo_rajs_s.json,
   runs/c_loop.json, runs/pil_loop.json, runs/golden_loop.json;

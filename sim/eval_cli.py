@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 
@@ -137,6 +138,20 @@ def write_json_atomic(path: str, data: dict) -> None:
     atomic_write(path, lambda f: f.write((json.dumps(data, indent=2) + "\n").encode()), suffix=".json")
 
 
+def policy_file_of(name: str) -> str | None:
+    """The file a --policy string names (PATH, golden:PATH), or None (a built-in, c:DIR, pil:DIR)."""
+    if name in POLICIES or name.startswith(("c:", "pil:")):
+        return None
+    path = name.partition(":")[2] if name.startswith("golden:") else name
+    return path if os.path.isfile(path) else None
+
+
+def sha256_file(path: str) -> str:
+    import hashlib
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
 def _resolve(name: str, cfg: PlantConfig, resolve, flag: str):
     if name in POLICIES:
         return POLICIES[name]
@@ -200,6 +215,9 @@ def main(argv: list[str] | None = None, resolve=None) -> int:
     elapsed = time.perf_counter() - t0
     stats = acc.to_dict()
     stats["policy"] = args.policy
+    policy_file = policy_file_of(args.policy)
+    if policy_file is not None:
+        stats["policy_sha256"] = sha256_file(policy_file)
     stats["seed"] = args.seed
     stats["wind"] = cfg.wind.enabled
     stats["plant"] = plant_options(cfg)

@@ -17,8 +17,9 @@ from train import checkpoint as ckpt
 from train import policy as pf
 from train.cli import main as train_main
 from train.config import TrainConfig, TrainConfigError, preset
-from train.ppo import (RunningMeanStd, Trainer, adapt_kl_coef, anneal_beta, clipped_surrogate,
-                       consecutive_pairs, gae, sample_guide_steps, temporal_smoothness)
+from train.curriculum import anneal_beta, sample_guide_steps
+from train.ppo import (RunningMeanStd, Trainer, adapt_kl_coef, clipped_surrogate, consecutive_pairs, gae,
+                       temporal_smoothness)
 
 TINY = dict(num_envs=16, rollout_steps=8, hidden=(16, 16), minibatch_size=32, update_epochs=2, torch_threads=1,
             fleet_envs=8)

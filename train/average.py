@@ -9,7 +9,7 @@ Generalization") applied after the fact to the policies a run saved at its check
 checkpoints lie in one basin but each sits at a different point of PPO's noisy walk: the ninth run's last
 ten checkpoints succeed in 0.9345-0.9525 of the same 2,000 episodes of seed 1, and the mean network of
 all 15 of its checkpoints in 0.9586 of 10,000 episodes of seed 1, against 0.9464 for the best single
-checkpoint on the same episodes (docs/training.md, "the tenth run"). How the mean is taken: every file
+checkpoint on the same episodes (docs/experiments/14-tenth-run-checkpoint-averaging.md). How the mean is taken: every file
 computes W0·(x − m)/s + b0 in its first layer with its own running normalizer (m, s), so each is first
 folded into the layer (W0/s, b0 − W0·m/s), the folded layers and all later layers are averaged (float64,
 then float32), and the mean first layer is unfolded again with the LAST file's normalizer, which the

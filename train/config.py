@@ -5,18 +5,18 @@ Every benchmark method of the paper is a preset of the same trainer, not a copy 
 - `paper`      the paper's hyperparameter table as written (RLlib naming: 30 SGD epochs over a 20,000-step
                batch with RLlib's default minibatch of 128, an adaptive KL penalty with target 0.01,
                entropy 0.007; RAJS with H̄ = 18 s, P_thresh = 0.3, α = 1/1500). Kept for comparison;
-               it costs more than a day of this machine per 10⁸ steps (docs/training.md).
+               it costs more than a day of a 2-core machine per 10⁸ steps.
 - `ppo`        no guide: the policy flies every episode from the top.
 - `ppo-track`  no guide; a shaped quadratic reward for tracking the baseline's reference trajectory
                (its vy(y) profile and its lateral velocity reference −r/τ) on top of the terminal reward.
 - `ppo-jsrl`   JSRL-Random: guide horizon H ~ U(0, H̄), no annealing (β stays 1).
 - `ppo-rajs`   Random Annealing Jump Start: handover on the guide's time to go τ ~ U(0, τ̄(β)), β annealed
                to 0 on the success rate; incremental actions; a success bonus and the constraint sum
-               added to the landing reward (deviations, each with its evidence in docs/training.md).
+               added to the landing reward (deviations, each with its evidence in docs/experiments/).
 - `ppo-rajs-s` cascading jump start: a trained PPO-RAJS policy (`--guide`) is the guide, the actions are
                increments a' = clip(a + k·Δa, −1, 1) and ε·‖Δa‖² is added to the policy loss.
 
-All but `paper` share the speed-oriented settings measured in docs/training.md (batch of about 2 × 10⁴
+All but `paper` share speed-oriented settings (batch of about 2 × 10⁴
 plant steps per iteration, 4 epochs, minibatch 1,024, early stop on approximate KL).
 """
 
@@ -90,15 +90,14 @@ class TrainConfig:
     kl_mode: str = _f("early_stop", "ppo", "fork")
     """"early_stop": stop the epochs once the approximate KL at the end of an epoch exceeds 1.5 × target_kl
     (CleanRL's reading); "early_stop_minibatch": check before every gradient step instead (SB3's), which
-    bounds what one epoch can move a policy whose std has shrunk (at std 0.03 one epoch of lr 2e-4 reached
-    KL 7-16 and took ppo-rajs-s from 0.77 to 0.00 success in 4.5 M steps, docs/training.md);
+    bounds what one epoch can move a policy whose std has shrunk;
     "adaptive_penalty": add kl_coef·KL(old‖new) to the loss and adapt kl_coef (RLlib's reading of kl_target)."""
     target_kl: float = _f(0.01, "ppo", "fork")
     """The KL target of either mode."""
     kl_coef_init: float = _f(0.2, "ppo", "state")
     """Initial KL penalty coefficient (adaptive_penalty; RLlib's default)."""
     ent_coef: float = _f(0.0, "ppo", "fork")
-    """Entropy bonus coefficient (paper 0.007; 0 learned faster in the pilot, see docs/training.md)."""
+    """Entropy bonus coefficient (the paper's 0.007; 0 by default, docs/experiments/ gives the evidence)."""
     vf_coef: float = _f(0.5, "ppo", "fork")
     """Value-loss weight."""
     max_grad_norm: float = _f(0.5, "ppo", "fork")
@@ -117,7 +116,7 @@ class TrainConfig:
     """Path of the guide policy file when guide = "policy"."""
     guide_horizon_max_s: float = _f(30.0, "curriculum", "fork")
     """H̄ in seconds of flight: H ~ U(0, H̄·β) per episode. Flights here last 25-28 s, so H̄ = 30 s lets the
-    curriculum start at touchdown; the paper's 18 leaves the policy at least the last 8 s (docs/training.md)."""
+    curriculum start at touchdown; the paper's 18 leaves the policy at least the last 8 s."""
     guide_fleet: bool = _f(True, "curriculum", "state")
     """Fly the guide in a separate fleet that leaves snapshots_per_flight handover snapshots per flight, and
     start the training episodes from them (same handover distribution, K-fold fewer guide steps); False:
@@ -136,17 +135,15 @@ class TrainConfig:
     """β_f for handover = "time_to_go": below it, a share 1 − β/β_f of the episodes is flown whole by the
     policy (the rest hands over at τ ~ U(0, τ̄(β)) as above), so the episodes reach Table I's whole flights
     gradually instead of all at once at β = 0 (where τ ~ U(0, H̄) still hands most of them over
-    mid-flight). 0: off (the jump at β = 0; docs/training.md, the fourth run)."""
+    mid-flight). 0: off (all whole flights at once at β = 0)."""
     full_flight_share: float = _f(0.0, "curriculum", "fork")
     """For handover = "time_to_go": a share of the episodes flown whole by the policy at every β (drawn
     independently of full_flight_beta's), so a learner warm-started from a policy that already flies whole
     descents (rajs-train --init) keeps the early flight in its batch while the curriculum trains the end
-    (without it the early flight is forgotten: docs/training.md, the fifth run). 0: off."""
+    (without it the early flight drops out of the batch and is forgotten). 0: off."""
     high_wind_share: float = _f(0.0, "curriculum", "fork")
     """Share of the training episodes whose mean wind speed is re-drawn from U(high_wind_min_mps, the
-    plant's maximum), heading kept: more practice where the unobserved wind costs precision (the fifth
-    run's policy, ppo-rajs-s-gen1.pt, lands 94-98 % of the starts below 10 m/s and 14 % at 12.5-15 m/s;
-    trained on from it with 0.5, 87 % there and 95.3 % overall: docs/training.md, the sixth run).
+    plant's maximum), heading kept: more practice where the unobserved wind costs precision.
     Evaluation keeps the plant's U(min, max). 0: off (the plant's draw for every episode)."""
     high_wind_min_mps: float = _f(10.0, "curriculum", "fork")
     """Lower bound of the re-drawn wind speed of high_wind_share's episodes."""
@@ -173,21 +170,16 @@ class TrainConfig:
     2021, in F2's L1 form), where x̂_t is the next input with the command the mean policy would have
     applied (`Trainer.deterministic_successor`). With a' = a + k·μ this is F2/k of the mean policy where no
     command saturates, so it targets F2 directly, where ε·‖Δa‖² only shrinks the increments (0: off; a
-    deviation from the paper, docs/training.md gives the evidence)."""
+    deviation from the paper)."""
     f2_min_altitude_m: float = _f(0.0, "smoothness", "fork")
     """The F2 loss (f2_coef) acts only on steps flown above this altitude (m, the observation's y at step t;
     the others weigh 0 in its mean over all consecutive pairs, so each step above keeps the weight it has
-    without the gate); 0: on every step (the seventh run). The eighth run (docs/training.md): 93 % of the F2
-    sum is flown above 100 m; gated there, the loss left as many hard touchdowns as without the gate."""
+    without the gate); 0: on every step."""
     f2_max_offset_m: float = _f(0.0, "smoothness", "fork")
     """The F2 loss (f2_coef) acts only on steps flown within this horizontal distance of the pad (m, the
     observation's hypot(x, z) at step t; the others weigh 0 in its mean over all consecutive pairs, as for
-    f2_min_altitude_m, and both gates may be combined); 0: no such gate. The hard touchdowns of generation 3
-    are crashes of the far starts (bench/touchdown_tail.py: none below 400 m of initial offset); the gate is on
-    the offset at step t, not the start's |r0|, so a far start's divert is left out of the loss until it has
-    closed in. The ninth run (300 m, docs/training.md): generation 3's success with its p99 touchdown
-    speed down from 6.17 to 1.08 m/s (generation 4, policies/ppo-rajs-s-gen4.pt; the shipped policy is the
-    mean of that run's checkpoints, python -m train.average)."""
+    f2_min_altitude_m, and both gates may be combined), so a far start's divert is left out of the loss
+    until it has closed in; 0: no such gate."""
     reward: str = _f("terminal", "reward", "state")
     """"terminal" (the paper's: zero until the end, log-proximity on landings) or "track" (PPO-Track)."""
     track_coef: float = _f(0.05, "reward", "fork")
@@ -195,7 +187,7 @@ class TrainConfig:
     success_bonus: float = _f(0.0, "reward", "fork")
     """Added to the terminal reward of a successful landing (0: the paper's reward). A deviation: the
     paper's log(1 + p·max e) changes by < 0.1 between 1 and 2 tolerances, so crossing into success
-    carries almost no signal; docs/training.md gives the evidence."""
+    carries almost no signal."""
     constraint_reward: float = _f(0.0, "reward", "fork")
     """Weight w of w·max(b − Σ_i log(1 + p·e_i), 0) added on landings (0: the paper's reward). The sum over
     the nine constraints sees every constraint, where max e sees only the worst one (a landing tilted 5°
@@ -205,7 +197,7 @@ class TrainConfig:
     early_termination: bool = _f(True, "reward", "state")
     """End episodes from which success is kinematically impossible (y <= y_min(vy))."""
     torch_threads: int = _f(2, "runtime", "runtime")
-    """torch intra-op threads: 2 of this machine's 2 cores update 1.6× faster than 1 (docs/training.md)."""
+    """torch intra-op threads of the update (and the rollout's forward passes)."""
     checkpoint_steps: int = _f(2_500_000, "runtime", "runtime")
     """Plant steps between checkpoints: at the end of the first iteration at or past each multiple of it
     (and at the run's end) the run writes checkpoint.pt and keeps that checkpoint's policy as
@@ -348,7 +340,7 @@ def preset(name: str, **overrides: Any) -> TrainConfig:
         # ≤ 2 s, at β = 0 all of it), from guide-fleet snapshots (16 per guide flight).
         # Incremental actions and two terms added to the landing reward (a success bonus and the
         # constraint sum): at equal steps β fell to 0.27 by 51 M steps with them, where the paper's
-        # reward reached 0.61 (incremental) and 0.69 (absolute) by 38-43 M (docs/training.md).
+        # reward reached 0.61 (incremental) and 0.69 (absolute) by 38-43 M (docs/experiments/).
         base = dict(guide="baseline", anneal="success", success_threshold=0.1, anneal_step=1.0 / 500.0,
                     handover="time_to_go", snapshots_per_flight=16, action_mode="incremental",
                     success_bonus=1.0, constraint_reward=1.0)
@@ -358,3 +350,33 @@ def preset(name: str, **overrides: Any) -> TrainConfig:
                     success_bonus=1.0, constraint_reward=1.0)
     base.update(overrides)
     return TrainConfig(preset=name, **base)
+
+
+def reference_markdown() -> str:
+    """The configuration reference (docs/training.md): every field by section, with its default, its change
+    class and its docstring, read from this module's source."""
+    import ast
+    import inspect
+    import sys
+    tree = ast.parse(inspect.getsource(sys.modules[__name__]))
+    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "TrainConfig")
+    docs: dict[str, str] = {}
+    for a, b in zip(cls.body, cls.body[1:]):
+        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(getattr(b, "value", None), ast.Constant):
+            docs[a.target.id] = " ".join(str(b.value.value).split())
+    fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
+    defaults = TrainConfig().to_dict()
+    out = []
+    for section in SECTIONS:
+        names = [n for n in fields if fields[n].metadata["section"] == section]
+        out += [f"### `{section}`", "", "| field | default | change | what it does |", "|---|---|---|---|"]
+        for n in names:
+            d = defaults[n]
+            shown = "—" if d in ("", None) else f"`{d!r}`" if not isinstance(d, list) else f"`{tuple(d)!r}`"
+            out.append(f"| `{n}` | {shown} | {fields[n].metadata['change']} | {docs.get(n, '').replace('|', '/')} |")
+        out.append("")
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    print(reference_markdown())

@@ -42,6 +42,8 @@ from sim.terminal import ACTION_DIM, OBS_DIM, Reason
 from . import policy as pf
 from .config import TrainConfig
 from .controller import PolicyController
+from .curriculum import (NOT_YET, GuideFleet, anneal_beta, handover_window_s, redraw_wind, sample_guide_steps,
+                         sample_handover_tau)
 
 # Training episodes draw their initial states from this plant seed offset + the run seed, so that the
 # evaluation seeds users pick (0, 1, 2, ...) are never seen in training.
@@ -160,6 +162,26 @@ def clipped_surrogate(ratio: torch.Tensor, adv: torch.Tensor, clip_coef: float) 
     return torch.max(-adv * ratio, -adv * torch.clamp(ratio, 1 - clip_coef, 1 + clip_coef)).mean()
 
 
+def value_loss(pred: torch.Tensor, ret: torch.Tensor) -> torch.Tensor:
+    """½·E[(V(s) − R)²], R the GAE return."""
+    return 0.5 * ((pred - ret) ** 2).mean()
+
+
+def gaussian_entropy(logstd: torch.Tensor) -> torch.Tensor:
+    """Entropy of the diagonal Gaussian policy, Σ_i (log σ_i + ½ + ½·log 2π), averaged over the minibatch."""
+    return (logstd + 0.5 + 0.5 * math.log(2 * math.pi)).sum(-1).mean()
+
+
+def smoothness_loss(mean: torch.Tensor) -> torch.Tensor:
+    """‖Δa‖² of the clamped mean increment (the paper's ε·‖Δa‖² term of PPO-RAJS-S, before ε)."""
+    return (mean.clamp(-1, 1) ** 2).sum(-1).mean()
+
+
+def normalize_advantages(a: torch.Tensor) -> torch.Tensor:
+    """Per-minibatch advantage normalization (CleanRL's norm_adv)."""
+    return (a - a.mean()) / (a.std() + 1e-8)
+
+
 def consecutive_pairs(valid: np.ndarray, dones: np.ndarray) -> np.ndarray:
     """(T, N) mask of steps t whose step t − 1 the exploration policy flew in the same episode: both steps
     valid (not the guide's) and no episode end at t − 1. Step 0 of a rollout has no pair."""
@@ -187,52 +209,6 @@ def adapt_kl_coef(kl_coef: float, kl: float, target_kl: float) -> float:
     return kl_coef
 
 
-# -------------------------------------------------------------------------------- β schedule
-def anneal_beta(beta: float, cfg: TrainConfig, success_rate: float | None, global_step: int) -> float:
-    """The next β. success: β − α·I(P ≥ P_thresh), floored at 0 (no estimate of P yet: unchanged)."""
-    if cfg.anneal == "none":
-        return beta
-    if cfg.anneal == "ramp":
-        return float(min(max(1.0 - global_step / cfg.anneal_ramp_steps, 0.0), 1.0))
-    if success_rate is not None and success_rate >= cfg.success_threshold:
-        beta = beta - cfg.anneal_step
-    return float(max(beta, 0.0))
-
-
-NOT_YET = np.iinfo(np.int64).max      # handover step of an episode whose time-to-go handover is still ahead
-
-
-def sample_guide_steps(rng: np.random.Generator, n: int, beta: float, cfg: TrainConfig,
-                       control_period_s: float) -> np.ndarray:
-    """H ~ U(0, H̄·β) seconds per episode, as whole control steps (the guide flies steps 0..H−1)."""
-    if cfg.guide == "none":
-        return np.zeros(n, dtype=np.int64)
-    h_s = rng.uniform(0.0, cfg.guide_horizon_max_s * beta, n)
-    return np.floor(h_s / control_period_s).astype(np.int64)
-
-
-def handover_window_s(beta: float, cfg: TrainConfig) -> float:
-    """τ̄ of the time-to-go handover: handover_min_s at β = 1, H̄ at β → 0, unbounded at β = 0 (no guide)."""
-    if beta <= 0.0:
-        return math.inf
-    return cfg.handover_min_s + (cfg.guide_horizon_max_s - cfg.handover_min_s) * (1.0 - beta)
-
-
-def sample_handover_tau(rng: np.random.Generator, n: int, beta: float, cfg: TrainConfig) -> np.ndarray:
-    """τ ~ U(0, τ̄(β)) per episode: the policy takes over once the guide's planned time to go is <= τ
-    (below β = full_flight_beta, τ = ∞ — the policy flies it all — with probability 1 − β/full_flight_beta;
-    and with probability full_flight_share at every β)."""
-    w = handover_window_s(beta, cfg)
-    if math.isinf(w) or cfg.guide == "none":
-        return np.full(n, np.inf)
-    tau = rng.uniform(0.0, w, n)
-    if beta < cfg.full_flight_beta:     # a share 1 − β/β_f flies the whole episode (τ = ∞: no guide step)
-        tau[rng.uniform(0.0, 1.0, n) >= beta / cfg.full_flight_beta] = np.inf
-    if cfg.full_flight_share > 0:       # and a fixed share at every β (drawn only when set: old runs unchanged)
-        tau[rng.uniform(0.0, 1.0, n) < cfg.full_flight_share] = np.inf
-    return tau
-
-
 # ---------------------------------------------------------------------------------- trainer
 @dataclass
 class EpisodeLog:
@@ -245,99 +221,6 @@ class EpisodeLog:
     guided_s: list = field(default_factory=list)
     reasons: list = field(default_factory=list)
     guide_only: int = 0
-
-
-class GuideFleet:
-    """Jump-start states without flying a guide prefix for every training episode.
-
-    G environments fly the guide from fresh initial states. Each guide flight draws K handover points
-    (H ~ U(0, H̄·β), or the time-to-go τ ~ U(0, τ̄(β))) and leaves a snapshot of its whole plant state at
-    each; a training environment then starts its episode from one snapshot, and the exploration policy
-    flies it from there. The guide and the plant are deterministic, so the state after H guide steps from
-    initial state i is the same whether the guide flies it once or K times: each episode's handover state
-    has exactly RAJS's distribution, K episodes share an initial state, and the guide's plant steps per
-    training episode fall K-fold. Handover points a flight never reaches (it ended first) are the fully
-    guided episodes of Algorithm 1: dropped, counted, never in P.
-    """
-
-    def __init__(self, trainer: "Trainer") -> None:
-        cfg = trainer.cfg
-        self.tr = trainer
-        self.g = max(1, cfg.fleet_envs)
-        self.k = cfg.snapshots_per_flight
-        self.core = RocketCore(trainer.plant, self.g)
-        self.seed = TRAIN_SEED_OFFSET + cfg.seed
-        self.next_episode = 0
-        self.targets = np.zeros((self.g, self.k), dtype=np.int64)     # handover step per point (time)
-        self.taus = np.zeros((self.g, self.k))                        # handover time to go per point
-        self.pending = np.zeros((self.g, self.k), dtype=bool)         # points not yet emitted
-        self.guide = PolicyController(pf.load(trainer.guide_file), self.g) if cfg.guide == "policy" else None
-        self.queue: dict[str, np.ndarray] = {}
-        self.guide_only = 0
-        self.steps_flown = 0
-        self._start(np.arange(self.g))
-
-    def _start(self, idx: np.ndarray) -> None:
-        tr, cfg = self.tr, self.tr.cfg
-        ids = np.arange(self.next_episode, self.next_episode + idx.size)
-        self.next_episode += idx.size
-        self.core.reset(self.seed, ids, env_indices=idx)
-        tr.redraw_wind(self.core, idx)
-        m = idx.size * self.k
-        if cfg.handover == "time_to_go":
-            self.taus[idx] = sample_handover_tau(tr.rng, m, tr.beta, cfg).reshape(idx.size, self.k)
-        else:
-            self.targets[idx] = sample_guide_steps(tr.rng, m, tr.beta, cfg,
-                                                   tr.plant.timing.control_period_s).reshape(idx.size, self.k)
-        self.pending[idx] = True
-        if self.guide is not None:
-            self.guide.reset(idx)
-
-    def __len__(self) -> int:
-        return 0 if not self.queue else next(iter(self.queue.values())).shape[0]
-
-    def _push(self, snap: dict[str, np.ndarray]) -> None:
-        self.queue = snap if not self.queue else {k: np.concatenate([self.queue[k], v]) for k, v in snap.items()}
-
-    def pop(self, m: int) -> dict[str, np.ndarray]:
-        """m snapshots, oldest first; flies the guide fleet on until there are that many."""
-        idle = 0
-        while len(self) < m:
-            before = len(self)
-            self.fly()
-            idle = idle + 1 if len(self) == before else 0
-            if idle > 5000:      # 500 s of flight time without one handover point reached
-                raise RuntimeError("guide fleet: the guide's flights end before any handover point (a guide "
-                                   "that crashes or is cut by the early termination before its time to go "
-                                   "falls to τ); use a better guide or handover = 'time'")
-        out = {k: v[:m] for k, v in self.queue.items()}
-        self.queue = {k: v[m:] for k, v in self.queue.items()}
-        return out
-
-    def fly(self) -> None:
-        """One control period of the fleet: emit the snapshots that are due, then step the guide."""
-        core, cfg = self.core, self.tr.cfg
-        obs = core.observation()
-        if cfg.handover == "time_to_go":
-            due = self.pending & (core.baseline.time_to_go(obs[:, 1])[:, None] <= self.taus)
-        else:
-            due = self.pending & (self.targets == core.steps[:, None])
-        rows, _ = np.nonzero(due)
-        if rows.size:
-            self._push(core.snapshot(rows))
-            self.pending &= ~due
-        g = self.g
-        if self.guide is not None:
-            _, _, term, trunc, _ = core.step(self.guide.act(obs))
-        else:
-            _, _, term, trunc, _ = core.step(np.zeros((g, ACTION_DIM)), use_baseline=np.ones(g, dtype=bool))
-        self.steps_flown += g
-        # A flight whose points are all emitted, or that ended, makes way for a fresh initial state.
-        over = (term | trunc) | ~self.pending.any(axis=1)
-        if over.any():
-            idx = np.flatnonzero(over)
-            self.guide_only += int(self.pending[idx].sum())
-            self._start(idx)
 
 
 class Trainer:
@@ -380,24 +263,15 @@ class Trainer:
         self.plant_seed = TRAIN_SEED_OFFSET + cfg.seed
         self.core = RocketCore(self.plant, n)
         self.core.reset(self.plant_seed, np.arange(n))
-        self.redraw_wind(self.core, np.arange(n))
+        redraw_wind(self.core, np.arange(n), cfg, self.plant, self.rng)
         # Episode ids of the training core's own fresh episodes live above the guide fleet's.
         self.next_episode = 2**40 + n
         self.guide_steps = np.zeros(n, dtype=np.int64)     # the step at which the policy takes over
         self.handover_tau = np.full(n, np.inf)
-        self.fleet = GuideFleet(self) if self.use_fleet else None
+        self.fleet = (GuideFleet(cfg, self.plant, self.rng, self.beta, self.guide_file, self.plant_seed)
+                      if self.use_fleet else None)
         self._start_episodes(np.arange(n))
         self.track_ref = BaselineController(self.plant, 1) if cfg.reward == "track" else None
-
-    def redraw_wind(self, core: RocketCore, idx: np.ndarray) -> None:
-        """high_wind_share: re-draw the wind speed of that share of the episodes just reset in idx from
-        U(high_wind_min_mps, the plant's maximum), heading kept (draws nothing when the share is 0)."""
-        cfg, w = self.cfg, self.plant.wind
-        if cfg.high_wind_share <= 0 or not w.enabled or idx.size == 0:
-            return
-        pick = idx[self.rng.uniform(0.0, 1.0, idx.size) < cfg.high_wind_share]
-        lo = min(cfg.high_wind_min_mps, w.speed_max_mps)
-        core.set_wind_speed(pick, self.rng.uniform(lo, w.speed_max_mps, pick.size))
 
     # -------------------------------------------------------------------------- inputs
     def _policy_input(self, obs: np.ndarray) -> np.ndarray:
@@ -526,14 +400,14 @@ class Trainer:
             ids = np.arange(self.next_episode, self.next_episode + idx.size)
             self.next_episode += idx.size
             core.reset(self.plant_seed, ids, env_indices=idx)
-            self.redraw_wind(core, idx)
+            redraw_wind(core, idx, self.cfg, self.plant, self.rng)
         self._start_episodes(idx)
 
     def _start_episodes(self, idx: np.ndarray) -> None:
         """Draw the guide horizon (or the time-to-go handover τ) of the episodes starting in idx."""
         cfg = self.cfg
         if self.fleet is not None:                       # start from the guide fleet's handover states
-            self.core.restore(idx, self.fleet.pop(idx.size))
+            self.core.restore(idx, self.fleet.pop(idx.size, self.beta))
             self.guide_steps[idx] = self.core.steps[idx]
         elif cfg.handover == "time_to_go" and cfg.guide != "none":
             self.handover_tau[idx] = sample_handover_tau(self.rng, idx.size, self.beta, cfg)
@@ -565,50 +439,82 @@ class Trainer:
         return torch.cat([x[:, :cols.start], ((a_det - m) / sd).clamp(-self.cfg.obs_clip, self.cfg.obs_clip)], 1)
 
     # -------------------------------------------------------------------------- update
-    def update(self, buf: dict[str, np.ndarray]) -> dict[str, float]:
-        cfg, agent = self.cfg, self.agent
-        adv, ret = gae(buf["reward"], buf["value"], buf["done"], buf["boot"], buf["next_value"],
-                       cfg.gamma, cfg.gae_lambda)
-        valid = buf["valid"].astype(bool)                            # the guide's steps never enter
-        dev = self.device
-        b_x = torch.as_tensor(buf["x"][valid], device=dev)
-        b_xc = torch.as_tensor(buf["xc"][valid], device=dev)
-        b_a = torch.as_tensor(buf["action"][valid], device=dev)
-        b_logp = torch.as_tensor(buf["logp"][valid], dtype=torch.float32, device=dev)
-        b_adv = torch.as_tensor(adv[valid], dtype=torch.float32, device=dev)
-        b_ret = torch.as_tensor(ret[valid], dtype=torch.float32, device=dev)
-        b_val = buf["value"][valid]
-        if cfg.f2_coef > 0:                     # each sample's previous observation, for the F2 term
-            b_xp = torch.as_tensor(np.concatenate([buf["x"][:1], buf["x"][:-1]])[valid], device=dev)
-            b_pair = torch.as_tensor(consecutive_pairs(buf["valid"], buf["done"])[valid], device=dev)
-            b_gate = None                                               # None: every pair (the seventh run)
-            if cfg.f2_min_altitude_m > 0 or cfg.f2_max_offset_m > 0:   # 0/1: the steps the F2 loss acts on
+    def policy_batch(self, buf: dict[str, np.ndarray], adv: np.ndarray, ret: np.ndarray) -> dict[str, torch.Tensor]:
+        """The rollout's exploration-policy steps as tensors (the guide's steps never enter). With the F2
+        loss: each step's previous input ("x_prev"), whether it has one in the same episode ("pair"), and the
+        0/1 gate of f2_min_altitude_m / f2_max_offset_m ("gate"; None: every pair)."""
+        cfg, dev = self.cfg, self.device
+        valid = buf["valid"].astype(bool)
+        b = {"x": torch.as_tensor(buf["x"][valid], device=dev), "xc": torch.as_tensor(buf["xc"][valid], device=dev),
+             "action": torch.as_tensor(buf["action"][valid], device=dev),
+             "logp": torch.as_tensor(buf["logp"][valid], dtype=torch.float32, device=dev),
+             "adv": torch.as_tensor(adv[valid], dtype=torch.float32, device=dev),
+             "ret": torch.as_tensor(ret[valid], dtype=torch.float32, device=dev)}
+        if cfg.f2_coef > 0:
+            b["x_prev"] = torch.as_tensor(np.concatenate([buf["x"][:1], buf["x"][:-1]])[valid], device=dev)
+            b["pair"] = torch.as_tensor(consecutive_pairs(buf["valid"], buf["done"])[valid], device=dev)
+            b["gate"] = None
+            if cfg.f2_min_altitude_m > 0 or cfg.f2_max_offset_m > 0:
                 keep = np.ones(valid.shape, dtype=bool)
                 if cfg.f2_min_altitude_m > 0:
                     keep &= buf["altitude_m"] > cfg.f2_min_altitude_m
                 if cfg.f2_max_offset_m > 0:
                     keep &= buf["offset_m"] <= cfg.f2_max_offset_m
-                b_gate = torch.as_tensor(keep[valid], dtype=torch.float32, device=dev)
-        nb = b_x.shape[0]
+                b["gate"] = torch.as_tensor(keep[valid], dtype=torch.float32, device=dev)
+        return b
+
+    def minibatch_losses(self, b: dict[str, torch.Tensor], i: torch.Tensor, mean: torch.Tensor,
+                         logstd: torch.Tensor, ratio: torch.Tensor, old_mean: torch.Tensor,
+                         old_logstd: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Every term of the minibatch's loss, each a named function; the total is "loss"."""
+        cfg = self.cfg
+        zero = torch.zeros(())
+        out = {"policy": clipped_surrogate(ratio, normalize_advantages(b["adv"][i]), cfg.clip_coef),
+               "value": value_loss(self.agent.value(b["xc"][i]), b["ret"][i]),
+               "entropy": gaussian_entropy(logstd), "smoothness": zero, "temporal": zero, "kl": zero}
+        loss = out["policy"] - cfg.ent_coef * out["entropy"] + cfg.vf_coef * out["value"]
+        if cfg.smooth_coef > 0:          # ε·‖Δa‖² on the mean increment (what the exported policy applies)
+            out["smoothness"] = smoothness_loss(mean)
+            loss = loss + cfg.smooth_coef * out["smoothness"]
+        if cfg.f2_coef > 0:              # λ·mean|μ(x̂_t) − μ(x_{t−1})| over consecutive policy steps, gated
+            has_prev = b["pair"][i]
+            w = b["gate"][i][has_prev] if b["gate"] is not None else None
+            acting = has_prev if w is None else w > 0               # the pairs the loss acts on
+            if bool(acting.any()):
+                out["temporal"] = self.f2_term(b["x_prev"][i][has_prev], b["x"][i][has_prev], w)
+                loss = loss + cfg.f2_coef * out["temporal"]
+        if cfg.kl_mode == "adaptive_penalty":
+            out["kl"] = gaussian_kl(old_mean[i], old_logstd[i], mean, logstd).mean()
+            loss = loss + self.kl_coef * out["kl"]
+        out["loss"] = loss
+        return out
+
+    def update(self, buf: dict[str, np.ndarray]) -> dict[str, float]:
+        """GAE, then update_epochs passes of clipped-surrogate PPO over minibatches, with KL control."""
+        cfg, agent = self.cfg, self.agent
+        adv, ret = gae(buf["reward"], buf["value"], buf["done"], buf["boot"], buf["next_value"],
+                       cfg.gamma, cfg.gae_lambda)
+        b = self.policy_batch(buf, adv, ret)
+        nb = b["x"].shape[0]
         stats = {"samples": nb}
         if nb < 2:
             return stats
         with torch.no_grad():
-            old_mean, old_logstd = agent.dist(b_x)
+            old_mean, old_logstd = agent.dist(b["x"])
             old_logstd = old_logstd.clone()           # a copy, not a view of the parameter Adam updates
         if cfg.anneal_lr:
             frac = max(1.0 - self.global_step / max(self.total_steps, 1), 0.0)
             self.optimizer.param_groups[0]["lr"] = frac * cfg.learning_rate
         n_mb = max(1, round(nb / cfg.minibatch_size))               # minibatches of about minibatch_size
         clipfracs, approx_kl, n_grad = [], 0.0, 0
-        pg_l = v_l = ent = smooth = temporal = kl_pen = torch.zeros(())
+        zero = torch.zeros(())
+        losses = {"policy": zero, "value": zero, "entropy": zero, "smoothness": zero, "temporal": zero, "kl": zero}
         stopped = False
         for epoch in range(cfg.update_epochs):
-            perm = torch.randperm(nb, generator=self.gen).to(dev)
+            perm = torch.randperm(nb, generator=self.gen).to(self.device)
             for i in torch.chunk(perm, n_mb):
-                mean, logstd = agent.dist(b_x[i])
-                newlogp = gaussian_logp(b_a[i], mean, logstd)
-                logratio = newlogp - b_logp[i]
+                mean, logstd = agent.dist(b["x"][i])
+                logratio = gaussian_logp(b["action"][i], mean, logstd) - b["logp"][i]
                 ratio = logratio.exp()
                 with torch.no_grad():
                     approx_kl = float(((ratio - 1) - logratio).mean())
@@ -616,29 +522,8 @@ class Trainer:
                 if cfg.kl_mode == "early_stop_minibatch" and approx_kl > 1.5 * cfg.target_kl:
                     stopped = True                      # SB3: this minibatch already drifted too far
                     break
-                a = b_adv[i]
-                a = (a - a.mean()) / (a.std() + 1e-8)
-                pg_l = clipped_surrogate(ratio, a, cfg.clip_coef)
-                v_l = 0.5 * ((agent.value(b_xc[i]) - b_ret[i]) ** 2).mean()
-                ent = (logstd + 0.5 + 0.5 * math.log(2 * math.pi)).sum(-1).mean()
-                loss = pg_l - cfg.ent_coef * ent + cfg.vf_coef * v_l
-                if cfg.smooth_coef > 0:
-                    # ε·‖Δa‖² on the mean increment (the network output the exported policy applies)
-                    smooth = (mean.clamp(-1, 1) ** 2).sum(-1).mean()
-                    loss = loss + cfg.smooth_coef * smooth
-                if cfg.f2_coef > 0:
-                    # λ·mean|μ(x̂_t) − μ(x_{t−1})| over the minibatch's consecutive policy steps (CAPS's temporal term, L1)
-                    # weighted 0/1 by "flown above f2_min_altitude_m and within f2_max_offset_m", the mean
-                    # still over all the pairs
-                    has_prev = b_pair[i]
-                    w = b_gate[i][has_prev] if b_gate is not None else None
-                    acting = has_prev if w is None else w > 0           # the pairs the loss acts on
-                    if bool(acting.any()):
-                        temporal = self.f2_term(b_xp[i][has_prev], b_x[i][has_prev], w)
-                        loss = loss + cfg.f2_coef * temporal
-                if cfg.kl_mode == "adaptive_penalty":
-                    kl_pen = gaussian_kl(old_mean[i], old_logstd[i], mean, logstd).mean()
-                    loss = loss + self.kl_coef * kl_pen
+                losses = self.minibatch_losses(b, i, mean, logstd, ratio, old_mean, old_logstd)
+                loss = losses["loss"]
                 if not torch.isfinite(loss):
                     raise FloatingPointError(f"iteration {self.iteration + 1}: non-finite loss ({float(loss.detach())}) "
                                              f"in epoch {epoch + 1}")
@@ -648,23 +533,26 @@ class Trainer:
                 self.optimizer.step()
                 n_grad += 1
             if stopped or (cfg.kl_mode == "early_stop" and approx_kl > 1.5 * cfg.target_kl):
-                stopped = True
+                stopped = True                          # CleanRL: the epoch ended past the KL bound
                 break
         with torch.no_grad():
-            mean, logstd = agent.dist(b_x)
+            mean, logstd = agent.dist(b["x"])
             kl_full = float(gaussian_kl(old_mean, old_logstd, mean, logstd).mean())
         if cfg.kl_mode == "adaptive_penalty":
             self.kl_coef = adapt_kl_coef(self.kl_coef, kl_full, cfg.target_kl)
         for p in agent.parameters():
             if not bool(torch.isfinite(p).all()):
                 raise FloatingPointError(f"iteration {self.iteration + 1}: non-finite network parameters")
+        valid = buf["valid"].astype(bool)
         var_y = np.var(ret[valid])
+        v = {k: float(t.detach()) for k, t in losses.items() if k != "loss"}
         stats.update({
-            "losses/policy_loss": float(pg_l.detach()), "losses/value_loss": float(v_l.detach()),
-            "losses/entropy": float(ent.detach()), "losses/smoothness": float(smooth.detach()),
-            "losses/temporal_smoothness": float(temporal.detach()), "losses/approx_kl": approx_kl, "losses/kl": kl_full,
+            "losses/policy_loss": v["policy"], "losses/value_loss": v["value"],
+            "losses/entropy": v["entropy"], "losses/smoothness": v["smoothness"],
+            "losses/temporal_smoothness": v["temporal"], "losses/approx_kl": approx_kl, "losses/kl": kl_full,
             "losses/kl_coef": self.kl_coef, "losses/clipfrac": float(np.mean(clipfracs)) if clipfracs else 0.0,
-            "losses/explained_variance": float(1 - np.var(ret[valid] - b_val) / var_y) if var_y > 0 else float("nan"),
+            "losses/explained_variance": (float(1 - np.var(ret[valid] - buf["value"][valid]) / var_y)
+                                          if var_y > 0 else float("nan")),
             "losses/grad_steps": n_grad, "losses/early_stop": int(stopped),
             "charts/action_std": float(agent.actor_logstd.detach().exp().mean()),
         })
