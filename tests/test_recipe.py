@@ -74,7 +74,7 @@ def test_the_smoke_recipe_runs_every_stage_kind_with_provenance(smoke_run: Path)
         text = cfg.read_text()
         assert str(smoke_run) not in text and str(ROOT) not in text, cfg
     # each stage is a run folder rajs-train --resume accepts (the recipe's guide is inside the folder)
-    assert json.loads((smoke_run / "cascade" / "config.json").read_text())["train_config"]["guide_policy"] == "guide.pt"
+    assert json.loads((smoke_run / "cascade" / "config.json").read_text())["train_config"]["curriculum"]["guide_policy"] == "guide.pt"
 
 
 def _run_interrupted(tmp_path: Path, monkeypatch, stage_iterations: int, how: str) -> Path:
@@ -84,7 +84,7 @@ def _run_interrupted(tmp_path: Path, monkeypatch, stage_iterations: int, how: st
     calls = {"n": 0}
 
     def iterate(self):
-        if self.cfg.rollout_steps == 12:           # the fork stage
+        if self.cfg.ppo.rollout_steps == 12:           # the fork stage
             calls["n"] += 1
             if calls["n"] == stage_iterations:
                 if how == "sigterm":

@@ -72,14 +72,14 @@ def test_kl_early_stop_ends_the_epochs():
     tr = Trainer(cfg)
     buf, _ = tr.rollout()
     stats = tr.update(buf)
-    n_mb = max(1, round(stats["samples"] / cfg.minibatch_size))
+    n_mb = max(1, round(stats["samples"] / cfg.ppo.minibatch_size))
     assert stats["losses/early_stop"] == 1 and stats["losses/grad_steps"] == n_mb   # stopped after one epoch
     # SB3's reading: checked before every gradient step, so it stops inside the first epoch
     cfg = tiny("ppo", update_epochs=50, target_kl=1e-9, learning_rate=1e-2, kl_mode="early_stop_minibatch")
     tr = Trainer(cfg)
     buf, _ = tr.rollout()
     stats = tr.update(buf)
-    assert max(1, round(stats["samples"] / cfg.minibatch_size)) >= 2
+    assert max(1, round(stats["samples"] / cfg.ppo.minibatch_size)) >= 2
     assert stats["losses/early_stop"] == 1 and stats["losses/grad_steps"] == 1
     cfg = tiny("ppo", update_epochs=3, target_kl=1e9)
     tr = Trainer(cfg)
@@ -134,7 +134,7 @@ def test_guide_steps_never_enter_the_batch():
     valid = buf["valid"].astype(bool)
     assert not valid[:, :8].any() and valid[:, 8:].all()
     stats = tr.update(buf)
-    assert stats["samples"] == valid.sum() == 8 * tr.cfg.rollout_steps
+    assert stats["samples"] == valid.sum() == 8 * tr.cfg.ppo.rollout_steps
 
 
 def test_all_guided_rollout_gives_an_empty_batch_and_no_update():
@@ -152,11 +152,11 @@ def test_guide_flies_like_the_plain_baseline_until_the_handover():
 
     tr = Trainer(tiny(guide_fleet=False))
     tr.guide_steps[:] = 10**6
-    ref = RocketCore(tr.plant, tr.cfg.num_envs)
-    ref.reset(tr.plant_seed, np.arange(tr.cfg.num_envs))
+    ref = RocketCore(tr.plant, tr.cfg.ppo.num_envs)
+    ref.reset(tr.plant_seed, np.arange(tr.cfg.ppo.num_envs))
     tr.rollout()
-    for _ in range(tr.cfg.rollout_steps):
-        ref.step(np.zeros((tr.cfg.num_envs, 4)), use_baseline=np.ones(tr.cfg.num_envs, bool))
+    for _ in range(tr.cfg.ppo.rollout_steps):
+        ref.step(np.zeros((tr.cfg.ppo.num_envs, 4)), use_baseline=np.ones(tr.cfg.ppo.num_envs, bool))
     np.testing.assert_array_equal(tr.core.Y, ref.Y)
 
 
@@ -168,7 +168,7 @@ def test_guide_fleet_hands_over_the_state_the_guide_reaches(handover):
 
     tr = Trainer(tiny(handover=handover, fleet_envs=8, snapshots_per_flight=4))
     core = tr.core
-    n = tr.cfg.num_envs
+    n = tr.cfg.ppo.num_envs
     assert (tr.guide_steps == core.steps).all()                  # the policy flies from the first step
     ref = RocketCore(tr.plant, n)
     ref.reset(int(core.seeds[0]), core.episode_ids.copy())
@@ -186,14 +186,14 @@ def test_guide_fleet_hands_over_the_state_the_guide_reaches(handover):
     if handover == "time_to_go":
         # At β = 1 the policy gets the last τ <= handover_min_s of the guide's planned time to go.
         ttg = core.baseline.time_to_go(core.observation()[:, 1])
-        assert (ttg <= tr.cfg.handover_min_s + 1e-9).all()
+        assert (ttg <= tr.cfg.curriculum.handover_min_s + 1e-9).all()
 
 
 def test_guide_fleet_batch_has_only_policy_steps_and_counts_the_guide_steps():
     tr = Trainer(tiny(fleet_envs=8))
     buf, _ = tr.rollout()
     assert buf["valid"].all()
-    assert tr.global_step > tr.cfg.num_envs * tr.cfg.rollout_steps     # guide steps are plant steps too
+    assert tr.global_step > tr.cfg.ppo.num_envs * tr.cfg.ppo.rollout_steps     # guide steps are plant steps too
 
 
 # ------------------------------------------------------------------------- incremental actions
@@ -355,21 +355,47 @@ def test_rajs_eval_says_a_directory_is_not_a_policy_file(tmp_path, capsys):
 
 # ------------------------------------------------------------------------------ config
 def test_presets_are_the_paper_methods():
-    assert preset("ppo").guide == "none" and preset("ppo").anneal == "none"
-    assert preset("ppo-track").reward == "track"
-    assert preset("ppo-jsrl").guide == "baseline" and preset("ppo-jsrl").anneal == "none"
-    assert preset("ppo-rajs").anneal in ("success", "ramp")
+    assert preset("ppo").curriculum.guide == "none" and preset("ppo").curriculum.anneal == "none"
+    assert preset("ppo-track").reward.kind == "track"
+    assert preset("ppo-jsrl").curriculum.guide == "baseline" and preset("ppo-jsrl").curriculum.anneal == "none"
+    assert preset("ppo-rajs").curriculum.anneal in ("success", "ramp")
     s = preset("ppo-rajs-s", guide_policy="x.pt")
-    assert s.action_mode == "incremental" and s.smooth_coef == 0.01 and s.action_k == 0.4
+    assert s.network.action_mode == "incremental" and s.smoothness.smooth_coef == 0.01 and s.network.action_k == 0.4
     p = preset("paper")
-    assert (p.learning_rate, p.gamma, p.gae_lambda, p.update_epochs, p.clip_coef, p.target_kl, p.ent_coef,
-            p.hidden, p.guide_horizon_max_s, p.success_threshold) == (3e-4, 0.995, 0.97, 30, 0.2, 0.01, 0.007,
-                                                                      (256, 256), 18.0, 0.3)
-    assert p.batch_steps == 20_000 and p.kl_mode == "adaptive_penalty"
-    with pytest.raises(TrainConfigError, match="smooth_coef"):
+    f = p.flat()
+    assert (f["learning_rate"], f["gamma"], f["gae_lambda"], f["update_epochs"], f["clip_coef"], f["target_kl"],
+            f["ent_coef"], f["hidden"], f["guide_horizon_max_s"], f["success_threshold"]) == (
+        3e-4, 0.995, 0.97, 30, 0.2, 0.01, 0.007, (256, 256), 18.0, 0.3)
+    assert p.batch_steps == 20_000 and p.ppo.kl_mode == "adaptive_penalty"
+    with pytest.raises(TrainConfigError, match="smoothness.smooth_coef"):
         preset("ppo", smooth_coef=0.1)
-    with pytest.raises(TrainConfigError, match="gamma"):
+    with pytest.raises(TrainConfigError, match="ppo.gamma"):
         preset("ppo", gamma=1.5)
+
+
+def test_the_configuration_is_in_frozen_sections_with_flat_and_dotted_names():
+    import dataclasses
+    from train.config import FORK_FIELDS, NETWORK_FIELDS, RUNTIME_FIELDS, SECTION_TYPES, section_of
+    cfg = preset("ppo-rajs-s", guide_policy="g.pt", learning_rate=1e-4)
+    assert cfg.ppo.learning_rate == 1e-4 and section_of("learning_rate") == "ppo"
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.ppo.learning_rate = 1.0
+    assert cfg.replace(**{"ppo.gamma": 0.9}).ppo.gamma == 0.9 == cfg.replace(gamma=0.9).ppo.gamma
+    # nested to_dict round-trips; the flat form of older run folders (reward kind named "reward") still reads
+    assert TrainConfig.from_dict(cfg.to_dict()) == cfg
+    old = {**cfg.flat(), "reward": "terminal"}
+    del old["kind"]
+    assert TrainConfig.from_dict(old) == cfg
+    with pytest.raises(TrainConfigError, match="ppo.gama: unknown"):
+        TrainConfig.from_dict({**cfg.to_dict(), "ppo": {**cfg.to_dict()["ppo"], "gama": 1}})
+    with pytest.raises(TrainConfigError, match="gama: unknown"):
+        preset("ppo", gama=0.9)
+    # the change classes, stated once next to the fields
+    assert {"torch_threads", "checkpoint_steps", "checkpoint_minutes"} == RUNTIME_FIELDS
+    assert NETWORK_FIELDS == {"hidden", "action_mode", "privileged_critic"}
+    assert {"learning_rate", "f2_coef", "high_wind_share", "rollout_steps"} <= FORK_FIELDS
+    assert not {"num_envs", "guide", "hidden", "handover", "kind"} & FORK_FIELDS
+    assert set(SECTION_TYPES) == {"ppo", "network", "curriculum", "reward", "smoothness", "runtime"}
 
 
 def test_running_mean_std_matches_numpy():
@@ -650,14 +676,14 @@ def test_fork_starts_a_new_run_from_a_checkpoint_with_changed_update_fields(tmp_
                        "--set", "learning_rate=1e-4", "--set", "success_bonus=2.0"]) == 0
     assert (src / "checkpoint.pt").read_bytes() == before          # the source run is left as it was
     cfg = json.loads((dst / "config.json").read_text())
-    assert cfg["train_config"]["learning_rate"] == 1e-4 and cfg["train_config"]["success_bonus"] == 2.0
+    assert cfg["train_config"]["ppo"]["learning_rate"] == 1e-4 and cfg["train_config"]["reward"]["success_bonus"] == 2.0
     assert cfg["forked_from"]["global_step"] == 64 and cfg["forked_from"]["changes"]["learning_rate"] == 1e-4
     rows = list(csv.DictReader(open(dst / "metrics.csv")))
     src_rows = list(csv.DictReader(open(src / "metrics.csv")))
     assert rows[:len(src_rows)] == src_rows and int(rows[-1]["global_step"]) >= 128
     assert float(rows[-1]["charts/learning_rate"]) == 1e-4         # Adam's stored lr was replaced
     back = ckpt.load(dst / "checkpoint.pt")
-    assert back.cfg.learning_rate == 1e-4 and back.global_step == int(rows[-1]["global_step"])
+    assert back.cfg.ppo.learning_rate == 1e-4 and back.global_step == int(rows[-1]["global_step"])
     # a resumed fork keeps its record of the source
     assert train_main(["--resume", str(dst), "--steps", "160", "--no-progress"]) == 0
     forked = json.loads((dst / "config.json").read_text())["forked_from"]
@@ -764,7 +790,7 @@ def test_init_starts_a_new_runs_networks_from_another_runs_checkpoint(tmp_path, 
     moments = source.optimizer.state_dict()["state"]
     assert moments and all(torch.equal(tr.optimizer.state_dict()["state"][i]["exp_avg_sq"], m["exp_avg_sq"])
                            for i, m in moments.items())
-    assert tr.optimizer.param_groups[0]["lr"] == tr.cfg.learning_rate
+    assert tr.optimizer.param_groups[0]["lr"] == tr.cfg.ppo.learning_rate
     assert np.array_equal(tr.obs_rms.mean, source.obs_rms.mean) and tr.obs_rms.count == source.obs_rms.count
     # through the CLI: the record in config.json, kept on resume
     assert train_main([*common, "--steps", "64", "--init", str(src)]) == 0

@@ -79,7 +79,7 @@ def save(tr: Trainer, path: str | Path) -> None:
 def use_configured_lr(tr: Trainer) -> None:
     """Set Adam's learning rate to the run's configuration (a loaded optimizer state carries its source's)."""
     for group in tr.optimizer.param_groups:
-        group["lr"] = tr.cfg.learning_rate
+        group["lr"] = tr.cfg.ppo.learning_rate
 
 
 def _same_plant(plant, meta: dict) -> bool:
@@ -126,12 +126,12 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
         changes = dict(runtime or {})
         if guide is not None:
             changes["guide_policy"] = str(guide)
-        cfg = TrainConfig.from_dict({**meta["train_config"], **changes})
+        cfg = TrainConfig.from_dict(meta["train_config"]).replace(**changes)
     except (KeyError, TypeError, TrainConfigError) as e:
         raise CheckpointError(f"{path}: invalid training configuration: {e}") from None
     if expect_preset is not None and cfg.preset != expect_preset:
         raise CheckpointError(f"{path}: checkpoint of preset {cfg.preset!r}, not {expect_preset!r}")
-    plant = PlantConfig().replace(termination={"early_termination": cfg.early_termination})
+    plant = PlantConfig().replace(termination={"early_termination": cfg.reward.early_termination})
     if not _same_plant(plant, meta):
         raise CheckpointError(f"{path}: made with a different plant configuration than this code's")
     from .ppo import guide_path
@@ -198,12 +198,15 @@ def check_warm_start(cfg: TrainConfig, path: str | Path) -> dict:
     from sim.config import PlantConfig
     path = Path(path)
     meta, _ = read_metadata(path)
-    src = meta.get("train_config", {})
+    try:
+        src_flat = TrainConfig.from_dict(meta.get("train_config", {})).flat()
+    except (TypeError, TrainConfigError) as e:
+        raise CheckpointError(f"{path}: invalid training configuration: {e}") from None
     for name in sorted(NETWORK_FIELDS):
-        have, want = src.get(name), cfg.to_dict().get(name)
+        have, want = src_flat.get(name), cfg.flat().get(name)
         if json.dumps(have) != json.dumps(want):
             raise CheckpointError(f"{path}: networks of {name} = {have!r}; this run needs {want!r}")
-    plant = PlantConfig().replace(termination={"early_termination": cfg.early_termination})
+    plant = PlantConfig().replace(termination={"early_termination": cfg.reward.early_termination})
     if not _same_plant(plant, meta):
         raise CheckpointError(f"{path}: made with a different plant configuration than this run's")
     return meta

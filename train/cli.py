@@ -35,7 +35,7 @@ from sim.atomic import atomic_write
 
 from . import checkpoint as ckpt
 from . import policy as pf
-from .config import FORK_FIELDS, PRESETS, RUNTIME_FIELDS, TrainConfig, TrainConfigError, preset
+from .config import FORK_FIELDS, PRESETS, RUNTIME_FIELDS, TrainConfig, TrainConfigError, flat_name, preset
 
 CONFIG, METRICS, CHECKPOINT, POLICY, GUIDE = "config.json", "metrics.csv", "checkpoint.pt", "policy.pt", "guide.pt"
 HISTORY = "policies"          # policy-<global step>.pt of every checkpoint
@@ -72,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--guide", metavar="POLICY", help="guide policy file (cascading jump start: ppo-rajs-s)")
     p.add_argument("--device", choices=("cpu", "cuda"), default="cpu", help="torch device for the networks")
     p.add_argument("--set", metavar="FIELD=VALUE", action="append", default=[],
-                   help="override a TrainConfig field (JSON value), e.g. --set num_envs=2048; repeatable")
+                   help="override a TrainConfig field by its flat or dotted name (JSON value), e.g. --set num_envs=2048 or --set ppo.gamma=0.999; repeatable (default: none)")
     p.add_argument("--recipe", metavar="FILE", help="run a recipe (recipes/*.toml): every stage in order, each in "
                                                   "OUT/<stage>/ (with --seed and --out)")
     p.add_argument("--until", metavar="STAGE", help="recipe: stop after this stage")
@@ -96,6 +96,8 @@ def _parse_sets(items: list[str]) -> dict:
             out[k] = v
         if k == "hidden" and isinstance(out[k], list):
             out[k] = tuple(out[k])
+        if flat_name(k) != k:             # a dotted ("ppo.gamma") or older name: its flat name
+            out[flat_name(k)] = out.pop(k)
     return out
 
 
@@ -192,7 +194,7 @@ def train_loop(trainer, run: Path, total: int, progress: bool = True) -> int:
             _write_bytes(run / HISTORY / f"policy-{trainer.global_step:012d}.pt", (run / POLICY).read_bytes())
         ckpt.save(trainer, run / CHECKPOINT)     # last: a kill before it resumes from the previous one
 
-    every = cfg.checkpoint_steps
+    every = cfg.runtime.checkpoint_steps
     next_ckpt = (trainer.global_step // every + 1) * every
     t_start, t_ckpt = time.perf_counter(), time.perf_counter()
     bar = tqdm(total=total, initial=min(trainer.global_step, total), unit="step", unit_scale=True,
@@ -215,7 +217,7 @@ def train_loop(trainer, run: Path, total: int, progress: bool = True) -> int:
                                     f"H̄β {m['charts/guide_horizon_s']:.1f}s R {m['charts/episodic_return']:.2f} "
                                     f"kl {m.get('losses/approx_kl', float('nan')):.4f}", refresh=False)
                 due = trainer.global_step >= next_ckpt
-                safety = cfg.checkpoint_minutes > 0 and time.perf_counter() - t_ckpt >= 60 * cfg.checkpoint_minutes
+                safety = cfg.runtime.checkpoint_minutes > 0 and time.perf_counter() - t_ckpt >= 60 * cfg.runtime.checkpoint_minutes
                 if (due or safety) and trainer.global_step < total:
                     checkpoint(keep_policy=due)
                     t_ckpt = time.perf_counter()

@@ -61,13 +61,9 @@ class TrainConfigError(ValueError):
 
 
 @dataclass(frozen=True)
-class TrainConfig:
-    """Hyperparameters of one PPO(-RAJS) run. Units in names; steps are plant control steps (0.1 s)."""
+class PPOConfig:
+    """PPO: the batch each iteration collects, the update over it and its KL control."""
 
-    preset: str = _f("ppo-rajs", "run", "fixed")
-    """Which of PRESETS this configuration was built from (recorded; checked on resume)."""
-    seed: int = _f(0, "run", "fixed")
-    """Seeds the networks, the action noise, the guide horizons and the training episodes' initial states."""
     num_envs: int = _f(1024, "ppo", "state")
     """Environments stepped at once by the batched plant."""
     rollout_steps: int = _f(20, "ppo", "fork")
@@ -102,6 +98,12 @@ class TrainConfig:
     """Value-loss weight."""
     max_grad_norm: float = _f(0.5, "ppo", "fork")
     """Global gradient-norm clip."""
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """The actor and critic networks, their inputs and the action they command."""
+
     hidden: tuple[int, ...] = _f((256, 256), "network", "network")
     """Hidden layer sizes of the policy and value networks (tanh). The policy's is the exported shape."""
     init_std: float = _f(0.3, "network", "state")
@@ -110,6 +112,16 @@ class TrainConfig:
     """Give the value network the true wind (asymmetric actor-critic); the policy never sees it."""
     obs_clip: float = _f(10.0, "network", "state")
     """Normalized observations are clipped to ±obs_clip (stored in the policy file)."""
+    action_mode: str = _f("absolute", "network", "network")
+    """"absolute" (the network outputs the command) or "incremental" (it outputs Δa)."""
+    action_k: float = _f(0.4, "network", "state")
+    """k of the incremental update a' = clip(a + k·Δa, −1, 1)."""
+
+
+@dataclass(frozen=True)
+class CurriculumConfig:
+    """The jump start: the guide, when the policy takes over, how β anneals, the episodes' mix."""
+
     guide: str = _f("baseline", "curriculum", "state")
     """Who flies the first H of an episode: "none", the PID "baseline", or a trained "policy" (--guide FILE)."""
     guide_policy: str = _f("", "curriculum", "state")
@@ -158,10 +170,34 @@ class TrainConfig:
     """Episodes in the moving success rate P (only episodes the exploration policy flew a part of)."""
     anneal_ramp_steps: int = _f(40_000_000, "curriculum", "fork")
     """Plant steps over which the ramp takes β from 1 to 0."""
-    action_mode: str = _f("absolute", "network", "network")
-    """"absolute" (the network outputs the command) or "incremental" (it outputs Δa)."""
-    action_k: float = _f(0.4, "network", "state")
-    """k of the incremental update a' = clip(a + k·Δa, −1, 1)."""
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """The training reward (the plant's terminal reward, and what is added to it) and episode ends."""
+
+    kind: str = _f("terminal", "reward", "state")
+    """"terminal" (the paper's: zero until the end, log-proximity on landings) or "track" (PPO-Track)."""
+    track_coef: float = _f(0.05, "reward", "fork")
+    """Weight per second of flight of the quadratic tracking penalty (reward = "track")."""
+    success_bonus: float = _f(0.0, "reward", "fork")
+    """Added to the terminal reward of a successful landing (0: the paper's reward). A deviation: the
+    paper's log(1 + p·max e) changes by < 0.1 between 1 and 2 tolerances, so crossing into success
+    carries almost no signal."""
+    constraint_reward: float = _f(0.0, "reward", "fork")
+    """Weight w of w·max(b − Σ_i log(1 + p·e_i), 0) added on landings (0: the paper's reward). The sum over
+    the nine constraints sees every constraint, where max e sees only the worst one (a landing tilted 5°
+    scores like an upright one while a lateral error dominates); it is largest (b) for a landing on target
+    in every constraint, 2.64 with all nine at their tolerance, zero only far outside (all nine beyond
+    about 4.8 tolerances, or one beyond about 320)."""
+    early_termination: bool = _f(True, "reward", "state")
+    """End episodes from which success is kinematically impossible (y <= y_min(vy))."""
+
+
+@dataclass(frozen=True)
+class SmoothnessConfig:
+    """Losses on the policy's increments that make the commanded flight smooth (F2)."""
+
     smooth_coef: float = _f(0.0, "smoothness", "fork")
     """ε of the smoothness loss ε·‖Δa‖² on the policy's mean increment (paper 0.01 for PPO-RAJS-S)."""
     f2_coef: float = _f(0.0, "smoothness", "fork")
@@ -180,22 +216,12 @@ class TrainConfig:
     observation's hypot(x, z) at step t; the others weigh 0 in its mean over all consecutive pairs, as for
     f2_min_altitude_m, and both gates may be combined), so a far start's divert is left out of the loss
     until it has closed in; 0: no such gate."""
-    reward: str = _f("terminal", "reward", "state")
-    """"terminal" (the paper's: zero until the end, log-proximity on landings) or "track" (PPO-Track)."""
-    track_coef: float = _f(0.05, "reward", "fork")
-    """Weight per second of flight of the quadratic tracking penalty (reward = "track")."""
-    success_bonus: float = _f(0.0, "reward", "fork")
-    """Added to the terminal reward of a successful landing (0: the paper's reward). A deviation: the
-    paper's log(1 + p·max e) changes by < 0.1 between 1 and 2 tolerances, so crossing into success
-    carries almost no signal."""
-    constraint_reward: float = _f(0.0, "reward", "fork")
-    """Weight w of w·max(b − Σ_i log(1 + p·e_i), 0) added on landings (0: the paper's reward). The sum over
-    the nine constraints sees every constraint, where max e sees only the worst one (a landing tilted 5°
-    scores like an upright one while a lateral error dominates); it is largest (b) for a landing on target
-    in every constraint, 2.64 with all nine at their tolerance, zero only far outside (all nine beyond
-    about 4.8 tolerances, or one beyond about 320)."""
-    early_termination: bool = _f(True, "reward", "state")
-    """End episodes from which success is kinematically impossible (y <= y_min(vy))."""
+
+
+@dataclass(frozen=True)
+class RuntimeConfig:
+    """How fast a run goes and how often it checkpoints; not what it computes."""
+
     torch_threads: int = _f(2, "runtime", "runtime")
     """torch intra-op threads of the update (and the rollout's forward passes)."""
     checkpoint_steps: int = _f(2_500_000, "runtime", "runtime")
@@ -207,97 +233,184 @@ class TrainConfig:
     """Wall-clock minutes between safety checkpoints (checkpoint.pt only, never a checkpoint policy: what
     they hold depends on the machine's speed) and one on SIGINT/SIGTERM; 0: none between the step ones."""
 
-    def __post_init__(self) -> None:
-        def bad(name: str, msg: str) -> None:
-            raise TrainConfigError(f"{name}: {msg}")
+@dataclass(frozen=True)
+class TrainConfig:
+    """Hyperparameters of one PPO(-RAJS) run, in sections (as sim.config.PlantConfig). Units in names; steps are
+    plant control steps (0.1 s). Field names are unique across sections, so the flat name of a field
+    (`learning_rate`) and its dotted one (`ppo.learning_rate`) both name it (--set, presets, replace)."""
 
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
+    preset: str = _f("ppo-rajs", "run", "fixed")
+    """Which of PRESETS this configuration was built from (recorded; checked on resume)."""
+    seed: int = _f(0, "run", "fixed")
+    """Seeds the networks, the action noise, the guide horizons and the training episodes' initial states."""
+    ppo: PPOConfig = dataclasses.field(default_factory=PPOConfig)
+    network: NetworkConfig = dataclasses.field(default_factory=NetworkConfig)
+    curriculum: CurriculumConfig = dataclasses.field(default_factory=CurriculumConfig)
+    reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
+    smoothness: SmoothnessConfig = dataclasses.field(default_factory=SmoothnessConfig)
+    runtime: RuntimeConfig = dataclasses.field(default_factory=RuntimeConfig)
+
+    def __post_init__(self) -> None:
+        for sec, cls in SECTION_TYPES.items():
+            if not isinstance(getattr(self, sec), cls):
+                raise TrainConfigError(f"{sec}: must be a {cls.__name__}, got {type(getattr(self, sec)).__name__}")
+        f = _Flat(self.flat())
+
+        def bad(name: str, msg: str) -> None:
+            raise TrainConfigError(f"{_dotted(name)}: {msg}")
+
+        for name, v in f.items():
             if isinstance(v, float) and not math.isfinite(v):
-                bad(f.name, f"must be finite, got {v!r}")
-        if self.preset not in PRESETS:
-            bad("preset", f"must be one of {PRESETS}, got {self.preset!r}")
+                bad(name, f"must be finite, got {v!r}")
+        if f.preset not in PRESETS:
+            bad("preset", f"must be one of {PRESETS}, got {f.preset!r}")
         for name in ("num_envs", "rollout_steps", "update_epochs", "minibatch_size", "success_window",
                      "fleet_envs", "snapshots_per_flight",
                      "anneal_ramp_steps", "torch_threads", "checkpoint_steps"):
-            v = getattr(self, name)
+            v = f[name]
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 bad(name, f"must be a positive integer, got {v!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**31:
-            bad("seed", f"must be an integer in [0, 2^31), got {self.seed!r}")
-        if not 0 < self.learning_rate < 1:
-            bad("learning_rate", f"must lie in (0, 1), got {self.learning_rate}")
-        if not 0 < self.gamma <= 1:
-            bad("gamma", f"must lie in (0, 1], got {self.gamma}")
-        if not 0 <= self.gae_lambda <= 1:
-            bad("gae_lambda", f"must lie in [0, 1], got {self.gae_lambda}")
+        if isinstance(f.seed, bool) or not isinstance(f.seed, int) or not 0 <= f.seed < 2**31:
+            bad("seed", f"must be an integer in [0, 2^31), got {f.seed!r}")
+        if not 0 < f.learning_rate < 1:
+            bad("learning_rate", f"must lie in (0, 1), got {f.learning_rate}")
+        if not 0 < f.gamma <= 1:
+            bad("gamma", f"must lie in (0, 1], got {f.gamma}")
+        if not 0 <= f.gae_lambda <= 1:
+            bad("gae_lambda", f"must lie in [0, 1], got {f.gae_lambda}")
         for name in ("clip_coef", "target_kl", "init_std", "obs_clip", "max_grad_norm", "action_k"):
-            if not getattr(self, name) > 0:
-                bad(name, f"must be > 0, got {getattr(self, name)}")
+            if not f[name] > 0:
+                bad(name, f"must be > 0, got {f[name]}")
         for name in ("ent_coef", "vf_coef", "kl_coef_init", "smooth_coef", "f2_coef", "f2_min_altitude_m",
                      "f2_max_offset_m", "track_coef", "guide_horizon_max_s",
                      "success_bonus", "constraint_reward",
                      "anneal_step", "checkpoint_minutes", "handover_min_s"):
-            if getattr(self, name) < 0:
-                bad(name, f"must be >= 0, got {getattr(self, name)}")
-        if not 0 <= self.full_flight_beta <= 1:
-            bad("full_flight_beta", f"must lie in [0, 1], got {self.full_flight_beta}")
-        if not 0 <= self.high_wind_share <= 1:
-            bad("high_wind_share", f"must lie in [0, 1], got {self.high_wind_share}")
-        if not self.high_wind_min_mps >= 0:
-            bad("high_wind_min_mps", f"must be >= 0, got {self.high_wind_min_mps}")
-        if not 0 <= self.full_flight_share < 1:
-            bad("full_flight_share", f"must lie in [0, 1), got {self.full_flight_share}")
-        if self.full_flight_share > 0 and self.handover != "time_to_go":
+            if f[name] < 0:
+                bad(name, f"must be >= 0, got {f[name]}")
+        if not 0 <= f.full_flight_beta <= 1:
+            bad("full_flight_beta", f"must lie in [0, 1], got {f.full_flight_beta}")
+        if not 0 <= f.high_wind_share <= 1:
+            bad("high_wind_share", f"must lie in [0, 1], got {f.high_wind_share}")
+        if not f.high_wind_min_mps >= 0:
+            bad("high_wind_min_mps", f"must be >= 0, got {f.high_wind_min_mps}")
+        if not 0 <= f.full_flight_share < 1:
+            bad("full_flight_share", f"must lie in [0, 1), got {f.full_flight_share}")
+        if f.full_flight_share > 0 and f.handover != "time_to_go":
             bad("full_flight_share", "needs handover = 'time_to_go'")
-        if not 0 <= self.success_threshold <= 1:
-            bad("success_threshold", f"must lie in [0, 1], got {self.success_threshold}")
-        if not self.hidden or not all(isinstance(h, int) and not isinstance(h, bool) and 1 <= h <= 4096
-                                      for h in self.hidden):
-            bad("hidden", f"need one or more layer sizes in [1, 4096], got {self.hidden!r}")
+        if not 0 <= f.success_threshold <= 1:
+            bad("success_threshold", f"must lie in [0, 1], got {f.success_threshold}")
+        if not f.hidden or not all(isinstance(h, int) and not isinstance(h, bool) and 1 <= h <= 4096
+                                      for h in f.hidden):
+            bad("hidden", f"need one or more layer sizes in [1, 4096], got {f.hidden!r}")
         for name, allowed in (("guide", GUIDES), ("anneal", ANNEALS), ("kl_mode", KL_MODES), ("handover", HANDOVERS),
-                              ("reward", REWARDS), ("action_mode", ("absolute", "incremental"))):
-            if getattr(self, name) not in allowed:
-                bad(name, f"must be one of {allowed}, got {getattr(self, name)!r}")
-        if self.guide == "policy" and not self.guide_policy:
+                              ("kind", REWARDS), ("action_mode", ("absolute", "incremental"))):
+            if f[name] not in allowed:
+                bad(name, f"must be one of {allowed}, got {f[name]!r}")
+        if f.guide == "policy" and not f.guide_policy:
             bad("guide_policy", "guide = 'policy' needs a guide policy file (--guide FILE)")
-        if self.guide != "policy" and self.guide_policy:
-            bad("guide_policy", f"a guide policy file is only used with guide = 'policy' (guide is {self.guide!r})")
+        if f.guide != "policy" and f.guide_policy:
+            bad("guide_policy", f"a guide policy file is only used with guide = 'policy' (guide is {f.guide!r})")
         for name, what in (("smooth_coef", "the smoothness loss ε·‖Δa‖²"),
                            ("f2_coef", "the temporal smoothness loss on consecutive increments")):
-            if getattr(self, name) > 0 and self.action_mode != "incremental":
+            if f[name] > 0 and f.action_mode != "incremental":
                 bad(name, f"{what} needs action_mode = 'incremental'")
-        if self.action_k > 2:
-            bad("action_k", f"must lie in (0, 2], got {self.action_k}")
+        if f.action_k > 2:
+            bad("action_k", f"must lie in (0, 2], got {f.action_k}")
 
     @property
     def batch_steps(self) -> int:
         """Plant steps per iteration (guide steps included)."""
-        return self.num_envs * self.rollout_steps
+        return self.ppo.num_envs * self.ppo.rollout_steps
+
+    def flat(self) -> dict[str, Any]:
+        """Every field by its flat name (preset, seed, then each section's fields)."""
+        out: dict[str, Any] = {"preset": self.preset, "seed": self.seed}
+        for sec in SECTION_TYPES:
+            part = getattr(self, sec)
+            out.update({f.name: getattr(part, f.name) for f in dataclasses.fields(part)})
+        return out
 
     def to_dict(self) -> dict[str, Any]:
+        """Nested, JSON-ready: {"preset", "seed", "ppo": {...}, "network": {...}, ...}."""
         d = dataclasses.asdict(self)
-        d["hidden"] = list(self.hidden)
+        d["network"]["hidden"] = list(self.network.hidden)
         return d
 
     @classmethod
+    def from_flat(cls, **values: Any) -> "TrainConfig":
+        """A configuration from flat (or dotted) field names; unknown names are refused, naming them."""
+        parts: dict[str, dict[str, Any]] = {sec: {} for sec in SECTION_TYPES}
+        top: dict[str, Any] = {}
+        for name, v in values.items():
+            key = flat_name(name)
+            sec = FIELD_SECTION.get(key)
+            if sec is None:
+                raise TrainConfigError(f"{name}: unknown training option")
+            if key == "hidden" and isinstance(v, list):
+                v = tuple(v)
+            (top if sec == "run" else parts[sec])[key] = v
+        try:
+            return cls(**top, **{sec: SECTION_TYPES[sec](**kw) for sec, kw in parts.items()})
+        except TypeError as e:
+            raise TrainConfigError(f"{e}") from None
+
+    @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise TrainConfigError(f"{unknown[0]}: unknown training option")
-        d = dict(d)
-        if "hidden" in d:
-            d["hidden"] = tuple(d["hidden"])
-        return cls(**d)
+        """From to_dict()'s nested form, or the flat form of older run folders and checkpoints (where the
+        reward kind was the field "reward")."""
+        flat: dict[str, Any] = {}
+        for k, v in d.items():
+            if k in SECTION_TYPES and isinstance(v, dict):
+                unknown = sorted(set(v) - {f.name for f in dataclasses.fields(SECTION_TYPES[k])})
+                if unknown:
+                    raise TrainConfigError(f"{k}.{unknown[0]}: unknown training option")
+                flat.update(v)
+            else:
+                flat[LEGACY_NAMES.get(k, k)] = v
+        return cls.from_flat(**flat)
 
     def replace(self, **changes: Any) -> "TrainConfig":
-        return dataclasses.replace(self, **changes)
+        """A copy with fields changed, by flat or dotted name (validated)."""
+        return TrainConfig.from_flat(**{**self.flat(), **{flat_name(k): v for k, v in changes.items()}})
+
+
+SECTION_TYPES: dict[str, type] = {"ppo": PPOConfig, "network": NetworkConfig, "curriculum": CurriculumConfig,
+                                  "reward": RewardConfig, "smoothness": SmoothnessConfig, "runtime": RuntimeConfig}
+LEGACY_NAMES = {"reward": "kind"}
+"""Flat names of older run folders and checkpoints that a field has since changed."""
+
+
+def _all_fields() -> list[dataclasses.Field]:
+    top = [f for f in dataclasses.fields(TrainConfig) if f.name not in SECTION_TYPES]
+    return top + [f for cls in SECTION_TYPES.values() for f in dataclasses.fields(cls)]
+
+
+FIELD_SECTION = {f.name: f.metadata["section"] for f in _all_fields()}
+"""Each field's section, by its flat name."""
+
+
+def _dotted(name: str) -> str:
+    sec = FIELD_SECTION.get(name, "run")
+    return name if sec == "run" else f"{sec}.{name}"
+
+
+def flat_name(name: str) -> str:
+    """The flat name of a field given flat ("gamma"), dotted ("ppo.gamma") or by an older name."""
+    sec, dot, rest = name.partition(".")
+    if dot and sec in SECTION_TYPES and FIELD_SECTION.get(rest) == sec:
+        return rest
+    return LEGACY_NAMES.get(name, name)
+
+
+class _Flat(dict):
+    """The flat view that __post_init__ validates, with attribute access (f.learning_rate)."""
+
+    __getattr__ = dict.__getitem__
 
 
 def fields_where(*, change: str | None = None, section: str | None = None) -> frozenset[str]:
-    """Names of the TrainConfig fields of one change class and/or one section."""
-    return frozenset(f.name for f in dataclasses.fields(TrainConfig)
+    """Flat names of the TrainConfig fields of one change class and/or one section."""
+    return frozenset(f.name for f in _all_fields()
                      if (change is None or f.metadata["change"] == change)
                      and (section is None or f.metadata["section"] == section))
 
@@ -312,7 +425,7 @@ NETWORK_FIELDS = fields_where(change="network")
 
 def section_of(name: str) -> str:
     """The section of a TrainConfig field (KeyError for an unknown name)."""
-    return {f.name: f.metadata["section"] for f in dataclasses.fields(TrainConfig)}[name]
+    return FIELD_SECTION[flat_name(name)]
 
 
 def preset(name: str, **overrides: Any) -> TrainConfig:
@@ -329,7 +442,7 @@ def preset(name: str, **overrides: Any) -> TrainConfig:
     elif name == "ppo":
         base = dict(guide="none", anneal="none")
     elif name == "ppo-track":
-        base = dict(guide="none", anneal="none", reward="track")
+        base = dict(guide="none", anneal="none", kind="track")
     elif name == "ppo-jsrl":
         base = dict(guide="baseline", anneal="none")
     elif name == "ppo-rajs":
@@ -349,7 +462,7 @@ def preset(name: str, **overrides: Any) -> TrainConfig:
                     handover="time_to_go", snapshots_per_flight=16, action_mode="incremental", smooth_coef=0.01,
                     success_bonus=1.0, constraint_reward=1.0)
     base.update(overrides)
-    return TrainConfig(preset=name, **base)
+    return TrainConfig.from_flat(preset=name, **base)
 
 
 def reference_markdown() -> str:
@@ -359,20 +472,22 @@ def reference_markdown() -> str:
     import inspect
     import sys
     tree = ast.parse(inspect.getsource(sys.modules[__name__]))
-    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "TrainConfig")
     docs: dict[str, str] = {}
-    for a, b in zip(cls.body, cls.body[1:]):
-        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(getattr(b, "value", None), ast.Constant):
-            docs[a.target.id] = " ".join(str(b.value.value).split())
-    fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
-    defaults = TrainConfig().to_dict()
+    for cls in (n for n in tree.body if isinstance(n, ast.ClassDef)):
+        for a, b in zip(cls.body, cls.body[1:]):
+            if (isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr)
+                    and isinstance(getattr(b, "value", None), ast.Constant)):
+                docs[a.target.id] = " ".join(str(b.value.value).split())
+    fields = {f.name: f for f in _all_fields()}
+    defaults = TrainConfig().flat()
     out = []
     for section in SECTIONS:
         names = [n for n in fields if fields[n].metadata["section"] == section]
-        out += [f"### `{section}`", "", "| field | default | change | what it does |", "|---|---|---|---|"]
+        title = "run (top level)" if section == "run" else section
+        out += [f"### `{title}`", "", "| field | default | change | what it does |", "|---|---|---|---|"]
         for n in names:
             d = defaults[n]
-            shown = "—" if d in ("", None) else f"`{d!r}`" if not isinstance(d, list) else f"`{tuple(d)!r}`"
+            shown = "—" if d in ("", None) else f"`{d!r}`"
             out.append(f"| `{n}` | {shown} | {fields[n].metadata['change']} | {docs.get(n, '').replace('|', '/')} |")
         out.append("")
     return "\n".join(out)

@@ -31,12 +31,12 @@ from .controller import PolicyController
 
 def anneal_beta(beta: float, cfg: TrainConfig, success_rate: float | None, global_step: int) -> float:
     """The next β. success: β − α·I(P ≥ P_thresh), floored at 0 (no estimate of P yet: unchanged)."""
-    if cfg.anneal == "none":
+    if cfg.curriculum.anneal == "none":
         return beta
-    if cfg.anneal == "ramp":
-        return float(min(max(1.0 - global_step / cfg.anneal_ramp_steps, 0.0), 1.0))
-    if success_rate is not None and success_rate >= cfg.success_threshold:
-        beta = beta - cfg.anneal_step
+    if cfg.curriculum.anneal == "ramp":
+        return float(min(max(1.0 - global_step / cfg.curriculum.anneal_ramp_steps, 0.0), 1.0))
+    if success_rate is not None and success_rate >= cfg.curriculum.success_threshold:
+        beta = beta - cfg.curriculum.anneal_step
     return float(max(beta, 0.0))
 
 
@@ -46,9 +46,9 @@ NOT_YET = np.iinfo(np.int64).max      # handover step of an episode whose time-t
 def sample_guide_steps(rng: np.random.Generator, n: int, beta: float, cfg: TrainConfig,
                        control_period_s: float) -> np.ndarray:
     """H ~ U(0, H̄·β) seconds per episode, as whole control steps (the guide flies steps 0..H−1)."""
-    if cfg.guide == "none":
+    if cfg.curriculum.guide == "none":
         return np.zeros(n, dtype=np.int64)
-    h_s = rng.uniform(0.0, cfg.guide_horizon_max_s * beta, n)
+    h_s = rng.uniform(0.0, cfg.curriculum.guide_horizon_max_s * beta, n)
     return np.floor(h_s / control_period_s).astype(np.int64)
 
 
@@ -56,7 +56,7 @@ def handover_window_s(beta: float, cfg: TrainConfig) -> float:
     """τ̄ of the time-to-go handover: handover_min_s at β = 1, H̄ at β → 0, unbounded at β = 0 (no guide)."""
     if beta <= 0.0:
         return math.inf
-    return cfg.handover_min_s + (cfg.guide_horizon_max_s - cfg.handover_min_s) * (1.0 - beta)
+    return cfg.curriculum.handover_min_s + (cfg.curriculum.guide_horizon_max_s - cfg.curriculum.handover_min_s) * (1.0 - beta)
 
 
 def sample_handover_tau(rng: np.random.Generator, n: int, beta: float, cfg: TrainConfig) -> np.ndarray:
@@ -64,13 +64,13 @@ def sample_handover_tau(rng: np.random.Generator, n: int, beta: float, cfg: Trai
     (below β = full_flight_beta, τ = ∞ — the policy flies it all — with probability 1 − β/full_flight_beta;
     and with probability full_flight_share at every β)."""
     w = handover_window_s(beta, cfg)
-    if math.isinf(w) or cfg.guide == "none":
+    if math.isinf(w) or cfg.curriculum.guide == "none":
         return np.full(n, np.inf)
     tau = rng.uniform(0.0, w, n)
-    if beta < cfg.full_flight_beta:     # a share 1 − β/β_f flies the whole episode (τ = ∞: no guide step)
-        tau[rng.uniform(0.0, 1.0, n) >= beta / cfg.full_flight_beta] = np.inf
-    if cfg.full_flight_share > 0:       # and a fixed share at every β (drawn only when set: old runs unchanged)
-        tau[rng.uniform(0.0, 1.0, n) < cfg.full_flight_share] = np.inf
+    if beta < cfg.curriculum.full_flight_beta:     # a share 1 − β/β_f flies the whole episode (τ = ∞: no guide step)
+        tau[rng.uniform(0.0, 1.0, n) >= beta / cfg.curriculum.full_flight_beta] = np.inf
+    if cfg.curriculum.full_flight_share > 0:       # and a fixed share at every β (drawn only when set: old runs unchanged)
+        tau[rng.uniform(0.0, 1.0, n) < cfg.curriculum.full_flight_share] = np.inf
     return tau
 
 
@@ -80,10 +80,10 @@ def redraw_wind(core: RocketCore, idx: np.ndarray, cfg: TrainConfig, plant: Plan
     """high_wind_share: re-draw the wind speed of that share of the episodes just reset in idx from
     U(high_wind_min_mps, the plant's maximum), heading kept (draws nothing when the share is 0)."""
     w = plant.wind
-    if cfg.high_wind_share <= 0 or not w.enabled or idx.size == 0:
+    if cfg.curriculum.high_wind_share <= 0 or not w.enabled or idx.size == 0:
         return
-    pick = idx[rng.uniform(0.0, 1.0, idx.size) < cfg.high_wind_share]
-    lo = min(cfg.high_wind_min_mps, w.speed_max_mps)
+    pick = idx[rng.uniform(0.0, 1.0, idx.size) < cfg.curriculum.high_wind_share]
+    lo = min(cfg.curriculum.high_wind_min_mps, w.speed_max_mps)
     core.set_wind_speed(pick, rng.uniform(lo, w.speed_max_mps, pick.size))
 
 
@@ -105,15 +105,15 @@ class GuideFleet:
         """rng: the run's generator (handover draws and the high-wind mix come from its stream); beta: β for
         the first flights; guide_file: the guide policy (None: the plant's built-in baseline)."""
         self.cfg, self.plant, self.rng = cfg, plant, rng
-        self.g = max(1, cfg.fleet_envs)
-        self.k = cfg.snapshots_per_flight
+        self.g = max(1, cfg.curriculum.fleet_envs)
+        self.k = cfg.curriculum.snapshots_per_flight
         self.core = RocketCore(plant, self.g)
         self.seed = plant_seed
         self.next_episode = 0
         self.targets = np.zeros((self.g, self.k), dtype=np.int64)     # handover step per point (time)
         self.taus = np.zeros((self.g, self.k))                        # handover time to go per point
         self.pending = np.zeros((self.g, self.k), dtype=bool)         # points not yet emitted
-        self.guide = PolicyController(pf.load(guide_file), self.g) if cfg.guide == "policy" else None
+        self.guide = PolicyController(pf.load(guide_file), self.g) if cfg.curriculum.guide == "policy" else None
         self.queue: dict[str, np.ndarray] = {}
         self.guide_only = 0
         self.steps_flown = 0
@@ -127,7 +127,7 @@ class GuideFleet:
         self.core.reset(self.seed, ids, env_indices=idx)
         redraw_wind(self.core, idx, cfg, self.plant, self.rng)
         m = idx.size * self.k
-        if cfg.handover == "time_to_go":
+        if cfg.curriculum.handover == "time_to_go":
             self.taus[idx] = sample_handover_tau(self.rng, m, beta, cfg).reshape(idx.size, self.k)
         else:
             self.targets[idx] = sample_guide_steps(self.rng, m, beta, cfg,
@@ -161,7 +161,7 @@ class GuideFleet:
         """One control period of the fleet: emit the snapshots that are due, then step the guide."""
         core, cfg = self.core, self.cfg
         obs = core.observation()
-        if cfg.handover == "time_to_go":
+        if cfg.curriculum.handover == "time_to_go":
             due = self.pending & (core.baseline.time_to_go(obs[:, 1])[:, None] <= self.taus)
         else:
             due = self.pending & (self.targets == core.steps[:, None])

@@ -51,10 +51,10 @@ TRAIN_SEED_OFFSET = 1_000_000
 
 
 def guide_path(cfg: TrainConfig, base_dir: str | Path | None) -> Path | None:
-    """The guide policy file of a guide = "policy" run: cfg.guide_policy, relative to base_dir if relative."""
-    if cfg.guide != "policy":
+    """The guide policy file of a guide = "policy" run: cfg.curriculum.guide_policy, relative to base_dir if relative."""
+    if cfg.curriculum.guide != "policy":
         return None
-    p = Path(cfg.guide_policy)
+    p = Path(cfg.curriculum.guide_policy)
     return p if p.is_absolute() or base_dir is None else Path(base_dir) / p
 
 
@@ -228,38 +228,38 @@ class Trainer:
 
     def __init__(self, cfg: TrainConfig, plant: PlantConfig | None = None, device: str = "cpu",
                  base_dir: str | Path | None = None) -> None:
-        """base_dir: the folder a relative cfg.guide_policy is read from (the run folder); default: the
+        """base_dir: the folder a relative cfg.curriculum.guide_policy is read from (the run folder); default: the
         working directory."""
         self.cfg = cfg
         self.guide_file = guide_path(cfg, base_dir)
         self.provenance: dict = {}        # recipe, stage, seed and the guide's and init's sha256 (recorded)
         self.device = torch.device(device)
         plant = plant if plant is not None else PlantConfig()
-        if cfg.early_termination != plant.termination.early_termination:
-            plant = plant.replace(termination={"early_termination": cfg.early_termination})
+        if cfg.reward.early_termination != plant.termination.early_termination:
+            plant = plant.replace(termination={"early_termination": cfg.reward.early_termination})
         self.plant = plant
-        torch.set_num_threads(cfg.torch_threads)
+        torch.set_num_threads(cfg.runtime.torch_threads)
         torch.manual_seed(cfg.seed)
-        self.incremental = cfg.action_mode == "incremental"
+        self.incremental = cfg.network.action_mode == "incremental"
         self.obs_dim = OBS_DIM + (ACTION_DIM if self.incremental else 0)
-        self.critic_extra = 2 if cfg.privileged_critic else 0
-        self.agent = Agent(self.obs_dim, self.critic_extra, cfg.hidden, cfg.init_std).to(self.device)
-        self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=cfg.learning_rate, eps=1e-5)
+        self.critic_extra = 2 if cfg.network.privileged_critic else 0
+        self.agent = Agent(self.obs_dim, self.critic_extra, cfg.network.hidden, cfg.network.init_std).to(self.device)
+        self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=cfg.ppo.learning_rate, eps=1e-5)
         self.obs_rms = RunningMeanStd.zeros(self.obs_dim)
         self.gen = torch.Generator().manual_seed(cfg.seed)        # action noise and minibatch order
         self.rng = np.random.default_rng(cfg.seed)                 # guide horizons
-        self.beta = 1.0 if cfg.guide != "none" else 0.0
-        self.kl_coef = cfg.kl_coef_init
+        self.beta = 1.0 if cfg.curriculum.guide != "none" else 0.0
+        self.kl_coef = cfg.ppo.kl_coef_init
         self.global_step = 0
         self.iteration = 0
         self.window: list[float] = []                              # moving success of policy-flown episodes
         # Moments of the last rollout's policy inputs, merged into obs_rms at the next iteration's start.
         self.pending = moments(np.zeros((0, self.obs_dim)))
         self.guide = None
-        self.use_fleet = cfg.guide != "none" and cfg.guide_fleet
-        if cfg.guide == "policy" and not self.use_fleet:
-            self.guide = PolicyController(pf.load(self.guide_file), cfg.num_envs)
-        n = cfg.num_envs
+        self.use_fleet = cfg.curriculum.guide != "none" and cfg.curriculum.guide_fleet
+        if cfg.curriculum.guide == "policy" and not self.use_fleet:
+            self.guide = PolicyController(pf.load(self.guide_file), cfg.ppo.num_envs)
+        n = cfg.ppo.num_envs
         self.plant_seed = TRAIN_SEED_OFFSET + cfg.seed
         self.core = RocketCore(self.plant, n)
         self.core.reset(self.plant_seed, np.arange(n))
@@ -271,17 +271,17 @@ class Trainer:
         self.fleet = (GuideFleet(cfg, self.plant, self.rng, self.beta, self.guide_file, self.plant_seed)
                       if self.use_fleet else None)
         self._start_episodes(np.arange(n))
-        self.track_ref = BaselineController(self.plant, 1) if cfg.reward == "track" else None
+        self.track_ref = BaselineController(self.plant, 1) if cfg.reward.kind == "track" else None
 
     # -------------------------------------------------------------------------- inputs
     def _policy_input(self, obs: np.ndarray) -> np.ndarray:
         return np.concatenate([obs, self.core.applied], axis=1) if self.incremental else obs
 
     def _normalize(self, x: np.ndarray) -> np.ndarray:
-        return np.clip((x - self.obs_rms.mean) / self.obs_rms.std, -self.cfg.obs_clip, self.cfg.obs_clip)
+        return np.clip((x - self.obs_rms.mean) / self.obs_rms.std, -self.cfg.network.obs_clip, self.cfg.network.obs_clip)
 
     def _critic_input(self, xn: np.ndarray) -> np.ndarray:
-        if not self.cfg.privileged_critic:
+        if not self.cfg.network.privileged_critic:
             return xn
         return np.concatenate([xn, self.core.wind_mps / 15.0], axis=1)
 
@@ -292,12 +292,12 @@ class Trainer:
         vy_ref, _ = ref.vy_reference(y)
         tau = np.maximum(ref.gains.tau_fraction * ref.time_to_go(y), ref.gains.tau_min_s)
         err = ((obs[:, 4] - vy_ref) ** 2 + (obs[:, 3] + obs[:, 0] / tau) ** 2 + (obs[:, 5] + obs[:, 2] / tau) ** 2)
-        return -self.cfg.track_coef * self.plant.timing.control_period_s * np.minimum(err / 100.0, 10.0)
+        return -self.cfg.reward.track_coef * self.plant.timing.control_period_s * np.minimum(err / 100.0, 10.0)
 
     # ------------------------------------------------------------------------- rollout
     def rollout(self) -> tuple[dict[str, np.ndarray], EpisodeLog]:
         cfg, core, agent = self.cfg, self.core, self.agent
-        T, n = cfg.rollout_steps, cfg.num_envs
+        T, n = cfg.ppo.rollout_steps, cfg.ppo.num_envs
         buf = {k: np.zeros((T, n)) for k in ("reward", "done", "boot", "value", "logp", "valid", "altitude_m",
                                               "offset_m")}
         buf["x"] = np.zeros((T, n, self.obs_dim), dtype=np.float32)
@@ -312,7 +312,7 @@ class Trainer:
             x_raw = self._policy_input(obs)
             xn = self._normalize(x_raw)
             xc = self._critic_input(xn)
-            if cfg.handover == "time_to_go" and cfg.guide != "none":
+            if cfg.curriculum.handover == "time_to_go" and cfg.curriculum.guide != "none":
                 due = (self.guide_steps == NOT_YET) & (core.baseline.time_to_go(obs[:, 1]) <= self.handover_tau)
                 self.guide_steps[due] = core.steps[due]
             flying = core.steps >= self.guide_steps                  # the exploration policy's turn
@@ -325,11 +325,11 @@ class Trainer:
                 logp = gaussian_logp(action, mean, agent.actor_logstd.detach().cpu())
             a = action.double().numpy()
             if self.incremental:
-                cmd = np.clip(core.applied + cfg.action_k * np.clip(a, -1.0, 1.0), -1.0, 1.0)
+                cmd = np.clip(core.applied + cfg.network.action_k * np.clip(a, -1.0, 1.0), -1.0, 1.0)
             else:
                 cmd = np.clip(a, -1.0, 1.0)
             use_baseline = np.zeros(n, dtype=bool)
-            if cfg.guide == "baseline":
+            if cfg.curriculum.guide == "baseline":
                 use_baseline = ~flying
             elif self.guide is not None:              # a policy guide flying its prefix in this core
                 g = self.guide.act(obs)
@@ -337,7 +337,7 @@ class Trainer:
             _, reward, terminated, truncated, info = core.step(cmd, use_baseline=use_baseline)
             if self.track_ref is not None:
                 reward = reward + np.where(flying, self._tracking_penalty(obs), 0.0)
-            if (cfg.success_bonus or cfg.constraint_reward) and terminated.any():
+            if (cfg.reward.success_bonus or cfg.reward.constraint_reward) and terminated.any():
                 reward = reward + self._landing_shaping(np.flatnonzero(terminated))
             ended = terminated | truncated
             boot = np.zeros(n)
@@ -378,7 +378,7 @@ class Trainer:
         res = self.core.episode_results(idx)
         near = np.maximum(rew.b - np.log1p(rew.p * res["normalized_error"]).sum(axis=1), 0.0)
         extra = np.zeros(self.core.num_envs)
-        extra[idx] = np.where(res["landed"], cfg.success_bonus * res["success"] + cfg.constraint_reward * near, 0.0)
+        extra[idx] = np.where(res["landed"], cfg.reward.success_bonus * res["success"] + cfg.reward.constraint_reward * near, 0.0)
         return extra
 
     def _finish(self, idx: np.ndarray, log: EpisodeLog, reward: np.ndarray) -> None:
@@ -395,7 +395,7 @@ class Trainer:
             log.guided_s.append(float(min(self.guide_steps[idx[k]], core.steps[idx[k]]) * self.plant.timing.control_period_s))
             log.reasons.append(int(res["reason"][k]))
         self.window.extend(float(s) for s in res["success"][flown])
-        self.window = self.window[-cfg.success_window:]
+        self.window = self.window[-cfg.curriculum.success_window:]
         if self.fleet is None:
             ids = np.arange(self.next_episode, self.next_episode + idx.size)
             self.next_episode += idx.size
@@ -409,7 +409,7 @@ class Trainer:
         if self.fleet is not None:                       # start from the guide fleet's handover states
             self.core.restore(idx, self.fleet.pop(idx.size, self.beta))
             self.guide_steps[idx] = self.core.steps[idx]
-        elif cfg.handover == "time_to_go" and cfg.guide != "none":
+        elif cfg.curriculum.handover == "time_to_go" and cfg.curriculum.guide != "none":
             self.handover_tau[idx] = sample_handover_tau(self.rng, idx.size, self.beta, cfg)
             self.guide_steps[idx] = NOT_YET
         else:
@@ -435,8 +435,8 @@ class Trainer:
         m = torch.as_tensor(self.obs_rms.mean[cols], dtype=x.dtype, device=x.device)
         sd = torch.as_tensor(self.obs_rms.std[cols], dtype=x.dtype, device=x.device)
         a_prev = x_prev[:, cols] * sd + m                                     # a_{t−2}, un-normalized
-        a_det = torch.clamp(a_prev + self.cfg.action_k * mu_prev.clamp(-1, 1), -1.0, 1.0)
-        return torch.cat([x[:, :cols.start], ((a_det - m) / sd).clamp(-self.cfg.obs_clip, self.cfg.obs_clip)], 1)
+        a_det = torch.clamp(a_prev + self.cfg.network.action_k * mu_prev.clamp(-1, 1), -1.0, 1.0)
+        return torch.cat([x[:, :cols.start], ((a_det - m) / sd).clamp(-self.cfg.network.obs_clip, self.cfg.network.obs_clip)], 1)
 
     # -------------------------------------------------------------------------- update
     def policy_batch(self, buf: dict[str, np.ndarray], adv: np.ndarray, ret: np.ndarray) -> dict[str, torch.Tensor]:
@@ -450,16 +450,16 @@ class Trainer:
              "logp": torch.as_tensor(buf["logp"][valid], dtype=torch.float32, device=dev),
              "adv": torch.as_tensor(adv[valid], dtype=torch.float32, device=dev),
              "ret": torch.as_tensor(ret[valid], dtype=torch.float32, device=dev)}
-        if cfg.f2_coef > 0:
+        if cfg.smoothness.f2_coef > 0:
             b["x_prev"] = torch.as_tensor(np.concatenate([buf["x"][:1], buf["x"][:-1]])[valid], device=dev)
             b["pair"] = torch.as_tensor(consecutive_pairs(buf["valid"], buf["done"])[valid], device=dev)
             b["gate"] = None
-            if cfg.f2_min_altitude_m > 0 or cfg.f2_max_offset_m > 0:
+            if cfg.smoothness.f2_min_altitude_m > 0 or cfg.smoothness.f2_max_offset_m > 0:
                 keep = np.ones(valid.shape, dtype=bool)
-                if cfg.f2_min_altitude_m > 0:
-                    keep &= buf["altitude_m"] > cfg.f2_min_altitude_m
-                if cfg.f2_max_offset_m > 0:
-                    keep &= buf["offset_m"] <= cfg.f2_max_offset_m
+                if cfg.smoothness.f2_min_altitude_m > 0:
+                    keep &= buf["altitude_m"] > cfg.smoothness.f2_min_altitude_m
+                if cfg.smoothness.f2_max_offset_m > 0:
+                    keep &= buf["offset_m"] <= cfg.smoothness.f2_max_offset_m
                 b["gate"] = torch.as_tensor(keep[valid], dtype=torch.float32, device=dev)
         return b
 
@@ -469,21 +469,21 @@ class Trainer:
         """Every term of the minibatch's loss, each a named function; the total is "loss"."""
         cfg = self.cfg
         zero = torch.zeros(())
-        out = {"policy": clipped_surrogate(ratio, normalize_advantages(b["adv"][i]), cfg.clip_coef),
+        out = {"policy": clipped_surrogate(ratio, normalize_advantages(b["adv"][i]), cfg.ppo.clip_coef),
                "value": value_loss(self.agent.value(b["xc"][i]), b["ret"][i]),
                "entropy": gaussian_entropy(logstd), "smoothness": zero, "temporal": zero, "kl": zero}
-        loss = out["policy"] - cfg.ent_coef * out["entropy"] + cfg.vf_coef * out["value"]
-        if cfg.smooth_coef > 0:          # ε·‖Δa‖² on the mean increment (what the exported policy applies)
+        loss = out["policy"] - cfg.ppo.ent_coef * out["entropy"] + cfg.ppo.vf_coef * out["value"]
+        if cfg.smoothness.smooth_coef > 0:          # ε·‖Δa‖² on the mean increment (what the exported policy applies)
             out["smoothness"] = smoothness_loss(mean)
-            loss = loss + cfg.smooth_coef * out["smoothness"]
-        if cfg.f2_coef > 0:              # λ·mean|μ(x̂_t) − μ(x_{t−1})| over consecutive policy steps, gated
+            loss = loss + cfg.smoothness.smooth_coef * out["smoothness"]
+        if cfg.smoothness.f2_coef > 0:              # λ·mean|μ(x̂_t) − μ(x_{t−1})| over consecutive policy steps, gated
             has_prev = b["pair"][i]
             w = b["gate"][i][has_prev] if b["gate"] is not None else None
             acting = has_prev if w is None else w > 0               # the pairs the loss acts on
             if bool(acting.any()):
                 out["temporal"] = self.f2_term(b["x_prev"][i][has_prev], b["x"][i][has_prev], w)
-                loss = loss + cfg.f2_coef * out["temporal"]
-        if cfg.kl_mode == "adaptive_penalty":
+                loss = loss + cfg.smoothness.f2_coef * out["temporal"]
+        if cfg.ppo.kl_mode == "adaptive_penalty":
             out["kl"] = gaussian_kl(old_mean[i], old_logstd[i], mean, logstd).mean()
             loss = loss + self.kl_coef * out["kl"]
         out["loss"] = loss
@@ -493,7 +493,7 @@ class Trainer:
         """GAE, then update_epochs passes of clipped-surrogate PPO over minibatches, with KL control."""
         cfg, agent = self.cfg, self.agent
         adv, ret = gae(buf["reward"], buf["value"], buf["done"], buf["boot"], buf["next_value"],
-                       cfg.gamma, cfg.gae_lambda)
+                       cfg.ppo.gamma, cfg.ppo.gae_lambda)
         b = self.policy_batch(buf, adv, ret)
         nb = b["x"].shape[0]
         stats = {"samples": nb}
@@ -502,15 +502,15 @@ class Trainer:
         with torch.no_grad():
             old_mean, old_logstd = agent.dist(b["x"])
             old_logstd = old_logstd.clone()           # a copy, not a view of the parameter Adam updates
-        if cfg.anneal_lr:
+        if cfg.ppo.anneal_lr:
             frac = max(1.0 - self.global_step / max(self.total_steps, 1), 0.0)
-            self.optimizer.param_groups[0]["lr"] = frac * cfg.learning_rate
-        n_mb = max(1, round(nb / cfg.minibatch_size))               # minibatches of about minibatch_size
+            self.optimizer.param_groups[0]["lr"] = frac * cfg.ppo.learning_rate
+        n_mb = max(1, round(nb / cfg.ppo.minibatch_size))               # minibatches of about minibatch_size
         clipfracs, approx_kl, n_grad = [], 0.0, 0
         zero = torch.zeros(())
         losses = {"policy": zero, "value": zero, "entropy": zero, "smoothness": zero, "temporal": zero, "kl": zero}
         stopped = False
-        for epoch in range(cfg.update_epochs):
+        for epoch in range(cfg.ppo.update_epochs):
             perm = torch.randperm(nb, generator=self.gen).to(self.device)
             for i in torch.chunk(perm, n_mb):
                 mean, logstd = agent.dist(b["x"][i])
@@ -518,8 +518,8 @@ class Trainer:
                 ratio = logratio.exp()
                 with torch.no_grad():
                     approx_kl = float(((ratio - 1) - logratio).mean())
-                    clipfracs.append(float(((ratio - 1.0).abs() > cfg.clip_coef).float().mean()))
-                if cfg.kl_mode == "early_stop_minibatch" and approx_kl > 1.5 * cfg.target_kl:
+                    clipfracs.append(float(((ratio - 1.0).abs() > cfg.ppo.clip_coef).float().mean()))
+                if cfg.ppo.kl_mode == "early_stop_minibatch" and approx_kl > 1.5 * cfg.ppo.target_kl:
                     stopped = True                      # SB3: this minibatch already drifted too far
                     break
                 losses = self.minibatch_losses(b, i, mean, logstd, ratio, old_mean, old_logstd)
@@ -529,17 +529,17 @@ class Trainer:
                                              f"in epoch {epoch + 1}")
                 self.optimizer.zero_grad()
                 loss.backward()
-                nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
+                nn.utils.clip_grad_norm_(agent.parameters(), cfg.ppo.max_grad_norm)
                 self.optimizer.step()
                 n_grad += 1
-            if stopped or (cfg.kl_mode == "early_stop" and approx_kl > 1.5 * cfg.target_kl):
+            if stopped or (cfg.ppo.kl_mode == "early_stop" and approx_kl > 1.5 * cfg.ppo.target_kl):
                 stopped = True                          # CleanRL: the epoch ended past the KL bound
                 break
         with torch.no_grad():
             mean, logstd = agent.dist(b["x"])
             kl_full = float(gaussian_kl(old_mean, old_logstd, mean, logstd).mean())
-        if cfg.kl_mode == "adaptive_penalty":
-            self.kl_coef = adapt_kl_coef(self.kl_coef, kl_full, cfg.target_kl)
+        if cfg.ppo.kl_mode == "adaptive_penalty":
+            self.kl_coef = adapt_kl_coef(self.kl_coef, kl_full, cfg.ppo.target_kl)
         for p in agent.parameters():
             if not bool(torch.isfinite(p).all()):
                 raise FloatingPointError(f"iteration {self.iteration + 1}: non-finite network parameters")
@@ -571,12 +571,12 @@ class Trainer:
         stats = self.update(buf)
         t2 = time.perf_counter()
         self.iteration += 1
-        p = float(np.mean(self.window)) if len(self.window) >= min(self.cfg.success_window, 100) else None
-        self.beta = anneal_beta(self.beta, self.cfg, p, self.global_step) if self.cfg.guide != "none" else 0.0
+        p = float(np.mean(self.window)) if len(self.window) >= min(self.cfg.curriculum.success_window, 100) else None
+        self.beta = anneal_beta(self.beta, self.cfg, p, self.global_step) if self.cfg.curriculum.guide != "none" else 0.0
         m = {
             "iteration": self.iteration, "global_step": self.global_step,
             "charts/beta": self.beta,
-            "charts/guide_horizon_s": (self.cfg.guide_horizon_max_s * self.beta if self.cfg.handover == "time"
+            "charts/guide_horizon_s": (self.cfg.curriculum.guide_horizon_max_s * self.beta if self.cfg.curriculum.handover == "time"
                                        else handover_window_s(self.beta, self.cfg)),
             "charts/success_rate": p if p is not None else float("nan"),
             "charts/episodes": len(log.success), "charts/guide_only_episodes": log.guide_only,
@@ -599,9 +599,9 @@ class Trainer:
     def policy(self, name: str | None = None) -> pf.Policy:
         """The deterministic policy (mean action) as a policy file object, normalizer included."""
         cfg = self.cfg
-        am = pf.ActionMode(mode=cfg.action_mode, k=cfg.action_k, reset_action=(0.0, 0.0, 0.0, -1.0),
+        am = pf.ActionMode(mode=cfg.network.action_mode, k=cfg.network.action_k, reset_action=(0.0, 0.0, 0.0, -1.0),
                            handover="guide_command")
-        spec = pf.PolicySpec(hidden=tuple(cfg.hidden), activation="tanh", obs_clip=cfg.obs_clip, action_clip=1.0,
+        spec = pf.PolicySpec(hidden=tuple(cfg.network.hidden), activation="tanh", obs_clip=cfg.network.obs_clip, action_clip=1.0,
                              action_mode=am, plant_config=self.plant.replace(
                                  termination={"early_termination": False}).to_dict(),
                              name=name or cfg.preset, seed=None,

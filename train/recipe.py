@@ -303,9 +303,7 @@ def config(recipe: Recipe, name: str, seed: int) -> TrainConfig:
             raise RecipeError(f"{at}: guide: preset 'ppo-rajs-s' needs a guide policy")
         return preset(st.preset, seed=seed, checkpoint_steps=st.checkpoint_steps, **{**st.overrides, **extra})
     except TrainConfigError as e:
-        field = str(e).split(":", 1)[0]
-        section = next((s for s in SECTIONS if field in fields_where(section=s)), "?")
-        raise RecipeError(f"{at}: {section}.{e}") from None
+        raise RecipeError(f"{at}: {e}") from None
     except TypeError as e:
         raise RecipeError(f"{at}: {e}") from None
 
@@ -317,8 +315,8 @@ _IGNORED_IN_MATCH = set(fields_where(change="runtime")) | {"guide_policy"}
 def _check_made_by(recipe: Recipe, name: str, seed: int, ck: Path) -> dict:
     """Refuse a checkpoint that is not stage `name` of this recipe (another configuration or seed)."""
     meta, _ = ckpt.read_metadata(ck)
-    want = config(recipe, name, seed).to_dict()
-    have = TrainConfig.from_dict(meta["train_config"]).to_dict()
+    want = config(recipe, name, seed).flat()
+    have = TrainConfig.from_dict(meta["train_config"]).flat()
     for key in sorted(want):
         if key not in _IGNORED_IN_MATCH and want[key] != have[key]:
             raise RecipeError(f"{ck}: not a checkpoint of stage {name} of {recipe.path} with seed {seed}: "
@@ -495,7 +493,7 @@ def _run_train(p: Plan, name: str, progress: bool, device: str) -> int:
             prov["guide_sha256"] = cli._copy_guide(guide, folder)
         if st.fork:
             src = p.checkpoints[st.fork]
-            runtime = {k: v for k, v in cfg.to_dict().items() if k in FORK_FIELDS}
+            runtime = {k: v for k, v in cfg.flat().items() if k in FORK_FIELDS}
             trainer = ckpt.load(src, device=device, runtime=runtime,
                                 guide=(folder / cli.GUIDE).resolve() if guide is not None else None)
             ckpt.use_configured_lr(trainer)
@@ -513,8 +511,8 @@ def _run_train(p: Plan, name: str, progress: bool, device: str) -> int:
                 extra["initialized_from"] = {"stage": st.init, "iteration": info["iteration"],
                                              "global_step": info["global_step"],
                                              "checkpoint_sha256": info["checkpoint_sha256"]}
-        if json.dumps(trainer.cfg.to_dict(), sort_keys=True) != json.dumps(cfg.to_dict(), sort_keys=True):
-            diff = [k for k in cfg.to_dict() if cfg.to_dict()[k] != trainer.cfg.to_dict()[k]]
+        if trainer.cfg != cfg:
+            diff = [k for k, v in cfg.flat().items() if trainer.cfg.flat()[k] != v]
             raise RecipeError(f"stage {name}: the trainer's configuration differs from the recipe's in {diff}")
         trainer.provenance = prov
         (folder / cli.METRICS).write_text(",".join(cli.METRIC_KEYS) + "\n")
