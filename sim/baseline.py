@@ -179,10 +179,12 @@ class BaselineController:
         cos_tilt = np.maximum(np.sin(pitch) * np.cos(yaw), 0.5)
         n_cmd = (a_y + G0_MPS2) / cos_tilt
 
-        # --- lateral: velocity reference −position/τ, τ a fraction of the planned time to go
-        # (floored), tracked by a PI velocity loop: two first-order loops, robust to the attitude lag.
-        tau = np.maximum(g.tau_fraction * self.time_to_go(y), g.tau_min_s)
-        ex, ez = -x / tau - vx, -z / tau - vz
+        # --- lateral: a velocity reference (the baseline's: −position/τ, τ a fraction of the planned
+        # time to go, floored), tracked by a PI velocity loop: two first-order loops, robust to the
+        # attitude lag.
+        lat = self.lateral_state(obs, m_hat)
+        vx_ref, vz_ref = self.lateral_velocity_reference(lat, n_axial, stage2)
+        ex, ez = vx_ref - lat[:, 3], vz_ref - lat[:, 5]
         self.int_vx = np.clip(self.int_vx + ex * dt, -20.0, 20.0)
         self.int_vz = np.clip(self.int_vz + ez * dt, -20.0, 20.0)
         # One engine after the switch: a third of the angular authority, so a slower loop.
@@ -203,7 +205,7 @@ class BaselineController:
         if self.wind_feedforward:
             if wind is None:
                 raise ValueError("wind: the feed-forward baseline needs the true wind (N, 2)")
-            fa_x, fa_z, torque_ff = self._aero_feedforward(obs, wind, m_hat)
+            fa_x, fa_z, torque_ff = self.aero_feedforward(obs, wind, m_hat)
             ax = ax - fa_x
             az = az - fa_z
         tilt_max = (g.tilt_min_deg + (g.tilt_max_deg - g.tilt_min_deg) * np.clip(y / g.tilt_narrow_m, 0.0, 1.0)) * _DEG
@@ -253,6 +255,21 @@ class BaselineController:
         out = np.clip(out, -1.0, 1.0)
         self.last_action = out
         return out
+
+    def lateral_state(self, obs: np.ndarray, m_hat: np.ndarray) -> np.ndarray:
+        """The state the lateral loop closes on: the observation itself (the guide uses the CoM's)."""
+        return obs
+
+    def lateral_velocity_reference(self, obs: np.ndarray, n_axial: np.ndarray,
+                                   stage2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The lateral velocity (vx, vz) the PI loop tracks: −position/τ, τ = max(τ_f·time to go, τ_min)."""
+        g = self.gains
+        tau = np.maximum(g.tau_fraction * self.time_to_go(obs[:, 1]), g.tau_min_s)
+        return -obs[:, 0] / tau, -obs[:, 2] / tau
+
+    def aero_feedforward(self, obs: np.ndarray, wind: np.ndarray, m_hat: np.ndarray):
+        """What the told-the-wind variant feeds forward: the nominal aerodynamics (see _aero_feedforward)."""
+        return self._aero_feedforward(obs, wind, m_hat)
 
     def _aero_feedforward(self, obs: np.ndarray, wind: np.ndarray, m_hat: np.ndarray):
         """Nominal aerodynamic lateral acceleration (world x, z) and body moment (y, z) the wind causes."""
