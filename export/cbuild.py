@@ -109,18 +109,26 @@ def run_vecrun(exe: Path, x: np.ndarray, out_dim: int, aarch64: bool, timeout: f
     return y.copy(), rc.copy()
 
 
+def feature_state_dim(src_dir: Path, prefix: str) -> int:
+    """NAME_FEAT_STATE_DIM of a generated header (0 for a step function without input features)."""
+    import re
+    m = re.search(rf"#define {prefix.upper()}_FEAT_STATE_DIM (\d+)", (Path(src_dir) / f"{prefix}.h").read_text())
+    return int(m.group(1)) if m else 0
+
+
 class HostLib:
     """The host build loaded through cffi (ABI mode): forward over batches, and the controller step."""
 
     def __init__(self, so: Path, prefix: str, in_dim: int, out_dim: int, step: bool = False,
-                 obs_dim: int = 13, cmd_dim: int = 4) -> None:
+                 obs_dim: int = 13, cmd_dim: int = 4, feat_dim: int = 0) -> None:
         import cffi
         self.ffi = cffi.FFI()
         P = prefix
         cdef = (f"int {P}_forward(const float *in, float *out);\n"
                 f"long {P}_forward_batch(const float *in, float *out, int *rc, long n);\n")
         if step:
-            cdef += (f"typedef struct {{ float applied[{cmd_dim}]; }} {P}_state;\n"
+            feat = f" float feat[{feat_dim}];" if feat_dim else ""
+            cdef += (f"typedef struct {{ float applied[{cmd_dim}];{feat} }} {P}_state;\n"
                      f"void {P}_reset({P}_state *s);\n"
                      f"int {P}_handover({P}_state *s, const float *guide);\n"
                      f"int {P}_step({P}_state *s, const float *obs, float *cmd);\n"

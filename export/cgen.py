@@ -31,6 +31,13 @@ class StepInfo:
     obs_dim: int = 13
     cmd_dim: int = 4
     cmd_names: tuple[str, ...] = ("pitch_gimbal", "yaw_gimbal", "roll_gimbal", "throttle")
+    features: tuple[str, ...] = ()    # input features (train/features.py), computed in the step function
+    dt_s: float = 0.1                 # the control period the features integrate over
+
+    @property
+    def in_dim(self) -> int:
+        from train.features import n_outputs
+        return self.obs_dim + (self.cmd_dim if self.incremental else 0) + n_outputs(self.features)
 
 
 @dataclass(frozen=True)
@@ -133,15 +140,32 @@ def _elementwise(P: str, op: object, idx: int, n: int, tensors: list[dict[str, A
     raise TypeError(op)
 
 
+def _feature_context(step: StepInfo) -> dict[str, Any]:
+    """The template's view of the step function's input features: each one's state and input offsets and
+    its float32 constants as C literals (train/features.py is the specification)."""
+    from train import features as F
+    s_off, in_off = 0, step.obs_dim + (step.cmd_dim if step.incremental else 0)
+    feats = []
+    dt = np.float32(step.dt_s)
+    for name in step.features:
+        f = F.FEATURES[name]
+        feats.append({"name": name, "doc": f.doc, "s": s_off, "in": in_off, "state": ", ".join(f.state)})
+        s_off += len(f.state)
+        in_off += len(f.outputs)
+    return {"features": feats, "feat_state_dim": s_off,
+            "f_dt": ta.c_literal(float(dt)), "f_inv_dt": ta.c_literal(float(np.float32(1.0) / dt)),
+            "f_imax": ta.c_literal(float(F.POSITION_INTEGRAL_MAX)), "f_alpha": ta.c_literal(float(F.DISTURBANCE_ALPHA)),
+            "f_deg": ta.c_literal(float(F.DEG_TO_RAD))}
+
+
 def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = None,
            step: StepInfo | None = None) -> dict[str, str]:
     """Returns {"NAME.h": text, "NAME.c": text}. Deterministic: same graph and info, same bytes."""
     P = check_prefix(prefix)
     model = model or ModelInfo(description=f"ONNX graph sha256 {graph.sha256}")
-    if step is not None and (step.obs_dim + (step.cmd_dim if step.incremental else 0) != graph.in_dim
-                             or graph.out_dim != step.cmd_dim):
+    if step is not None and (step.in_dim != graph.in_dim or graph.out_dim != step.cmd_dim):
         raise ValueError(f"step function: graph is {graph.in_dim} -> {graph.out_dim}, the policy metadata "
-                         f"needs {step.obs_dim + (step.cmd_dim if step.incremental else 0)} -> {step.cmd_dim}")
+                         f"needs {step.in_dim} -> {step.cmd_dim}")
     tensors: list[dict[str, Any]] = []
     ops: list[dict[str, Any]] = []
     widths: set[tuple[int, int]] = set()      # dense kernels: (outputs per pass, weight row stride)
@@ -199,6 +223,7 @@ def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = 
             "handover": step.handover,
             "handover_desc": ("applied = the guide's last command, clipped to [-1, 1]."
                               if step.handover == "guide_command" else "applied = the reset value."),
+            **_feature_context(step),
         }
     comment_texts = [model.description, *model.lines, *input_lines, *output_lines, model.call_period,
                      model.command, net_desc] + [t["comment"] for t in tensors] + [o["comment"] for o in ops]

@@ -161,7 +161,9 @@ def cmd_c(a: argparse.Namespace) -> int:
     step = None
     if policy is not None:
         am = policy.spec.action_mode
-        step = cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover)
+        from train.controller import _control_period_s
+        step = cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover, features=policy.spec.features,
+                             dt_s=_control_period_s(policy.spec))
     try:
         files = cgen.render(g, prefix, _model_info(a.policy, policy, g, prefix), step)
     except ValueError as e:
@@ -208,6 +210,7 @@ def cmd_c(a: argparse.Namespace) -> int:
                                                    else np.zeros(0)).size for o in g.ops)),
                   "ops": [getattr(o, "op", type(o).__name__) for o in g.ops]},
         "plant": _plant_section(policy),
+        **({"features": list(policy.spec.features)} if policy is not None and policy.spec.features else {}),
         "tile": cgen.TILE, "weights_sha256": cgen.weights_digest(g),
         "estimate_a53": {**est.to_dict(), "clock_hz": budget.CLOCK_HZ, "cpi_range": list(budget.CPI_RANGE),
                          "budget_ms": a.budget_ms},

@@ -112,17 +112,22 @@ class Controller:
     """Batched golden mirror of the generated NAME_state / NAME_reset / NAME_step."""
 
     def __init__(self, graph: Graph, incremental: bool, k: float, reset_action: np.ndarray,
-                 n: int, obs_dim: int = 13, handover_mode: str = "guide_command") -> None:
+                 n: int, obs_dim: int = 13, handover_mode: str = "guide_command",
+                 features: tuple[str, ...] = (), dt_s: float = 0.1) -> None:
+        from train.features import FeatureState
         self.graph, self.incremental, self.obs_dim, self.handover_mode = graph, incremental, obs_dim, handover_mode
         self.k = np.float32(k)
         self.reset_action = np.asarray(reset_action, dtype=np.float32)
         self.applied = np.tile(self.reset_action, (n, 1))
+        self.features = FeatureState(features, n, dt_s)       # the one specification (train/features.py)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         if mask is None:
             self.applied[:] = self.reset_action
+            self.features.reset()
         else:
             self.applied[mask] = self.reset_action
+            self.features.reset(np.flatnonzero(mask))
 
     def handover(self, guide: np.ndarray) -> np.ndarray:
         """Mirror of NAME_handover for every row: reset; guide_command: each finite guide value clipped
@@ -146,6 +151,17 @@ class Controller:
         self.applied[~valid] = self.reset_action
         ok = np.isfinite(obs).all(axis=1)
         x = np.concatenate([obs, self.applied], axis=1) if self.incremental else obs
+        if self.features.features:
+            # The C resets an invalid state and returns before the features; a non-finite observation
+            # returns before them too: only the other rows' feature state moves.
+            self.features.reset(np.flatnonzero(~valid))
+            before = {f: s.copy() for f, s in self.features.state.items()}
+            with np.errstate(invalid="ignore", over="ignore"):
+                values = self.features.step(obs)
+            keep = ~(ok & valid)
+            for f, s in self.features.state.items():
+                s[keep] = before[f][keep]
+            x = np.concatenate([x, values], axis=1)
         y, rc = forward(self.graph, x)
         rc = np.where(ok, rc, ERR_NONFINITE_INPUT)
         rc = np.where(valid, rc, ERR_INVALID_STATE).astype(np.int32)

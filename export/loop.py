@@ -113,7 +113,7 @@ def _scratch() -> Path:
 @functools.lru_cache(maxsize=8)
 def _host_lib(path: str, prefix: str, digest: str) -> cbuild.HostLib:
     so = cbuild.build_shared(Path(path), prefix, _scratch() / f"lib{prefix}.so", step=True)
-    return cbuild.HostLib(so, prefix, 0, 0, step=True)
+    return cbuild.HostLib(so, prefix, 0, 0, step=True, feat_dim=cbuild.feature_state_dim(Path(path), prefix))
 
 
 @functools.lru_cache(maxsize=8)
@@ -288,10 +288,13 @@ class GoldenLoop(_ReturnCodes):
 
     privileged = False
 
-    def __init__(self, graph, action_mode, n: int) -> None:
+    def __init__(self, graph, spec, n: int) -> None:
         from export import golden
-        self.ref = golden.Controller(graph, action_mode.incremental, action_mode.k,
-                                     np.array(action_mode.reset_action), n, handover_mode=action_mode.handover)
+        from train.controller import _control_period_s
+        am = spec.action_mode
+        self.ref = golden.Controller(graph, am.incremental, am.k, np.array(am.reset_action), n,
+                                     handover_mode=am.handover, features=spec.features,
+                                     dt_s=_control_period_s(spec))
 
     def reset(self, env_indices: np.ndarray | None = None) -> None:
         mask = None
@@ -302,6 +305,7 @@ class GoldenLoop(_ReturnCodes):
 
     def compact(self, keep: np.ndarray) -> None:
         self.ref.applied = self.ref.applied[keep]
+        self.ref.features.compact(keep)
 
     def act(self, obs: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
         cmd, rc = self.ref.step(np.asarray(obs, np.float32))
@@ -347,7 +351,7 @@ def resolve(name: str, config):
             graph, spec = _golden_graph(os.path.abspath(path), os.stat(path).st_mtime_ns)
         except pf.PolicyFileError as e:
             raise LoopError(f"--policy {name}: {e}") from None
-        return ((lambda cfg, n: GoldenLoop(graph, spec.action_mode, n)),
+        return ((lambda cfg, n: GoldenLoop(graph, spec, n)),
                 f"torch golden reference of {path} (the C's specification), wind unobserved")
     from train.eval_cli import resolve as train_resolve
     return train_resolve(name, config)

@@ -72,7 +72,8 @@ def host_lib(graph: Graph, tmp: Path, prefix: str = "rajs_policy", cc: cbuild.Co
         (src / k).write_text(v)
     so = cbuild.build_shared(src, prefix, tmp / "build" / f"lib{prefix}.so", cc or cbuild.host_gcc("-O2", *cbuild.STRICT),
                              step=step is not None)
-    return cbuild.HostLib(so, prefix, graph.in_dim, graph.out_dim, step=step is not None)
+    return cbuild.HostLib(so, prefix, graph.in_dim, graph.out_dim, step=step is not None,
+                          feat_dim=cbuild.feature_state_dim(src, prefix) if step is not None else 0)
 
 
 def check_c_matches_golden(graph: Graph, x: np.ndarray, tmp: Path, what: str) -> np.ndarray:

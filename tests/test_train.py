@@ -392,7 +392,7 @@ def test_the_configuration_is_in_frozen_sections_with_flat_and_dotted_names():
         preset("ppo", gama=0.9)
     # the change classes, stated once next to the fields
     assert {"torch_threads", "checkpoint_steps", "checkpoint_minutes"} == RUNTIME_FIELDS
-    assert NETWORK_FIELDS == {"hidden", "action_mode", "privileged_critic"}
+    assert NETWORK_FIELDS == {"hidden", "action_mode", "privileged_critic", "features"}
     assert {"learning_rate", "f2_coef", "high_wind_share", "rollout_steps"} <= FORK_FIELDS
     assert not {"num_envs", "guide", "hidden", "handover", "kind"} & FORK_FIELDS
     assert set(SECTION_TYPES) == {"ppo", "network", "curriculum", "reward", "smoothness", "runtime"}

@@ -48,6 +48,10 @@ def _arrays(tr: Trainer) -> dict[str, torch.Tensor]:
             if isinstance(v, np.ndarray):
                 out[f"{prefix}.{name}"] = torch.from_numpy(np.ascontiguousarray(v).copy())
     out["trainer.guide_steps"] = torch.from_numpy(tr.guide_steps.copy())
+    for name, arr in tr.features.arrays().items():          # the policy's input-feature state
+        out[f"features.{name}"] = torch.from_numpy(arr.copy())
+    if tr.features.features:
+        out["trainer.features_started"] = torch.from_numpy(tr.features_started.copy())
     out["trainer.handover_tau"] = torch.from_numpy(tr.handover_tau.copy())
     out["trainer.pending.mean"] = torch.from_numpy(np.asarray(tr.pending[0], dtype=np.float64).copy())
     out["trainer.pending.var"] = torch.from_numpy(np.asarray(tr.pending[1], dtype=np.float64).copy())
@@ -176,6 +180,10 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
             tr.fleet.next_episode = int(meta["fleet_next_episode"])
             tr.fleet.guide_only, tr.fleet.steps_flown = (int(v) for v in meta["fleet_counters"])
         tr.guide_steps = arrays["trainer.guide_steps"].numpy().copy()
+        for name in tr.features.features:
+            tr.features.state[name] = arrays[f"features.{name}"].numpy().copy()
+        if tr.features.features:
+            tr.features_started = arrays["trainer.features_started"].numpy().copy()
         tr.handover_tau = arrays["trainer.handover_tau"].numpy().copy()
         tr.pending = (arrays["trainer.pending.mean"].numpy().copy(), arrays["trainer.pending.var"].numpy().copy(),
                       int(meta["pending_count"]))

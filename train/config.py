@@ -116,6 +116,9 @@ class NetworkConfig:
     """"absolute" (the network outputs the command) or "incremental" (it outputs Δa)."""
     action_k: float = _f(0.4, "network", "state")
     """k of the incremental update a' = clip(a + k·Δa, −1, 1)."""
+    features: tuple[str, ...] = _f((), "network", "network")
+    """Input features the policy's step function computes and appends to the network input
+    (train/features.py: "position_integral", "disturbance_estimate"); () for none."""
 
 
 @dataclass(frozen=True)
@@ -314,6 +317,11 @@ class TrainConfig:
                            ("f2_coef", "the temporal smoothness loss on consecutive increments")):
             if f[name] > 0 and f.action_mode != "incremental":
                 bad(name, f"{what} needs action_mode = 'incremental'")
+        from .features import FeatureError, check
+        try:
+            check(f.features)
+        except FeatureError as e:
+            bad("features", str(e))
         if f.action_k > 2:
             bad("action_k", f"must lie in (0, 2], got {f.action_k}")
 
@@ -334,6 +342,7 @@ class TrainConfig:
         """Nested, JSON-ready: {"preset", "seed", "ppo": {...}, "network": {...}, ...}."""
         d = dataclasses.asdict(self)
         d["network"]["hidden"] = list(self.network.hidden)
+        d["network"]["features"] = list(self.network.features)
         return d
 
     @classmethod
@@ -346,7 +355,7 @@ class TrainConfig:
             sec = FIELD_SECTION.get(key)
             if sec is None:
                 raise TrainConfigError(f"{name}: unknown training option")
-            if key == "hidden" and isinstance(v, list):
+            if key in ("hidden", "features") and isinstance(v, list):
                 v = tuple(v)
             (top if sec == "run" else parts[sec])[key] = v
         try:

@@ -16,6 +16,12 @@ import numpy as np
 import torch
 
 from . import policy as pf
+from .features import FeatureState
+
+
+def _control_period_s(spec: pf.PolicySpec) -> float:
+    """The control period the policy was made for (its plant configuration; 0.1 s if it records none)."""
+    return float(spec.plant_config.get("timing", {}).get("control_period_s", 0.1))
 
 
 # torch's CPU matmul picks other kernels for very small batches, and their rounding differs in the last
@@ -39,15 +45,18 @@ class PolicyController:
         self.k = float(am.k)
         self.reset_action = np.asarray(am.reset_action, dtype=np.float64)
         self.applied = np.tile(self.reset_action, (num_envs, 1))
+        self.features = FeatureState(policy.spec.features, num_envs, _control_period_s(policy.spec))
 
     def reset(self, env_indices: np.ndarray | None = None) -> None:
         idx = slice(None) if env_indices is None else env_indices
         self.applied[idx] = self.reset_action
+        self.features.reset(env_indices)
 
     def handover(self, env_indices: np.ndarray | None, command: np.ndarray) -> None:
         """A guide-to-policy handover in env_indices: the command state becomes the guide's last command
         (clipped to [−1, 1]) for handover = "guide_command", the reset action for "reset_action"."""
         idx = slice(None) if env_indices is None else env_indices
+        self.features.reset(env_indices)
         if self.policy.spec.action_mode.handover == "guide_command":
             self.applied[idx] = np.clip(np.asarray(command, dtype=np.float64), -1.0, 1.0)
         else:
@@ -56,10 +65,14 @@ class PolicyController:
     def compact(self, keep: np.ndarray) -> None:
         """Keep only the environments `keep` (in that order): the evaluation's batch shrank."""
         self.applied = self.applied[keep]
+        self.features.compact(keep)
 
-    def network(self, obs: np.ndarray, applied: np.ndarray) -> np.ndarray:
-        """The network's clipped output for (N, 13) observations and (N, 4) applied commands."""
+    def network(self, obs: np.ndarray, applied: np.ndarray, features: np.ndarray | None = None) -> np.ndarray:
+        """The network's clipped output for (N, 13) observations, (N, 4) applied commands and the (N, F)
+        feature values (none for a policy without features)."""
         x = np.concatenate([obs, applied], axis=1) if self.incremental else obs
+        if features is not None and features.shape[1]:
+            x = np.concatenate([x, features.astype(np.float64)], axis=1)
         n = x.shape[0]
         if n < MIN_ROWS:
             x = np.concatenate([x, np.zeros((MIN_ROWS - n, x.shape[1]))])
@@ -67,8 +80,8 @@ class PolicyController:
             return self.module(torch.as_tensor(x, dtype=torch.float32)).double().numpy()[:n]
 
     def act(self, obs: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
-        """Commands (N, 4) from observations (N, 13) and the controller's own command state."""
-        y = self.network(obs, self.applied)
+        """Commands (N, 4) from observations (N, 13) and the controller's own command and feature state."""
+        y = self.network(obs, self.applied, self.features.step(obs))
         if self.incremental:
             cmd = np.clip(self.applied + self.k * y, -1.0, 1.0)
         else:

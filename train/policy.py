@@ -23,7 +23,8 @@ import torch
 from torch import nn
 
 FORMAT = "rajs-policy"
-VERSION = 1
+VERSION = 2          # written when the policy has input features (train/features.py); 1 otherwise
+VERSIONS = (1, 2)
 PLANT_OBS_DIM = 13
 ACT_DIM = 4
 ACTIVATIONS = ("tanh", "relu", "leaky_relu", "sigmoid")
@@ -77,6 +78,9 @@ class PolicySpec:
     plant_config: dict[str, Any] = field(default_factory=dict)
     name: str = "untrained"
     seed: int | None = None
+    features: tuple[str, ...] = ()
+    """Input features the step function computes and appends after the observation and the applied
+    command (train/features.py); none in a version-1 file."""
     provenance: dict[str, Any] = field(default_factory=dict)
     """Where the network came from (recipe, stage, seed, plant steps, the sha256 of its guide and init);
     recorded, never used in computing an action."""
@@ -95,6 +99,11 @@ class PolicySpec:
             raise ValueError(f"name: need at most 64 characters from [A-Za-z0-9_ .:/+=-], got {self.name!r}")
         if self.seed is not None and (isinstance(self.seed, bool) or not isinstance(self.seed, int)):
             raise ValueError(f"seed: must be an integer or null, got {self.seed!r}")
+        from .features import FeatureError, check
+        try:
+            object.__setattr__(self, "features", check(self.features))
+        except FeatureError as e:
+            raise ValueError(f"features: {e}") from None
         if not isinstance(self.provenance, dict):
             raise ValueError("provenance: must be a mapping")
         if not isinstance(self.plant_config, dict):
@@ -102,7 +111,9 @@ class PolicySpec:
 
     @property
     def obs_dim(self) -> int:
-        return PLANT_OBS_DIM + (ACT_DIM if self.action_mode.incremental else 0)
+        """The network's input size: observation, applied command (incremental), feature values."""
+        from .features import n_outputs
+        return PLANT_OBS_DIM + (ACT_DIM if self.action_mode.incremental else 0) + n_outputs(self.features)
 
     @property
     def layer_sizes(self) -> tuple[int, ...]:
@@ -110,13 +121,16 @@ class PolicySpec:
 
     def to_json(self) -> dict[str, Any]:
         am = self.action_mode
+        from .features import output_names
         return {
-            "format": FORMAT, "version": VERSION, "name": self.name, "seed": self.seed,
+            "format": FORMAT, "version": 2 if self.features else 1, "name": self.name, "seed": self.seed,
             "obs_dim": self.obs_dim, "act_dim": ACT_DIM, "hidden": list(self.hidden),
             "activation": self.activation, "obs_clip": self.obs_clip, "action_clip": self.action_clip,
             "action_mode": {"mode": am.mode, "k": am.k, "reset_action": list(am.reset_action),
                             "handover": am.handover},
-            "obs_names": list(OBS_NAMES) + ([f"applied_{n}" for n in ACT_NAMES] if am.incremental else []),
+            "obs_names": list(OBS_NAMES) + ([f"applied_{n}" for n in ACT_NAMES] if am.incremental else [])
+            + list(output_names(self.features)),
+            **({"features": list(self.features)} if self.features else {}),
             "act_names": list(ACT_NAMES),
             "plant_config": self.plant_config,
             **({"provenance": self.provenance} if self.provenance else {}),
@@ -131,6 +145,7 @@ class PolicySpec:
                                           reset_action=tuple(float(v) for v in am["reset_action"]),
                                           handover=am["handover"]),
                    plant_config=d["plant_config"], name=d.get("name", ""), seed=d.get("seed"),
+                   features=tuple(d.get("features", ())) if d.get("version") == 2 else (),
                    provenance=d.get("provenance", {}))
         if d["obs_dim"] != spec.obs_dim or d["act_dim"] != ACT_DIM:
             raise ValueError(f"obs_dim/act_dim {d['obs_dim']}/{d['act_dim']} disagree with the action mode "
@@ -211,13 +226,18 @@ class PolicyModule(nn.Module):
         return torch.clamp(x, -self.action_clip, self.action_clip)
 
 
-def _default_normalizer(obs_dim: int) -> tuple[torch.Tensor, torch.Tensor]:
+def _default_normalizer(spec: "PolicySpec") -> tuple[torch.Tensor, torch.Tensor]:
     """A plausible, non-trivial normalizer (rough scales of a 2 km landing) until the trainer fits one."""
+    from .features import FEATURES
     mean = [50.0, 1000.0, 0.0, 10.0, -150.0, 0.0, 90.0, 0.0, 0.0, 0.0, 0.0, 0.0, 15.0]
     std = [300.0, 600.0, 300.0, 30.0, 100.0, 30.0, 1.5, 1.5, 1.5, 0.5, 0.5, 0.5, 10.0]
-    if obs_dim > PLANT_OBS_DIM:
+    if spec.action_mode.incremental:
         mean += [0.0, 0.0, 0.0, 0.5]
         std += [0.5, 0.5, 0.5, 0.3]
+    scale = {"position_integral": 2000.0, "disturbance_estimate": 1.0}      # m·s, m/s²
+    for f in spec.features:
+        mean += [0.0] * len(FEATURES[f].outputs)
+        std += [scale[f]] * len(FEATURES[f].outputs)
     return torch.tensor(mean, dtype=torch.float32), torch.tensor(std, dtype=torch.float32)
 
 
@@ -230,7 +250,7 @@ def untrained(spec: PolicySpec, seed: int) -> Policy:
         bound = 1.0 / math.sqrt(n_in)
         ws.append((torch.rand((n_out, n_in), generator=gen, dtype=torch.float64) * 2 - 1).mul(bound).float())
         bs.append((torch.rand((n_out,), generator=gen, dtype=torch.float64) * 2 - 1).mul(bound).float())
-    mean, std = _default_normalizer(spec.obs_dim)
+    mean, std = _default_normalizer(spec)
     return Policy(spec=spec, weights=tuple(ws), biases=tuple(bs), obs_mean=mean, obs_std=std)
 
 
@@ -273,8 +293,10 @@ def load(path: str | os.PathLike[str], plant_config: dict[str, Any] | None = Non
     blob = read_blob(path, "policy file", FORMAT, PolicyFileError)
     try:
         meta = json.loads(blob["metadata"])
-        if meta.get("version") != VERSION:
-            raise ValueError(f"unsupported version {meta.get('version')!r} (this reader knows {VERSION})")
+        if meta.get("version") not in VERSIONS:
+            raise ValueError(f"unsupported version {meta.get('version')!r} (this reader knows {list(VERSIONS)})")
+        if meta.get("version") == 2 and not isinstance(meta.get("features"), list):
+            raise ValueError("a version-2 file needs its list of features")
         spec = PolicySpec.from_json(meta)
         t = blob["tensors"]
         n = len(spec.layer_sizes) - 1

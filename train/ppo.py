@@ -42,6 +42,7 @@ from sim.terminal import ACTION_DIM, OBS_DIM, Reason
 from . import policy as pf
 from .config import TrainConfig
 from .controller import PolicyController
+from .features import FeatureState, n_outputs
 from .curriculum import (NOT_YET, GuideFleet, anneal_beta, handover_window_s, redraw_wind, sample_guide_steps,
                          sample_handover_tau)
 
@@ -241,7 +242,7 @@ class Trainer:
         torch.set_num_threads(cfg.runtime.torch_threads)
         torch.manual_seed(cfg.seed)
         self.incremental = cfg.network.action_mode == "incremental"
-        self.obs_dim = OBS_DIM + (ACTION_DIM if self.incremental else 0)
+        self.obs_dim = OBS_DIM + (ACTION_DIM if self.incremental else 0) + n_outputs(cfg.network.features)
         self.critic_extra = 2 if cfg.network.privileged_critic else 0
         self.agent = Agent(self.obs_dim, self.critic_extra, cfg.network.hidden, cfg.network.init_std).to(self.device)
         self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=cfg.ppo.learning_rate, eps=1e-5)
@@ -266,6 +267,9 @@ class Trainer:
         redraw_wind(self.core, np.arange(n), cfg, self.plant, self.rng)
         # Episode ids of the training core's own fresh episodes live above the guide fleet's.
         self.next_episode = 2**40 + n
+        # The policy's input features (train/features.py), reset when the policy takes over an episode.
+        self.features = FeatureState(cfg.network.features, n, self.plant.timing.control_period_s)
+        self.features_started = np.zeros(n, dtype=bool)
         self.guide_steps = np.zeros(n, dtype=np.int64)     # the step at which the policy takes over
         self.handover_tau = np.full(n, np.inf)
         self.fleet = (GuideFleet(cfg, self.plant, self.rng, self.beta, self.guide_file, self.plant_seed)
@@ -274,8 +278,13 @@ class Trainer:
         self.track_ref = BaselineController(self.plant, 1) if cfg.reward.kind == "track" else None
 
     # -------------------------------------------------------------------------- inputs
-    def _policy_input(self, obs: np.ndarray) -> np.ndarray:
-        return np.concatenate([obs, self.core.applied], axis=1) if self.incremental else obs
+    def _policy_input(self, obs: np.ndarray, commit: bool = True) -> np.ndarray:
+        """[observation, applied command (incremental), feature values]; commit=False leaves the feature
+        state as it is (the value bootstraps look ahead without stepping it)."""
+        x = np.concatenate([obs, self.core.applied], axis=1) if self.incremental else obs
+        if self.features.features:
+            x = np.concatenate([x, self.features.step(obs, commit).astype(np.float64)], axis=1)
+        return x
 
     def _normalize(self, x: np.ndarray) -> np.ndarray:
         return np.clip((x - self.obs_rms.mean) / self.obs_rms.std, -self.cfg.network.obs_clip, self.cfg.network.obs_clip)
@@ -309,13 +318,17 @@ class Trainer:
         dt = self.plant.timing.control_period_s
         for t in range(T):
             obs = core.observation()
-            x_raw = self._policy_input(obs)
-            xn = self._normalize(x_raw)
-            xc = self._critic_input(xn)
             if cfg.curriculum.handover == "time_to_go" and cfg.curriculum.guide != "none":
                 due = (self.guide_steps == NOT_YET) & (core.baseline.time_to_go(obs[:, 1]) <= self.handover_tau)
                 self.guide_steps[due] = core.steps[due]
             flying = core.steps >= self.guide_steps                  # the exploration policy's turn
+            taking_over = flying & ~self.features_started            # the handover (or the start) step
+            if taking_over.any():
+                self.features.reset(np.flatnonzero(taking_over))
+                self.features_started |= taking_over
+            x_raw = self._policy_input(obs)
+            xn = self._normalize(x_raw)
+            xc = self._critic_input(xn)
             with torch.inference_mode():
                 xt = torch.as_tensor(xn, dtype=torch.float32, device=self.device)
                 mean = agent.actor_mean(xt).cpu()
@@ -343,7 +356,7 @@ class Trainer:
             boot = np.zeros(n)
             if truncated.any():
                 ti = np.flatnonzero(truncated)
-                xb = self._normalize(self._policy_input(core.observation())[ti])
+                xb = self._normalize(self._policy_input(core.observation(), commit=False)[ti])
                 xcb = self._critic_input(np.zeros((n, self.obs_dim)))[ti]
                 xcb[:, :self.obs_dim] = xb
                 with torch.inference_mode():
@@ -357,7 +370,7 @@ class Trainer:
             if ended.any():
                 self._finish(np.flatnonzero(ended), log, reward)
         obs = core.observation()
-        xn = self._normalize(self._policy_input(obs))
+        xn = self._normalize(self._policy_input(obs, commit=False))
         with torch.inference_mode():
             next_value = agent.value(torch.as_tensor(self._critic_input(xn), dtype=torch.float32,
                                                      device=self.device)).cpu().numpy()
@@ -406,6 +419,7 @@ class Trainer:
     def _start_episodes(self, idx: np.ndarray) -> None:
         """Draw the guide horizon (or the time-to-go handover τ) of the episodes starting in idx."""
         cfg = self.cfg
+        self.features_started[idx] = False
         if self.fleet is not None:                       # start from the guide fleet's handover states
             self.core.restore(idx, self.fleet.pop(idx.size, self.beta))
             self.guide_steps[idx] = self.core.steps[idx]
@@ -431,12 +445,13 @@ class Trainer:
         clip(a_{t−2} + k·μ(x_{t−1}), −1, 1). The batch's x_t carries the exploration noise there (the noisy
         increment the plant applied), which the deterministic policy never sees: on the raw pair the F2
         term mostly teaches insensitivity to the applied command, not a smooth flight (the seventh run)."""
-        cols = slice(self.obs_dim - ACTION_DIM, self.obs_dim)               # the applied command's columns
+        cols = slice(OBS_DIM, OBS_DIM + ACTION_DIM)                         # the applied command's columns
         m = torch.as_tensor(self.obs_rms.mean[cols], dtype=x.dtype, device=x.device)
         sd = torch.as_tensor(self.obs_rms.std[cols], dtype=x.dtype, device=x.device)
         a_prev = x_prev[:, cols] * sd + m                                     # a_{t−2}, un-normalized
         a_det = torch.clamp(a_prev + self.cfg.network.action_k * mu_prev.clamp(-1, 1), -1.0, 1.0)
-        return torch.cat([x[:, :cols.start], ((a_det - m) / sd).clamp(-self.cfg.network.obs_clip, self.cfg.network.obs_clip)], 1)
+        a_det = ((a_det - m) / sd).clamp(-self.cfg.network.obs_clip, self.cfg.network.obs_clip)
+        return torch.cat([x[:, :cols.start], a_det, x[:, cols.stop:]], 1)
 
     # -------------------------------------------------------------------------- update
     def policy_batch(self, buf: dict[str, np.ndarray], adv: np.ndarray, ret: np.ndarray) -> dict[str, torch.Tensor]:
@@ -604,7 +619,7 @@ class Trainer:
         spec = pf.PolicySpec(hidden=tuple(cfg.network.hidden), activation="tanh", obs_clip=cfg.network.obs_clip, action_clip=1.0,
                              action_mode=am, plant_config=self.plant.replace(
                                  termination={"early_termination": False}).to_dict(),
-                             name=name or cfg.preset, seed=None,
+                             name=name or cfg.preset, seed=None, features=cfg.network.features,
                              provenance={**self.provenance, "plant_steps": self.global_step})
         lins = [m for m in self.agent.actor_mean if isinstance(m, nn.Linear)]
         return pf.Policy(spec=spec,

@@ -1,0 +1,179 @@
+"""Policy input features (train/features.py): the specification on hand-computed cases, the state reset at
+an episode's start and at the handover in the trainer and the controllers, version-2 policy files (and
+version 1 still read; an unknown feature refused naming it), and the generated C's step function equal to
+the golden reference bit for bit in the closed loop (features and commands), on this host and under qemu."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from export import cbuild, cgen, golden, graph as G, onnx_export
+from export.eval_cli import main as eval_main
+from sim.config import PlantConfig
+from sim.core import RocketCore
+from train import features as F
+from train import policy as P
+from train.config import preset
+from train.controller import PolicyController
+from train.ppo import Trainer
+from tests.export_helpers import host_lib
+
+BOTH = ("position_integral", "disturbance_estimate")
+f32 = np.float32
+
+
+def _obs(**v) -> np.ndarray:
+    names = ("x", "y", "z", "vx", "vy", "vz", "pitch", "yaw", "roll", "pr", "yr", "rr", "n")
+    return np.array([[v.get(k, 0.0) for k in names]], dtype=np.float64)
+
+
+def test_the_features_by_hand():
+    fs = F.FeatureState(BOTH, 1, 0.1)
+    o1 = _obs(x=10.0, z=-4.0, vx=2.0, vz=-1.0, pitch=88.0, yaw=1.0, n=9.0)
+    o2 = _obs(x=12.0, z=-5.0, vx=2.5, vz=-0.5, pitch=89.0, yaw=-2.0, n=10.0)
+    v1 = fs.step(o1)
+    assert v1.dtype == np.float32 and v1.shape == (1, 4)
+    assert v1[0, 0] == f32(f32(0.1) * f32(10.0)) and v1[0, 1] == f32(f32(0.1) * f32(-4.0))
+    assert v1[0, 2] == 0.0 and v1[0, 3] == 0.0                   # no previous velocity yet
+    v2 = fs.step(o2)
+    assert v2[0, 0] == f32(v1[0, 0] + f32(0.1) * f32(12.0))
+    inv_dt = f32(1.0) / f32(0.1)
+    bx = (f32(90.0) - f32(89.0)) * F.DEG_TO_RAD
+    rx = (f32(2.5) - f32(2.0)) * inv_dt - f32(10.0) * bx
+    assert v2[0, 2] == f32(f32(0.0) + F.DISTURBANCE_ALPHA * (rx - f32(0.0)))
+    bz = -(f32(-2.0) * F.DEG_TO_RAD)
+    rz = (f32(-0.5) - f32(-1.0)) * inv_dt - f32(10.0) * bz
+    assert v2[0, 3] == f32(F.DISTURBANCE_ALPHA * rz)
+    # the integral is bounded; commit=False leaves the state; reset zeroes it
+    far = F.FeatureState(("position_integral",), 1, 0.1)
+    for _ in range(30):
+        far.step(_obs(x=1e6))
+    assert far.step(_obs(x=1e6))[0, 0] == F.POSITION_INTEGRAL_MAX
+    before = {k: s.copy() for k, s in fs.state.items()}
+    fs.step(o1, commit=False)
+    assert all(np.array_equal(fs.state[k], before[k]) for k in before)
+    fs.reset()
+    assert all((s == 0).all() for s in fs.state.values())
+    with pytest.raises(F.FeatureError, match="wind_oracle"):
+        F.check(("wind_oracle",))
+
+
+def test_the_policy_file_version_2_names_its_features_and_version_1_still_reads(tmp_path):
+    spec = P.PolicySpec(hidden=(8,), action_mode=P.ActionMode("incremental", 0.4, (0, 0, 0, -1.0)), features=BOTH)
+    assert spec.obs_dim == 17 + 4 and spec.to_json()["version"] == 2
+    P.save(P.untrained(spec, 0), tmp_path / "v2.pt")
+    back = P.load(tmp_path / "v2.pt")
+    assert back.spec.features == BOTH and back.spec.to_json()["obs_names"][-4:] == list(F.output_names(BOTH))
+    v1 = P.load("policies/ppo-rajs-s.pt")
+    assert v1.spec.features == () and v1.spec.to_json()["version"] == 1
+    blob = torch.load(tmp_path / "v2.pt", weights_only=True)
+    meta = json.loads(blob["metadata"])
+    meta["features"] = ["position_integral", "wind_oracle"]
+    blob["metadata"] = json.dumps(meta)
+    torch.save(blob, tmp_path / "bad.pt")
+    with pytest.raises(P.PolicyFileError, match="wind_oracle"):
+        P.load(tmp_path / "bad.pt")
+
+
+def test_the_controller_resets_its_features_at_the_start_and_at_a_handover():
+    spec = P.PolicySpec(hidden=(8,), action_mode=P.ActionMode("incremental", 0.4, (0, 0, 0, -1.0)), features=BOTH)
+    ctl = PolicyController(P.untrained(spec, 1), 2)
+    o = np.vstack([_obs(x=5.0, vx=1.0, pitch=90.0, n=9.0)] * 2)
+    for _ in range(3):
+        ctl.act(o)
+    assert ctl.features.state["position_integral"][1, 0] != 0
+    ctl.handover(np.array([1]), np.zeros((1, 4)))
+    assert (ctl.features.state["position_integral"][1] == 0).all() and ctl.features.state["position_integral"][0, 0] != 0
+    ctl.reset()
+    assert all((s == 0).all() for s in ctl.features.state.values())
+
+
+def test_the_trainer_starts_the_features_when_the_policy_takes_over():
+    tiny = dict(num_envs=8, rollout_steps=1, hidden=(8, 8), minibatch_size=8, update_epochs=1, torch_threads=1)
+    tr = Trainer(preset("ppo-rajs", guide_fleet=False, handover="time", features=BOTH, **tiny))
+    tr.guide_steps[:] = tr.core.steps + 2                     # the baseline flies two more steps
+    for _ in range(2):
+        tr.rollout()
+        assert not tr.features_started.any()
+    obs = tr.core.observation()
+    running = ~tr.core.done
+    tr.rollout()
+    assert tr.features_started[running].all()
+    ref = F.FeatureState(BOTH, 8, tr.plant.timing.control_period_s)
+    ref.step(obs)
+    for name in BOTH:
+        assert np.array_equal(tr.features.state[name][running], ref.state[name][running])
+    assert tr.policy().spec.features == BOTH and tr.obs_dim == 21
+
+
+def _v2_policy(path: Path) -> P.Policy:
+    """An untrained (32, 32) incremental policy with both features, normalizer fitted to flight scales."""
+    spec = P.PolicySpec(hidden=(32, 32), action_mode=P.ActionMode("incremental", 0.4, (0, 0, 0, -1.0)),
+                        features=BOTH, plant_config=PlantConfig().replace(
+                            termination={"early_termination": False}).to_dict(), name="v2 test")
+    pol = P.untrained(spec, 5)
+    P.save(pol, path)
+    return pol
+
+
+def test_c_step_function_equals_the_golden_bit_for_bit_with_features(tmp_path):
+    pol = _v2_policy(tmp_path / "v2.pt")
+    g = G.read_model(onnx_export.to_onnx(pol, dynamo=False))
+    am = pol.spec.action_mode
+    step = cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover, features=BOTH, dt_s=0.1)
+    lib = host_lib(g, tmp_path, step=step)
+    n = 24
+    states = lib.new_states(n)
+    lib.reset(states, np.ones(n, bool))
+    ref = golden.Controller(g, am.incremental, am.k, np.array(am.reset_action), n, features=BOTH, dt_s=0.1)
+    core = RocketCore(PlantConfig(), n)
+    obs = core.reset(4, np.arange(n))
+    steps = 0
+    while not core.done.all() and steps < 400:
+        o32 = obs.astype(np.float32)
+        cmd_c, rc_c = lib.step(states, o32, np.ones(n, bool))
+        cmd_g, rc_g = ref.step(o32)
+        assert np.array_equal(rc_c, rc_g)
+        assert np.array_equal(cmd_c.view(np.uint32), cmd_g.view(np.uint32)), f"commands differ at step {steps}"
+        feat_c = np.array([list(states[i].feat) for i in range(n)], np.float32)
+        feat_g = np.concatenate([ref.features.state[f] for f in BOTH], axis=1)
+        assert np.array_equal(feat_c.view(np.uint32), feat_g.view(np.uint32)), f"feature state differs at step {steps}"
+        obs, *_ = core.step(cmd_g.astype(np.float64))
+        steps += 1
+    assert steps > 50 and np.abs(feat_g[:, :2]).max() > 1.0      # the integrals really moved
+    # a handover resets the features in both
+    lib.handover(states, np.zeros((n, 4), np.float32))
+    ref.handover(np.zeros((n, 4), np.float32))
+    assert (np.array([list(states[i].feat) for i in range(n)]) == 0).all()
+    assert all((s == 0).all() for s in ref.features.state.values())
+
+
+def test_a_version_2_policy_exports_and_flies_with_c_pil_golden_and_torch_alike(tmp_path):
+    from export.cli import main as export_main
+    _v2_policy(tmp_path / "v2.pt")
+    assert export_main(["c", "--policy", str(tmp_path / "v2.pt"), "-o", str(tmp_path / "c"), "--vectors", "10"]) == 0
+    header = (tmp_path / "c" / "rajs_policy.h").read_text()
+    assert "RAJS_POLICY_FEAT_STATE_DIM 7" in header and "float feat[RAJS_POLICY_FEAT_STATE_DIM]" in header
+    assert json.loads((tmp_path / "c" / "rajs_policy_manifest.json").read_text())["features"] == list(BOTH)
+
+    def stats(policy: str, n: int) -> dict:
+        out = tmp_path / f"{abs(hash(policy))}-{n}.json"
+        assert eval_main(["--policy", policy, "--episodes", str(n), "--seed", "3", "--no-progress",
+                          "--json", str(out)]) == 0
+        s = json.loads(out.read_text())
+        for k in ("policy", "policy_sha256", "c_return_codes", "loop_round_trip"):
+            s.pop(k, None)
+        return s
+
+    gold = stats(f"golden:{tmp_path / 'v2.pt'}", 16)
+    assert stats(f"c:{tmp_path / 'c'}", 16) == gold
+    torch_stats = stats(str(tmp_path / "v2.pt"), 16)
+    assert torch_stats["termination"] == gold["termination"] and torch_stats["success_rate"] == gold["success_rate"]
+    if shutil.which("qemu-aarch64") and shutil.which("aarch64-linux-gnu-gcc"):
+        assert stats(f"pil:{tmp_path / 'c'}", 4) == stats(f"golden:{tmp_path / 'v2.pt'}", 4)

@@ -1,0 +1,117 @@
+"""Policy input features: fixed-size state the step function keeps, so the policy can cancel what it cannot see.
+
+The wind is unobserved and pushes steadily: a memoryless policy lands with an offset proportional to it.
+A feature is computed in float32 from the observation and its own few floats of state, once per control
+period, inside the policy's step function; its values are appended to the network input after the
+observation and the applied command. This module is the one specification: the trainer's environments,
+rajs-eval's torch controller and the exporter's golden reference call `FeatureState`, and the generated C
+(export/templates/policy.c.j2) implements the same float32 operations in the same order, checked bit for
+bit against it. State is reset at the start of an episode and at a guide-to-policy handover.
+
+- `position_integral` (2 values, 2 floats of state): the integrals of the horizontal position,
+  I ← clip(I + dt·p, −I_max, I_max) for p = x, z (m·s): integral action against a steady offset.
+- `disturbance_estimate` (2 values, 5 floats of state): a low-pass estimate of the horizontal specific force
+  that the thrust does not explain, d ← d + α·((v − v_prev)/dt − n·b − d) with n the measured axial load
+  and b the small-angle lateral components of the body axis, ((90° − pitch)·π/180, −yaw·π/180) (m/s²); held
+  at 0 until a previous velocity exists. The wind's push (and any other unmodelled force) shows here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+F32 = np.float32
+DEG_TO_RAD = F32(np.pi / 180.0)
+POSITION_INTEGRAL_MAX = F32(5000.0)      # m·s: a bound on the integral state (no windup beyond it)
+DISTURBANCE_ALPHA = F32(0.1)             # per control period: a 1 s time constant at 0.1 s
+
+
+@dataclass(frozen=True)
+class Feature:
+    name: str
+    outputs: tuple[str, ...]      # names of the values appended to the input
+    state: tuple[str, ...]        # names of the floats of state
+    doc: str
+
+
+FEATURES: dict[str, Feature] = {
+    "position_integral": Feature("position_integral", ("int_x_ms", "int_z_ms"), ("int_x", "int_z"),
+                                 "integrals of the horizontal position (m·s)"),
+    "disturbance_estimate": Feature("disturbance_estimate", ("dist_x_mps2", "dist_z_mps2"),
+                                    ("prev_vx", "prev_vz", "have_prev", "dist_x", "dist_z"),
+                                    "low-pass horizontal specific force the thrust does not explain (m/s²)"),
+}
+
+
+class FeatureError(ValueError):
+    """An unknown feature name; the message names it."""
+
+
+def check(features: tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    """Validated feature names (each known, none twice), in the given order."""
+    out = tuple(features)
+    for f in out:
+        if f not in FEATURES:
+            raise FeatureError(f"unknown feature {f!r} (this reader knows {sorted(FEATURES)})")
+    if len(set(out)) != len(out):
+        raise FeatureError(f"a feature is named twice in {list(out)}")
+    return out
+
+
+def output_names(features: tuple[str, ...]) -> tuple[str, ...]:
+    return tuple(o for f in features for o in FEATURES[f].outputs)
+
+
+def n_outputs(features: tuple[str, ...]) -> int:
+    return len(output_names(features))
+
+
+class FeatureState:
+    """Batched float32 state of a tuple of features over n environments."""
+
+    def __init__(self, features: tuple[str, ...], n: int, dt_s: float) -> None:
+        self.features = check(features)
+        self.dt = F32(dt_s)
+        self.inv_dt = F32(1.0) / self.dt
+        self.state = {f: np.zeros((n, len(FEATURES[f].state)), dtype=F32) for f in self.features}
+
+    def reset(self, env_indices: np.ndarray | None = None) -> None:
+        idx = slice(None) if env_indices is None else env_indices
+        for s in self.state.values():
+            s[idx] = F32(0.0)
+
+    def compact(self, keep: np.ndarray) -> None:
+        self.state = {f: s[keep] for f, s in self.state.items()}
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The state arrays by feature name (for checkpoints)."""
+        return self.state
+
+    def step(self, obs: np.ndarray, commit: bool = True) -> np.ndarray:
+        """(N, n_outputs) float32 values for (N, 13) observations; commit=False leaves the state as it was."""
+        o = np.asarray(obs).astype(F32)
+        out = []
+        for f in self.features:
+            s = self.state[f] if commit else self.state[f].copy()
+            if f == "position_integral":
+                for k, col in ((0, 0), (1, 2)):
+                    v = s[:, k] + self.dt * o[:, col]
+                    s[:, k] = np.minimum(np.maximum(v, -POSITION_INTEGRAL_MAX), POSITION_INTEGRAL_MAX)
+                out.append(s[:, 0:2].copy())
+            else:  # disturbance_estimate
+                have = s[:, 2] > F32(0.5)
+                n_ax = o[:, 12]
+                b = ((F32(90.0) - o[:, 6]) * DEG_TO_RAD, -(o[:, 7] * DEG_TO_RAD))
+                for k, (vcol, prev, dist) in enumerate(((3, 0, 3), (5, 1, 4))):
+                    a_meas = (o[:, vcol] - s[:, prev]) * self.inv_dt
+                    resid = a_meas - n_ax * b[k]
+                    new = s[:, dist] + DISTURBANCE_ALPHA * (resid - s[:, dist])
+                    s[:, dist] = np.where(have, new, F32(0.0))
+                    s[:, prev] = o[:, vcol]
+                s[:, 2] = F32(1.0)
+                out.append(s[:, 3:5].copy())
+        if not out:
+            return np.zeros((o.shape[0], 0), dtype=F32)
+        return np.concatenate(out, axis=1)
