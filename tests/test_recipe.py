@@ -171,6 +171,8 @@ BAD = [
      ("rajs", "ppo.learnin_rate")),
     ("invalid value", ("learning_rate = 1e-4", "learning_rate = -1.0"), ("rajs-fork", "ppo.learning_rate")),
     ("a fork changing the state", ("learning_rate = 1e-4", "num_envs = 32"), ("rajs-fork", "ppo.num_envs")),
+    ("a guide policy by override", ("[stage.curriculum]\nfleet_envs = 8", '[stage.curriculum]\nfleet_envs = 8\nguide = "policy"'),
+     ("rajs", "curriculum.guide")),
     ("bad stage reference", ('guide = "pick"', 'guide = "pik"'), ("cascade", "guide", "pik")),
     ("a reference to a later stage", ('fork = "rajs"', 'fork = "cascade"'), ("rajs-fork", "fork", "cascade")),
     ("a cycle (a stage naming itself)", ('init = "rajs-fork"', 'init = "cascade"'), ("cascade", "init")),

@@ -817,3 +817,19 @@ def test_init_starts_a_new_runs_networks_from_another_runs_checkpoint(tmp_path, 
     assert plot_main([str(third), str(src), "--offset", "5", "--offset", "0", "-o", str(tmp_path / "c.png")]) == 0
     # --init belongs to new runs only
     assert train_main(["--resume", str(dst), "--init", str(src), "--no-progress"]) == 2
+
+
+def test_the_braking_guide_flies_the_jump_start_in_the_fleet_and_in_the_training_core(tmp_path):
+    from sim.guide import BrakingGuide
+    for kw in ({}, {"guide_fleet": False, "handover": "time"}):
+        tr = Trainer(tiny("ppo-rajs", guide="braking", **kw))
+        guide = tr.fleet.guide if tr.fleet is not None else tr.guide
+        assert isinstance(guide, BrakingGuide)
+        tr.iterate()
+        ckpt.save(tr, tmp_path / "c.pt")
+        back = ckpt.load(tmp_path / "c.pt")
+        assert _drop_time(tr.iterate()) == _drop_time(back.iterate())
+
+
+def _drop_time(m: dict) -> dict:
+    return {k: repr(v) for k, v in m.items() if not k.startswith("time/") and k != "charts/SPS"}   # NaN == NaN

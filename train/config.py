@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 PRESETS = ("paper", "ppo", "ppo-track", "ppo-jsrl", "ppo-rajs", "ppo-rajs-s")
-GUIDES = ("none", "baseline", "policy")
+GUIDES = ("none", "baseline", "braking", "policy")
 ANNEALS = ("none", "success", "ramp")
 KL_MODES = ("early_stop", "early_stop_minibatch", "adaptive_penalty")
 REWARDS = ("terminal", "track")
@@ -126,7 +126,8 @@ class CurriculumConfig:
     """The jump start: the guide, when the policy takes over, how β anneals, the episodes' mix."""
 
     guide: str = _f("baseline", "curriculum", "state")
-    """Who flies the first H of an episode: "none", the PID "baseline", or a trained "policy" (--guide FILE)."""
+    """Who flies the first H of an episode: "none", the PID "baseline", the braking-aware classical guide
+    "braking" (sim/guide.py, rajs-eval's `guide`), or a trained "policy" (--guide FILE)."""
     guide_policy: str = _f("", "curriculum", "state")
     """Path of the guide policy file when guide = "policy"."""
     guide_horizon_max_s: float = _f(30.0, "curriculum", "fork")

@@ -75,6 +75,17 @@ def sample_handover_tau(rng: np.random.Generator, n: int, beta: float, cfg: Trai
 
 
 
+def make_guide(cfg: TrainConfig, plant: PlantConfig, guide_file: Path | None, n: int):
+    """The guide controller of n environments: a policy file's, the braking-aware guide, or None (the
+    plant's built-in PID baseline flies, or no guide)."""
+    if cfg.curriculum.guide == "policy":
+        return PolicyController(pf.load(guide_file), n)
+    if cfg.curriculum.guide == "braking":
+        from sim.guide import BrakingGuide
+        return BrakingGuide(plant, n)
+    return None
+
+
 def redraw_wind(core: RocketCore, idx: np.ndarray, cfg: TrainConfig, plant: PlantConfig,
                 rng: np.random.Generator) -> None:
     """high_wind_share: re-draw the wind speed of that share of the episodes just reset in idx from
@@ -113,7 +124,7 @@ class GuideFleet:
         self.targets = np.zeros((self.g, self.k), dtype=np.int64)     # handover step per point (time)
         self.taus = np.zeros((self.g, self.k))                        # handover time to go per point
         self.pending = np.zeros((self.g, self.k), dtype=bool)         # points not yet emitted
-        self.guide = PolicyController(pf.load(guide_file), self.g) if cfg.curriculum.guide == "policy" else None
+        self.guide = make_guide(cfg, plant, guide_file, self.g)
         self.queue: dict[str, np.ndarray] = {}
         self.guide_only = 0
         self.steps_flown = 0

@@ -41,10 +41,9 @@ from sim.terminal import ACTION_DIM, OBS_DIM, Reason
 
 from . import policy as pf
 from .config import TrainConfig
-from .controller import PolicyController
 from .features import FeatureState, n_outputs
-from .curriculum import (NOT_YET, GuideFleet, anneal_beta, handover_window_s, redraw_wind, sample_guide_steps,
-                         sample_handover_tau)
+from .curriculum import (NOT_YET, GuideFleet, anneal_beta, handover_window_s, make_guide, redraw_wind,
+                         sample_guide_steps, sample_handover_tau)
 
 # Training episodes draw their initial states from this plant seed offset + the run seed, so that the
 # evaluation seeds users pick (0, 1, 2, ...) are never seen in training.
@@ -258,8 +257,8 @@ class Trainer:
         self.pending = moments(np.zeros((0, self.obs_dim)))
         self.guide = None
         self.use_fleet = cfg.curriculum.guide != "none" and cfg.curriculum.guide_fleet
-        if cfg.curriculum.guide == "policy" and not self.use_fleet:
-            self.guide = PolicyController(pf.load(self.guide_file), cfg.ppo.num_envs)
+        if not self.use_fleet:                 # a guide controller flying its prefix in the training core
+            self.guide = make_guide(cfg, plant, self.guide_file, cfg.ppo.num_envs)
         n = cfg.ppo.num_envs
         self.plant_seed = TRAIN_SEED_OFFSET + cfg.seed
         self.core = RocketCore(self.plant, n)

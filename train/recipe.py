@@ -83,7 +83,7 @@ STAGE_KEYS = {
     "average": {"name", "kind", "from", "last", "published"},
 }
 # Fields a recipe never sets through an override: the stage's keys and the command's --seed do.
-NOT_OVERRIDABLE = {"preset", "seed", "guide", "guide_policy", "checkpoint_steps"}
+NOT_OVERRIDABLE = {"preset", "seed", "guide_policy", "checkpoint_steps"}
 
 
 class RecipeError(ValueError):
@@ -244,6 +244,9 @@ def _stage(path: Path, k: int, raw: Any, before: list[str], kinds: dict[str, str
                                   f"(its fields: {', '.join(sorted(names - NOT_OVERRIDABLE))})")
             if key in NOT_OVERRIDABLE:
                 raise RecipeError(f"{at}: {section}.{key}: set by the stage's own keys, not an override")
+            if key == "guide" and (value == "policy" or "guide" in raw):
+                raise RecipeError(f"{at}: {section}.guide: a guide policy is named by the stage's guide key; "
+                                  f"curriculum.guide chooses a built-in guide ('none', 'baseline', 'braking')")
             if allowed is not None and key not in allowed:
                 raise RecipeError(f"{at}: {section}.{key}: a fork keeps what shapes the run's state; "
                                   f"only fields of change class 'fork' or 'runtime' may change")
