@@ -27,6 +27,7 @@ import os
 import signal
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from tqdm import tqdm
@@ -253,93 +254,143 @@ def write_config(run: Path, trainer, total: int, command: list[str], extra: dict
                                           **extra}, indent=2) + "\n")
 
 
+@dataclass
+class _Start:
+    """A run about to start or continue: what its folder and trainer are made from (checked, nothing written)."""
+
+    run: Path
+    total: int
+    cfg: TrainConfig
+    trainer: object | None = None          # resume and fork: loaded from the checkpoint
+    extra: dict = field(default_factory=dict)    # config.json's record of where the run came from
+    guide_src: Path | None = None          # the guide policy to copy into the run folder
+    src: Path | None = None                # fork: the source run
+
+
+def _resume_start(args) -> _Start:
+    if args.out or args.guide:
+        raise UsageError("--resume: continues the run as configured; --out and --guide are refused")
+    runtime = _parse_sets(args.set)
+    bad = sorted(set(runtime) - RUNTIME_FIELDS)
+    if bad:
+        raise UsageError(f"--set {bad[0]}: a resumed run keeps its configuration; only "
+                         f"{sorted(RUNTIME_FIELDS)} may change")
+    run = Path(args.resume)
+    if not (run / CHECKPOINT).is_file():
+        raise UsageError(f"--resume: {run / CHECKPOINT} does not exist")
+    meta, _ = ckpt.read_metadata(run / CHECKPOINT)
+    saved, total = _saved_config(run, args.steps)
+    if args.preset and args.preset != meta["train_config"]["preset"]:
+        raise UsageError(f"--preset: the run in {run} is {meta['train_config']['preset']!r}, not {args.preset!r}")
+    trainer = ckpt.load(run / CHECKPOINT, device=args.device, runtime=runtime)
+    return _Start(run, total, trainer.cfg, trainer,
+                  extra={k: saved[k] for k in ("forked_from", "initialized_from") if k in saved})
+
+
+def _fork_start(args) -> _Start:
+    if args.preset:
+        raise UsageError("--fork: keeps the source run's preset; --preset is refused")
+    if args.out is None:
+        raise UsageError("--fork: needs --out NEW (the source run is left as it is)")
+    src, run = Path(args.fork), Path(args.out)
+    if not (src / CHECKPOINT).is_file():
+        raise UsageError(f"--fork: {src / CHECKPOINT} does not exist")
+    if run.resolve() == src.resolve():
+        raise UsageError("--out: must differ from the --fork source run")
+    _check_out_dir(run)
+    changes = _parse_sets(args.set)
+    bad = sorted(set(changes) - FORK_FIELDS)
+    if bad:
+        raise UsageError(f"--set {bad[0]}: a fork keeps what shapes the run's state; only "
+                         f"{sorted(FORK_FIELDS)} may change")
+    if args.guide and not Path(args.guide).is_file():
+        raise UsageError(f"--guide: {args.guide} is not a file")
+    src_saved, total = _saved_config(src, args.steps)
+    extra = {}
+    if "initialized_from" in src_saved:      # a fork of a warm-started run came from there too
+        extra["initialized_from"] = src_saved["initialized_from"]
+    trainer = ckpt.load(src / CHECKPOINT, device=args.device, runtime=changes,
+                        guide=Path(args.guide).resolve() if args.guide else None)
+    ckpt.use_configured_lr(trainer)                   # Adam's stored lr is the source run's
+    extra["forked_from"] = {"run": os.path.relpath(src.resolve(), run.resolve()), "iteration": trainer.iteration,
+                            "global_step": trainer.global_step, "changes": changes,
+                            "checkpoint_sha256": ckpt.sha256(src / CHECKPOINT)}
+    return _Start(run, total, trainer.cfg, trainer, extra, guide_src=trainer.guide_file, src=src)
+
+
+def _new_start(args) -> _Start:
+    if not args.preset:
+        raise UsageError("--preset: required (or --resume DIR, or --recipe FILE)")
+    if args.steps is None or args.out is None:
+        raise UsageError("--steps and --out: required for a new run")
+    run = Path(args.out)
+    _check_out_dir(run)
+    overrides = _parse_sets(args.set)
+    guide_src = None
+    if args.guide:
+        if not Path(args.guide).is_file():
+            raise UsageError(f"--guide: {args.guide} is not a file")
+        pf.load(args.guide)          # refuse a bad guide before any work starts
+        guide_src = Path(args.guide)
+        overrides.update(guide="policy", guide_policy=GUIDE)
+    elif args.preset == "ppo-rajs-s":
+        raise UsageError("--guide: ppo-rajs-s needs a trained guide policy (e.g. policies/ppo-rajs.pt)")
+    cfg = preset(args.preset, seed=args.seed, **overrides)
+    if args.init and not (Path(args.init) / CHECKPOINT).is_file():
+        raise UsageError(f"--init: {Path(args.init) / CHECKPOINT} does not exist")
+    if args.init:
+        ckpt.check_warm_start(cfg, Path(args.init) / CHECKPOINT)
+    return _Start(run, args.steps, cfg, guide_src=guide_src)
+
+
+def _open_run_folder(args, s: _Start):
+    """Make (fork, new run) or take up (resume) the run folder and return the trainer that runs in it."""
+    from .ppo import Trainer
+    run, trainer = s.run, s.trainer
+    if args.resume:
+        _truncate_metrics(run / METRICS, trainer.iteration)
+        return trainer
+    run.mkdir(parents=True, exist_ok=True)
+    if args.fork:
+        if s.guide_src is not None:
+            trainer.provenance["guide_sha256"] = _copy_guide(s.guide_src, run)
+            trainer.cfg = trainer.cfg.replace(guide_policy=GUIDE)
+        if (s.src / METRICS).is_file():          # the curve goes on from the source's rows
+            _write_text(run / METRICS, (s.src / METRICS).read_text())
+            _truncate_metrics(run / METRICS, trainer.iteration)
+        else:
+            (run / METRICS).write_text(",".join(METRIC_KEYS) + "\n")
+        return trainer
+    provenance = {"seed": s.cfg.seed}
+    if s.guide_src is not None:
+        provenance["guide_sha256"] = _copy_guide(s.guide_src, run)
+    trainer = Trainer(s.cfg, device=args.device, base_dir=run)
+    trainer.provenance = provenance
+    if args.init:
+        init = Path(args.init) / CHECKPOINT
+        info = s.extra["initialized_from"] = ckpt.warm_start(trainer, init)
+        info["checkpoint"] = os.path.relpath(init.resolve(), run.resolve())
+        trainer.provenance["init_sha256"] = info["checkpoint_sha256"]
+        # plant steps behind the source's first row too (a cascade of --init runs), for train.plot
+        from .plot import step_offset
+        info["plant_steps_before"] = info["global_step"] + step_offset(args.init)
+    (run / METRICS).write_text(",".join(METRIC_KEYS) + "\n")
+    return trainer
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.recipe or (args.resume and (Path(args.resume) / "recipe.toml").is_file()) or args.until or args.from_stage:
         from . import recipe
         return recipe.main_from_args(args, argv)
-    extra: dict = {}          # config.json's record of where a forked run came from (kept on resume)
-    guide_src: Path | None = None
     try:
         if args.resume and args.fork:
             raise UsageError("--resume and --fork: choose one")
         if args.init and (args.resume or args.fork):
             raise UsageError("--init: starts a new run's networks; with --resume or --fork they come from the run")
-        if args.resume:
-            if args.out or args.guide:
-                raise UsageError("--resume: continues the run as configured; --out and --guide are refused")
-            runtime = _parse_sets(args.set)
-            bad = sorted(set(runtime) - RUNTIME_FIELDS)
-            if bad:
-                raise UsageError(f"--set {bad[0]}: a resumed run keeps its configuration; only "
-                                 f"{sorted(RUNTIME_FIELDS)} may change")
-            run = Path(args.resume)
-            if not (run / CHECKPOINT).is_file():
-                raise UsageError(f"--resume: {run / CHECKPOINT} does not exist")
-            meta, _ = ckpt.read_metadata(run / CHECKPOINT)
-            saved, total = _saved_config(run, args.steps)
-            for key in ("forked_from", "initialized_from"):
-                if key in saved:
-                    extra[key] = saved[key]
-            if args.preset and args.preset != meta["train_config"]["preset"]:
-                raise UsageError(f"--preset: the run in {run} is {meta['train_config']['preset']!r}, not {args.preset!r}")
-            trainer = ckpt.load(run / CHECKPOINT, device=args.device, runtime=runtime)
-            cfg = trainer.cfg
-        elif args.fork:
-            if args.preset:
-                raise UsageError("--fork: keeps the source run's preset; --preset is refused")
-            if args.out is None:
-                raise UsageError("--fork: needs --out NEW (the source run is left as it is)")
-            src, run = Path(args.fork), Path(args.out)
-            if not (src / CHECKPOINT).is_file():
-                raise UsageError(f"--fork: {src / CHECKPOINT} does not exist")
-            if run.resolve() == src.resolve():
-                raise UsageError("--out: must differ from the --fork source run")
-            _check_out_dir(run)
-            changes = _parse_sets(args.set)
-            bad = sorted(set(changes) - FORK_FIELDS)
-            if bad:
-                raise UsageError(f"--set {bad[0]}: a fork keeps what shapes the run's state; only "
-                                 f"{sorted(FORK_FIELDS)} may change")
-            if args.guide and not Path(args.guide).is_file():
-                raise UsageError(f"--guide: {args.guide} is not a file")
-            src_saved, total = _saved_config(src, args.steps)
-            if "initialized_from" in src_saved:      # a fork of a warm-started run came from there too
-                extra["initialized_from"] = src_saved["initialized_from"]
-            trainer = ckpt.load(src / CHECKPOINT, device=args.device, runtime=changes,
-                                guide=Path(args.guide).resolve() if args.guide else None)
-            ckpt.use_configured_lr(trainer)                   # Adam's stored lr is the source run's
-            guide_src = trainer.guide_file
-            cfg = trainer.cfg
-            extra["forked_from"] = {"run": os.path.relpath(src.resolve(), run.resolve()),
-                                    "iteration": trainer.iteration,
-                                    "global_step": trainer.global_step, "changes": changes,
-                                    "checkpoint_sha256": ckpt.sha256(src / CHECKPOINT)}
-        else:
-            if not args.preset:
-                raise UsageError("--preset: required (or --resume DIR, or --recipe FILE)")
-            if args.steps is None or args.out is None:
-                raise UsageError("--steps and --out: required for a new run")
-            run = Path(args.out)
-            _check_out_dir(run)
-            overrides = _parse_sets(args.set)
-            if args.guide:
-                if not Path(args.guide).is_file():
-                    raise UsageError(f"--guide: {args.guide} is not a file")
-                pf.load(args.guide)          # refuse a bad guide before any work starts
-                guide_src = Path(args.guide)
-                overrides.update(guide="policy", guide_policy=GUIDE)
-            elif args.preset == "ppo-rajs-s":
-                raise UsageError("--guide: ppo-rajs-s needs a trained guide policy (e.g. policies/ppo-rajs.pt)")
-            cfg = preset(args.preset, seed=args.seed, **overrides)
-            total = args.steps
-            trainer = None
-            if args.init and not (Path(args.init) / CHECKPOINT).is_file():
-                raise UsageError(f"--init: {Path(args.init) / CHECKPOINT} does not exist")
-            if args.init:
-                ckpt.check_warm_start(cfg, Path(args.init) / CHECKPOINT)
-        if total < 1:
-            raise UsageError(f"--steps: must be >= 1, got {total}")
+        start = (_resume_start if args.resume else _fork_start if args.fork else _new_start)(args)
+        if start.total < 1:
+            raise UsageError(f"--steps: must be >= 1, got {start.total}")
         if args.device == "cuda":
             import torch
             if not torch.cuda.is_available():
@@ -350,39 +401,10 @@ def main(argv: list[str] | None = None) -> int:
     except TypeError as e:        # an unknown --set field reaches the dataclass as a keyword
         print(f"rajs-train: error: --set: {e}", file=sys.stderr)
         return 2
-
-    from .ppo import Trainer
-    if args.fork:
-        run.mkdir(parents=True, exist_ok=True)
-        if guide_src is not None:
-            trainer.provenance["guide_sha256"] = _copy_guide(guide_src, run)
-            trainer.cfg = cfg = cfg.replace(guide_policy=GUIDE)
-        if (src / METRICS).is_file():          # the curve goes on from the source's rows
-            _write_text(run / METRICS, (src / METRICS).read_text())
-            _truncate_metrics(run / METRICS, trainer.iteration)
-        else:
-            (run / METRICS).write_text(",".join(METRIC_KEYS) + "\n")
-    elif trainer is None:
-        run.mkdir(parents=True, exist_ok=True)
-        provenance = {"seed": cfg.seed}
-        if guide_src is not None:
-            provenance["guide_sha256"] = _copy_guide(guide_src, run)
-        trainer = Trainer(cfg, device=args.device, base_dir=run)
-        trainer.provenance = provenance
-        if args.init:
-            extra["initialized_from"] = ckpt.warm_start(trainer, Path(args.init) / CHECKPOINT)
-            extra["initialized_from"]["checkpoint"] = os.path.relpath(
-                (Path(args.init) / CHECKPOINT).resolve(), run.resolve())
-            trainer.provenance["init_sha256"] = extra["initialized_from"]["checkpoint_sha256"]
-            # plant steps behind the source's first row too (a cascade of --init runs), for train.plot
-            from .plot import step_offset
-            extra["initialized_from"]["plant_steps_before"] = (
-                extra["initialized_from"]["global_step"] + step_offset(args.init))
-        (run / METRICS).write_text(",".join(METRIC_KEYS) + "\n")
-    else:
-        _truncate_metrics(run / METRICS, trainer.iteration)
-    write_config(run, trainer, total, ["rajs-train", *(argv if argv is not None else sys.argv[1:])], extra)
-    return train_loop(trainer, run, total, progress=not args.no_progress)
+    trainer = _open_run_folder(args, start)
+    write_config(start.run, trainer, start.total, ["rajs-train", *(argv if argv is not None else sys.argv[1:])],
+                 start.extra)
+    return train_loop(trainer, start.run, start.total, progress=not args.no_progress)
 
 
 if __name__ == "__main__":
