@@ -171,9 +171,11 @@ class ActuatorConfig:
     max_deflection_deg: float = 8.0
     max_rate_dps: float = 40.0
     lag_s: float = 0.05
+    gimbal_gain: float = 1.0              # deflection per unit command, relative (a gain-margin test); 1: nominal
 
     def __post_init__(self) -> None:
         _finite(self, "actuator.")
+        _require(self.gimbal_gain > 0, "actuator.gimbal_gain", f"must be > 0, got {self.gimbal_gain}")
         _require(0 < self.max_deflection_deg < 30, "actuator.max_deflection_deg", "must lie in (0, 30)")
         _require(self.max_rate_dps > 0, "actuator.max_rate_dps", "must be > 0")
         _require(self.lag_s > 0, "actuator.lag_s", "must be > 0")
@@ -260,12 +262,23 @@ class TimingConfig:
     control_period_s: float = 0.1
     max_substep_s: float = 0.01
     time_limit_s: float = 60.0
+    latency_s: float = 0.0                # the previous command acts for the first latency_s of each period
 
     def __post_init__(self) -> None:
         _finite(self, "timing.")
         _require(self.control_period_s > 0, "timing.control_period_s", "must be > 0")
         _require(0 < self.max_substep_s <= 0.01, "timing.max_substep_s", "must lie in (0, 0.01] s")
         _require(self.time_limit_s > self.control_period_s, "timing.time_limit_s", "must exceed one control period")
+        _require(0 <= self.latency_s <= self.control_period_s + 1e-12, "timing.latency_s",
+                 f"must lie in [0, control_period_s = {self.control_period_s}], got {self.latency_s}")
+        k = self.latency_s / self.substep_s
+        _require(abs(k - round(k)) < 1e-9, "timing.latency_s",
+                 f"must be a multiple of the integration substep {self.substep_s:g} s, got {self.latency_s}")
+
+    @property
+    def latency_substeps(self) -> int:
+        """Substeps at the start of each period during which the previous command still acts."""
+        return int(round(self.latency_s / self.substep_s))
 
     @property
     def substeps(self) -> int:

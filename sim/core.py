@@ -238,14 +238,24 @@ class RocketCore:
         self._applied_prev = np.where(active[:, None], self.applied, self._applied_prev)
         self.applied = np.where(active[:, None], a, self.applied)
 
-        delta_cmd = self.applied[:, :3].T * self._delta_max
         floor = c.engine.throttle_floor
-        throttle_cmd = floor + (1.0 - floor) * 0.5 * (self.applied[:, 3] + 1.0)
+        gain = c.actuator.gimbal_gain
+
+        def actuator_commands(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            """(gimbal deflections commanded, throttle commanded) of an (N, 4) command."""
+            d = a[:, :3].T * self._delta_max
+            return (d * gain if gain != 1.0 else d), floor + (1.0 - floor) * 0.5 * (a[:, 3] + 1.0)
+
+        new_cmd = actuator_commands(self.applied)
+        # Latency: the previous command still acts for the first latency_substeps of the period.
+        held = c.timing.latency_substeps
+        old_cmd = actuator_commands(self._applied_prev) if held else new_cmd
         if c.wind.turbulence:
             self._advance_turbulence()
         newly = np.zeros(n, dtype=bool)
         dt = self.dt
-        for _ in range(self.substeps):
+        for k in range(self.substeps):
+            delta_cmd, throttle_cmd = old_cmd if k < held else new_cmd
             # Lags advance exactly over the substep; the forces use their substep averages, so the
             # thrust impulse and mass flow are integrated to second order like the rigid body.
             step = np.clip((delta_cmd - self.delta) * self._servo_alpha, -self._servo_step, self._servo_step)

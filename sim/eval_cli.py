@@ -70,6 +70,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--early-termination", action="store_true",
                    help="end an episode once y <= y_min(vy), when success is no longer reachable (default: off)")
     p.add_argument("--control-period", type=float, metavar="S", help="control period, s (default: 0.1)")
+    p.add_argument("--latency-ms", type=float, metavar="D",
+                   help="latency: the previous command still acts for the first D ms of each control period, "
+                        "the new one after (0 <= D <= the period, a multiple of the 10 ms integration step); "
+                        "conflicts with --delay (default: 0)")
+    p.add_argument("--gimbal-gain", type=float, metavar="G",
+                   help="gimbal deflection per unit command relative to nominal, for gain margins (default: 1)")
+    p.add_argument("--actuator-lag-scale", type=float, metavar="F",
+                   help="the gimbal servo's time constant times F (default: 1)")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar on stderr (default: a progress bar is shown)")
     return p
@@ -79,6 +87,8 @@ def check_conflicts(args: argparse.Namespace) -> None:
     """Flags that would be silently ignored together are refused (ValueError)."""
     if args.ray is not None and args.workers is not None:
         raise ValueError("--ray conflicts with --workers (Ray schedules the chunks on the cluster's CPUs)")
+    if args.delay and args.latency_ms is not None:
+        raise ValueError("--delay conflicts with --latency-ms (--delay is a whole period of latency)")
     if args.compare is not None and args.plots is None:
         raise ValueError("--compare needs --plots DIR (it only draws a figure)")
     if args.no_wind:
@@ -102,6 +112,13 @@ def plant_options(cfg: PlantConfig) -> str:
     parts.append("dispersions" if disp else "no dispersions")
     parts.append("early termination" if cfg.termination.early_termination else "no early termination")
     parts.append(f"control period {cfg.timing.control_period_s:g} s")
+    if cfg.timing.latency_s:
+        parts.append(f"latency {cfg.timing.latency_s * 1000:g} ms")
+    nominal = PlantConfig().actuator
+    if cfg.actuator.gimbal_gain != nominal.gimbal_gain:
+        parts.append(f"gimbal gain {cfg.actuator.gimbal_gain:g}")
+    if cfg.actuator.lag_s != nominal.lag_s:
+        parts.append(f"servo lag {cfg.actuator.lag_s * 1000:g} ms")
     return ", ".join(parts)
 
 
@@ -130,8 +147,22 @@ def config_from_args(args: argparse.Namespace) -> PlantConfig:
         changes["dispersion"] = disp
     if args.early_termination:
         changes["termination"] = {"early_termination": True}
+    timing: dict = {}
     if args.control_period is not None:
-        changes["timing"] = {"control_period_s": args.control_period}
+        timing["control_period_s"] = args.control_period
+    if args.latency_ms is not None:
+        timing["latency_s"] = args.latency_ms / 1000.0
+    if timing:
+        changes["timing"] = timing
+    actuator: dict = {}
+    if args.gimbal_gain is not None:
+        actuator["gimbal_gain"] = args.gimbal_gain
+    if args.actuator_lag_scale is not None:
+        if not args.actuator_lag_scale > 0:
+            raise ValueError(f"--actuator-lag-scale: must be > 0, got {args.actuator_lag_scale}")
+        actuator["lag_s"] = PlantConfig().actuator.lag_s * args.actuator_lag_scale
+    if actuator:
+        changes["actuator"] = actuator
     return cfg.replace(**changes) if changes else cfg
 
 

@@ -319,3 +319,26 @@ class EvalStats:
                 "note": "wall-clock time from sending a request to the last byte of its reply (varies run to run); "
                         "over_deadline: exchanges answered after one control period"}
         return out
+
+
+def margin(x, success, nominal: float, loss: float = 0.01) -> tuple[float | None, float | None]:
+    """The margins of a success curve sampled at x: the largest changes below and above the nominal point
+    (x − nominal: negative, positive) up to which no sample has lost more than `loss` of the nominal
+    success (one point: 0.01). None where the curve has no sample on that side. ValueError if the
+    nominal is not one of the x."""
+    x, s = np.asarray(x, dtype=float), np.asarray(success, dtype=float)
+    order = np.argsort(x)
+    x, s = x[order], s[order]
+    hits = np.flatnonzero(np.isclose(x, nominal, rtol=0.0, atol=1e-9))
+    if hits.size != 1:
+        raise ValueError(f"nominal {nominal} is not one of the sampled points {x.tolist()}")
+    i0 = int(hits[0])
+    floor = s[i0] - loss - 1e-12
+    out: list[float | None] = []
+    for step in (-1, 1):
+        best, i = None, i0 + step
+        while 0 <= i < x.size and s[i] >= floor:
+            best = x[i] - x[i0]
+            i += step
+        out.append(best)
+    return out[0], out[1]

@@ -23,8 +23,10 @@ OPTIONS = {
     "nominal": [], "no-wind": ["--no-wind"], "wind-max": ["--wind-max", "20"], "shear": ["--shear"],
     "turbulence": ["--turbulence"], "sensor-noise": ["--sensor-noise"], "delay": ["--delay"],
     "dispersions": ["--dispersions"], "early-termination": ["--early-termination"],
-    "control-period": ["--control-period", "0.05"],
-    "combined": ["--shear", "--turbulence", "--sensor-noise", "--delay", "--dispersions", "--early-termination"],
+    "control-period": ["--control-period", "0.05"], "latency": ["--latency-ms", "50"],
+    "gimbal-gain": ["--gimbal-gain", "1.3"], "actuator-lag": ["--actuator-lag-scale", "1.5"],
+    "combined": ["--shear", "--turbulence", "--sensor-noise", "--delay", "--dispersions", "--early-termination",
+                 "--gimbal-gain", "0.8", "--actuator-lag-scale", "1.2"],
 }
 EPISODES, SEED = 24, 90417
 

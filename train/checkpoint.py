@@ -87,7 +87,12 @@ def use_configured_lr(tr: Trainer) -> None:
 
 
 def _same_plant(plant, meta: dict) -> bool:
-    return json.loads(json.dumps(plant.to_dict())) == meta.get("plant_config")
+    """The checkpoint's plant is this one (a record made before a field existed reads as its default)."""
+    from sim.config import ConfigError, PlantConfig
+    try:
+        return PlantConfig.from_dict(meta.get("plant_config")) == plant
+    except (ConfigError, TypeError, ValueError):
+        return False
 
 
 def _normalizer(arrays: dict, meta: dict) -> RunningMeanStd:
