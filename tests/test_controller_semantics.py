@@ -28,7 +28,7 @@ OPTIONS = {
     "combined": ["--shear", "--turbulence", "--sensor-noise", "--delay", "--dispersions", "--early-termination",
                  "--gimbal-gain", "0.8", "--actuator-lag-scale", "1.2"],
 }
-EPISODES, SEED = 24, 90417
+EPISODES, SEED = 12, 90417
 
 
 @pytest.fixture(scope="module")

@@ -211,7 +211,7 @@ def test_cli_flies_c_and_pil_and_reports_the_round_trip(c_folder, tmp_path, caps
     text = capsys.readouterr().out
     assert "round trip per exchange" in text
     assert js["pil"]["loop_round_trip"]["exchanges"] > 100
-    strip = lambda d: {k: v for k, v in d.items() if k not in ("policy", "loop_round_trip")}   # noqa: E731
+    strip = lambda d: {k: v for k, v in d.items() if k not in ("policy", "policy_sha256", "loop_round_trip")}   # noqa: E731
     assert strip(js["c"]) == strip(js["pil"]) == strip(js["golden"])      # return codes included
     rc = js["c"]["c_return_codes"]
     assert rc["nonzero"] == 0 and rc["by_code"] == {"0": rc["steps"]} and rc["steps"] > 5 * 100

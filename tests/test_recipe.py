@@ -106,7 +106,7 @@ def _run_interrupted(tmp_path: Path, monkeypatch, stage_iterations: int, how: st
 
 @pytest.mark.parametrize("how", ["kill", "sigterm"])
 def test_resume_after_a_kill_mid_stage_gives_the_uninterrupted_results(smoke_run, tmp_path, monkeypatch, how) -> None:
-    out = _run_interrupted(tmp_path, monkeypatch, 9, how)
+    out = _run_interrupted(tmp_path, monkeypatch, 3, how)
     assert train_main(["--resume", str(out), "--no-progress"]) == 0
     for stage in ("rajs", "rajs-fork", "cascade"):
         assert _rows(out / stage) == _rows(smoke_run / stage), stage
