@@ -45,7 +45,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=10000, help="episodes per run (default 10000)")
     ap.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     ap.add_argument("--out", type=Path, default=None, help="folder for the JSONs (default: none kept)")
+    ap.add_argument("--condition", action="append", default=None, choices=[n for n, _ in CONDITIONS],
+                    help="fly only these conditions (repeatable); the table is then read from --out's JSONs of "
+                         "every condition, the ones flown now and the ones kept from before (default: all)")
     a = ap.parse_args(argv)
+    if a.condition and a.out is None:
+        ap.error("--condition needs --out (the other conditions' JSONs are read from there)")
     tmp = tempfile.TemporaryDirectory()
     folder = a.out if a.out is not None else Path(tmp.name)
     folder.mkdir(parents=True, exist_ok=True)
@@ -53,7 +58,13 @@ def main(argv: list[str] | None = None) -> int:
     for k, policy in enumerate(a.policy):
         for name, flags in CONDITIONS:
             stem = Path(policy.split(":")[-1]).stem or f"controller{k}"
-            d = run(policy, flags, a.episodes, a.seed, folder / f"{stem}-{name.replace(' ', '_')}.json")
+            path = folder / f"{stem}-{name.replace(' ', '_')}.json"
+            if a.condition is None or name in a.condition:
+                d = run(policy, flags, a.episodes, a.seed, path)
+            else:
+                d = json.loads(path.read_text())
+                if d["episodes"] != a.episodes or d["seed"] != a.seed:
+                    raise SystemExit(f"robustness: {path} is of {d['episodes']} episodes of seed {d['seed']}")
             lo, hi = d["success_rate_ci95"]
             rows[name].append(f"{d['success_rate']:.4f} [{lo:.4f}, {hi:.4f}], landing {d['landing_rate']:.4f}")
             print(f"{policy}: {name}: {rows[name][-1]}", file=sys.stderr, flush=True)

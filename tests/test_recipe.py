@@ -263,3 +263,18 @@ def test_the_shipped_recipe_is_the_committed_cascade() -> None:
             assert ckpt.sha256(recipe.root / st.published.file) == st.published.sha256, st.name
     with pytest.raises(R.RecipeError, match="seed"):
         R._check_made_by(recipe, "gen2", 1, start)
+
+
+def test_run_folder_records_hold_no_absolute_paths(tmp_path):
+    out = (tmp_path / "abs").resolve()
+    assert train_main(["--recipe", str(SMOKE.resolve()), "--seed", "0", "--out", str(out), "--no-progress",
+                       "--until", "rajs"]) == 0
+    for f in [out / "recipe.json", *out.glob("*/config.json")]:
+        record = json.loads(f.read_text())
+        assert not any(t.startswith("/") for t in record["command"]), (f, record["command"])
+        assert str(tmp_path.resolve()) not in f.read_text(), f
+    single = (tmp_path / "single").resolve()
+    assert train_main(["--preset", "ppo", "--steps", "64", "--out", str(single), "--no-progress",
+                       "--set", "num_envs=8", "--set", "rollout_steps=4", "--set", "hidden=[8,8]"]) == 0
+    cfg = json.loads((single / "config.json").read_text())
+    assert cfg["command"][cfg["command"].index("--out") + 1] == "."

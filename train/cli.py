@@ -246,6 +246,19 @@ def train_loop(trainer, run: Path, total: int, progress: bool = True) -> int:
     return rc
 
 
+def portable_command(argv: list[str], base: Path) -> list[str]:
+    """The command as typed, each absolute path in it made relative to `base` (the run folder): a run
+    folder's records hold no absolute paths."""
+    def rel(value: str) -> str:
+        return os.path.relpath(value, base.resolve()) if os.path.isabs(value) else value
+
+    out = []
+    for tok in argv:
+        flag, eq, value = tok.partition("=")
+        out.append(f"{flag}={rel(value)}" if tok.startswith("--") and eq else rel(tok))
+    return out
+
+
 def write_config(run: Path, trainer, total: int, command: list[str], extra: dict) -> None:
     """config.json: the training and plant configuration, the total steps, the command and the record of
     where the run came from (paths relative to the run, or hashes)."""
@@ -402,7 +415,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"rajs-train: error: --set: {e}", file=sys.stderr)
         return 2
     trainer = _open_run_folder(args, start)
-    write_config(start.run, trainer, start.total, ["rajs-train", *(argv if argv is not None else sys.argv[1:])],
+    write_config(start.run, trainer, start.total,
+                 ["rajs-train", *portable_command(list(argv if argv is not None else sys.argv[1:]), start.run)],
                  start.extra)
     return train_loop(trainer, start.run, start.total, progress=not args.no_progress)
 

@@ -519,7 +519,7 @@ def _run_train(p: Plan, name: str, progress: bool, device: str) -> int:
             raise RecipeError(f"stage {name}: the trainer's configuration differs from the recipe's in {diff}")
         trainer.provenance = prov
         (folder / cli.METRICS).write_text(",".join(cli.METRIC_KEYS) + "\n")
-    cli.write_config(folder, trainer, st.steps, ["rajs-train", "--resume", str(p.out)], extra)
+    cli.write_config(folder, trainer, st.steps, ["rajs-train", "--resume", ".."], extra)
     return cli.train_loop(trainer, folder, st.steps, progress=progress)
 
 
@@ -614,6 +614,7 @@ def _save_inputs(p: Plan) -> dict:
 
 def main_from_args(args, argv) -> int:
     from .cli import UsageError, _check_out_dir, _write_text
+    from .cli import portable_command as cli_portable
     try:
         for flag, v in (("--preset", args.preset), ("--fork", args.fork), ("--guide", args.guide),
                         ("--steps", args.steps), ("--set", args.set)):
@@ -656,7 +657,8 @@ def main_from_args(args, argv) -> int:
         init_name = next((v for k, v in record.items() if k.endswith(".checkpoint")), None)
         _write_text(out / STATE, json.dumps({"recipe": recipe.name, "recipe_sha256": recipe.sha256, "seed": seed,
                                              "from": from_stage, "until": until, "init": init_name,
-                                             "inputs": record, "command": ["rajs-train", *(argv or sys.argv[1:])]},
+                                             "inputs": record,
+                                             "command": ["rajs-train", *cli_portable(list(argv or sys.argv[1:]), out)]},
                                             indent=2) + "\n")
     else:
         _save_inputs(p)
