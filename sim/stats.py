@@ -338,7 +338,7 @@ def margin(x, success, nominal: float, loss: float = 0.01) -> tuple[float | None
     for step in (-1, 1):
         best, i = None, i0 + step
         while 0 <= i < x.size and s[i] >= floor:
-            best = x[i] - x[i0]
+            best = round(float(x[i] - x[i0]), 9)        # 1.3 − 1.0 is 0.3, not 0.30000000000000004
             i += step
         out.append(best)
     return out[0], out[1]
