@@ -208,9 +208,13 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
 def check_warm_start(cfg: TrainConfig, path: str | Path) -> dict:
     """Refuse (CheckpointError naming the file and the field) a warm-start source whose networks or plant
     differ from what a run of `cfg` needs, before any run folder exists; returns its metadata."""
+    return _checked_source(cfg, Path(path))[0]
+
+
+def _checked_source(cfg: TrainConfig, path: Path) -> tuple[dict, dict]:
+    """check_warm_start's checks; returns the checkpoint's (metadata, blob), read once."""
     from sim.config import PlantConfig
-    path = Path(path)
-    meta, _ = read_metadata(path)
+    meta, blob = read_metadata(path)
     try:
         src_flat = TrainConfig.from_dict(meta.get("train_config", {})).flat()
     except (TypeError, TrainConfigError) as e:
@@ -222,7 +226,7 @@ def check_warm_start(cfg: TrainConfig, path: str | Path) -> dict:
     plant = PlantConfig().replace(termination={"early_termination": cfg.reward.early_termination})
     if not _same_plant(plant, meta):
         raise CheckpointError(f"{path}: made with a different plant configuration than this run's")
-    return meta
+    return meta, blob
 
 
 def warm_start(tr: Trainer, path: str | Path) -> dict:
@@ -235,8 +239,7 @@ def warm_start(tr: Trainer, path: str | Path) -> dict:
     shape, action mode or plant configuration. Returns where the networks came from, for the run's
     config.json (with the checkpoint's sha256)."""
     path = Path(path)
-    check_warm_start(tr.cfg, path)
-    meta, blob = read_metadata(path)
+    meta, blob = _checked_source(tr.cfg, path)         # the checkpoint is read once
     src = meta.get("train_config", {})
     if not _same_plant(tr.plant, meta):
         raise CheckpointError(f"{path}: made with a different plant configuration than this run's")
