@@ -2,8 +2,8 @@
 
     python bench/bench_eval.py --policy policies/ppo-rajs-s.pt --episodes 10000 --workers 1 2
 
-For each worker count it runs the same sharded evaluation rajs-eval runs (sim.shard over export.loop's
-resolver) and reports episodes/s and the projected wall clock for 10^6 episodes. A single-process pass
+For each worker count it runs the same sharded evaluation rajs-eval runs (evaluation.shard over evaluation.resolve)
+and reports episodes/s and the projected wall clock for 10^6 episodes. A single-process pass
 with a timing wrapper around the controller splits the time into plant stepping and policy forward
 (torch, one thread) — the peer each is measured against is the other, in the same run. Run it on an
 idle machine: every process here is CPU-bound.
@@ -22,8 +22,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from export.loop import resolve  # noqa: E402
-from sim import shard  # noqa: E402
+from evaluation.resolve import resolve  # noqa: E402
+from evaluation import shard  # noqa: E402
 from sim.config import PlantConfig  # noqa: E402
 from sim.evaluate import run_episodes  # noqa: E402
 
@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
 
     out["workers"] = {}
     for k in a.workers:
-        work = shard.chunks(cfg, a.policy, resolve, a.seed, a.episodes, a.batch_size)
+        work = shard.chunks(cfg, a.policy, a.seed, a.episodes, a.batch_size)
         t0 = time.perf_counter()
         stats = shard.run_local(work, k)
         dt = time.perf_counter() - t0

@@ -17,7 +17,7 @@ import numpy as np
 from sim.config import PlantConfig
 from sim.core import RocketCore
 from sim.terminal import ACTION_NAMES
-from train.eval_cli import diagnostic_args
+from evaluation.diagnostics import diagnostic_args
 
 PHASES = ((0.0, 0.25), (0.25, 0.5), (0.5, 0.75), (0.75, 0.9), (0.9, 1.0))
 ALTITUDE_BANDS_M = (1000.0, 500.0, 170.0, 100.0, 30.0, 0.0)   # band k: [ALTITUDE_BANDS_M[k], the one above)

@@ -21,7 +21,7 @@ import numpy as np
 from sim.evaluate import run_episodes
 from sim.stats import wind_bins
 from sim.terminal import CONSTRAINED_NAMES
-from train.eval_cli import diagnostic_args
+from evaluation.diagnostics import diagnostic_args
 
 WIND_COARSE_EDGES_MPS = (0.0, 5.0, 10.0, 12.5, math.inf)
 RADIUS_COARSE_EDGES_M = (0.0, 200.0, 400.0, 600.0, math.inf)

@@ -28,7 +28,7 @@ GAINS = tuple(round(0.5 + 0.1 * k, 1) for k in range(11))
 
 
 def success(policy: str, flags: list[str], episodes: int, seed: int, workers: int) -> float:
-    from export.eval_cli import main as eval_main
+    from evaluation.cli import main as eval_main
     with tempfile.TemporaryDirectory() as td:
         out = Path(td) / "s.json"
         argv = ["--policy", policy, "--episodes", str(episodes), "--seed", str(seed), "--workers", str(workers),

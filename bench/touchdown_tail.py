@@ -17,7 +17,7 @@ import numpy as np
 from sim.evaluate import run_episodes
 from sim.stats import RADIUS_EDGES_M, WIND_EDGES_MPS, start_bins, wind_bins
 from sim.terminal import CONSTRAINED_NAMES
-from train.eval_cli import diagnostic_args
+from evaluation.diagnostics import diagnostic_args
 
 LATERAL = ("x", "z", "vx", "vz")
 

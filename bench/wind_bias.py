@@ -17,7 +17,7 @@ import numpy as np
 from sim.evaluate import run_episodes
 from sim.stats import WIND_EDGES_MPS, wind_bins
 from sim.terminal import CONSTRAINED_NAMES
-from train.eval_cli import diagnostic_args
+from evaluation.diagnostics import diagnostic_args
 
 SHOWN = ("x", "z", "vx", "vz", "vy", "pitch", "yaw")
 

@@ -322,7 +322,8 @@ def _golden_graph(path: str, mtime_ns: int):
 
 
 def resolve(name: str, config):
-    """rajs-eval's controllers above train/: c:DIR, pil:DIR, golden:FILE; everything else is train's."""
+    """The controllers of the generated C and its golden: c:DIR, pil:DIR, golden:FILE -> (factory,
+    description), or a LoopError naming the folder or file (evaluation.resolve dispatches here)."""
     if name.startswith(("c:", "pil:")):
         folder = read_folder(name, config)
         tag = name.partition(":")[0]
@@ -353,5 +354,4 @@ def resolve(name: str, config):
             raise LoopError(f"--policy {name}: {e}") from None
         return ((lambda cfg, n: GoldenLoop(graph, spec, n)),
                 f"torch golden reference of {path} (the C's specification), wind unobserved")
-    from train.eval_cli import resolve as train_resolve
-    return train_resolve(name, config)
+    raise LoopError(f"--policy {name}: not a c:DIR, pil:DIR or golden:FILE controller")

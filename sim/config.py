@@ -232,29 +232,59 @@ class WindConfig:
 
 @dataclass(frozen=True)
 class DispersionConfig:
-    """Optional per-episode parameter dispersions (1-sigma, Gaussian clipped at 3 sigma; *_rel relative)."""
+    """Optional per-episode parameter dispersions: 1-sigma values (*_rel relative to nominal), each drawn
+    Gaussian and clipped at 3 sigma, constant over the episode; 0 switches a dispersion off.
 
-    thrust_rel: float = 0.0
+    With `fixed_draw` every dispersion whose sigma is non-zero takes exactly `at_sigma` sigmas instead of
+    a random draw (on every axis of the vector ones): the ±3-sigma rows of a per-parameter Monte Carlo."""
+
+    thrust_rel: float = 0.0               # maximum thrust of every engine
     isp_rel: float = 0.0
-    drag_rel: float = 0.0
-    cp_offset_m: float = 0.0
+    drag_rel: float = 0.0                 # dynamic pressure of every aerodynamic force (axial and normal)
+    cp_offset_m: float = 0.0              # centre of pressure along the body axis
     initial_mass_kg: float = 0.0          # 1-sigma offset added to Table I's uniform initial mass
+    inertia_rel: float = 0.0              # both moments of inertia
+    cg_offset_m: float = 0.0              # centre of mass along the body axis (the vehicle's whole mass moves)
+    normal_rel: float = 0.0               # normal-force coefficients (C_N_alpha table and crossflow term)
+    engine_lag_rel: float = 0.0           # the engines' thrust time constant
+    servo_lag_rel: float = 0.0            # the gimbal servos' time constant
+    misalignment_deg: float = 0.0         # thrust-vector misalignment, pitch and yaw each
+    position_bias_m: float = 0.0          # constant sensor biases, every axis of each (added to the readings)
+    velocity_bias_mps: float = 0.0
+    angle_bias_deg: float = 0.0
+    rate_bias_dps: float = 0.0
     sensor_noise: bool = False
     position_noise_m: float = 0.1
     velocity_noise_mps: float = 0.02
     angle_noise_deg: float = 0.02
     rate_noise_dps: float = 0.01
     computation_delay: bool = False       # one-control-period delay between action and actuator
+    fixed_draw: bool = False              # every non-zero dispersion at exactly at_sigma sigmas (no draw)
+    at_sigma: float = 3.0                 # the sigmas of a fixed draw, signed (-3..3)
 
     def __post_init__(self) -> None:
         _finite(self, "dispersion.")
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if not isinstance(v, bool):
+            if not isinstance(v, bool) and f.name != "at_sigma":
                 _require(v >= 0, f"dispersion.{f.name}", f"must be >= 0, got {v}")
+        _require(abs(self.at_sigma) <= 3.0, "dispersion.at_sigma",
+                 f"must lie in [-3, 3] (random draws are clipped there too), got {self.at_sigma}")
         # Draws are clipped at 3 sigma: a relative sigma of 1/3 or more could zero or flip the value.
-        for name in ("thrust_rel", "isp_rel", "drag_rel"):
+        for name in RELATIVE_DISPERSIONS:
             _require(getattr(self, name) < 1 / 3, f"dispersion.{name}", "must be < 1/3 (3-sigma draws stay positive)")
+
+    def any_parameter(self) -> bool:
+        """Whether any parameter dispersion (not noise or delay) is switched on."""
+        return any(getattr(self, k) for k in PARAMETER_DISPERSIONS)
+
+
+RELATIVE_DISPERSIONS = ("thrust_rel", "isp_rel", "drag_rel", "inertia_rel", "normal_rel", "engine_lag_rel",
+                        "servo_lag_rel")
+PARAMETER_DISPERSIONS = ("thrust_rel", "isp_rel", "drag_rel", "cp_offset_m", "initial_mass_kg", "inertia_rel",
+                         "cg_offset_m", "normal_rel", "engine_lag_rel", "servo_lag_rel", "misalignment_deg",
+                         "position_bias_m", "velocity_bias_mps", "angle_bias_deg", "rate_bias_dps")
+"""The DispersionConfig fields that disperse a parameter of the plant (one row each in a Monte Carlo)."""
 
 
 @dataclass(frozen=True)

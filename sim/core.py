@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from . import seeding
 from .atmosphere import isa
 from .baseline import BaselineController
-from .config import G0_MPS2, PlantConfig
+from .config import G0_MPS2, PARAMETER_DISPERSIONS, PlantConfig
 from .frames import (body_rates_to_euler_rates, dcm_to_euler, euler_rates_to_body_rates, euler_to_quat,
                      quat_to_dcm)
 from .terminal import ACTION_DIM, OBS_DIM, Reason, normalized_errors, physical_errors, success, \
@@ -30,24 +31,16 @@ from .terminal import ACTION_DIM, OBS_DIM, Reason, normalized_errors, physical_e
 _STREAMS = {"x": 1, "y": 2, "z": 3, "vx": 4, "vy": 5, "vz": 6, "pitch": 7, "yaw": 8, "roll": 9,
             "pitch_rate": 10, "yaw_rate": 11, "roll_rate": 12, "mass": 13, "wind_speed": 14,
             "wind_heading": 15, "thrust": 16, "isp": 17, "drag": 18, "cp": 19, "mass_dispersion": 21,
-            "turb": 30, "noise": 40}
+            "inertia": 22, "cg": 23, "normal": 24, "engine_lag": 25, "servo_lag": 26, "misalignment": 27,
+            "turb": 30, "noise": 40, "bias": 60}
 N_STATE = 14
 _DEG = math.pi / 180.0
-# Every per-environment array of the plant: (holder, attribute, environment axis). Everything else in a
-# RocketCore is configuration. snapshot/restore copy exactly these, so a restored environment continues
-# bit for bit as the one it was taken from would have.
-_ENV_STATE = tuple(("core", a, 1) for a in ("Y", "delta", "turb", "_Y_term")) + tuple(
-    ("core", a, 0) for a in ("thrust_centre", "thrust_outer", "stage2", "axial_load", "mdot", "time_s", "steps",
-                             "seeds", "episode_ids", "reason", "done", "applied", "_applied_prev", "_pending",
-                             "f2_sum", "terminal_obs", "terminal_mass_kg", "_obs")) + tuple(
-    ("p", a, 0) for a in ("thrust_scale", "isp_scale", "drag_scale", "cp_offset_m", "wind_x_mps", "wind_z_mps")) + tuple(
-    ("baseline", a, 0) for a in ("int_vy", "int_vx", "int_vz", "tilt_x", "tilt_z", "mass_kg", "last_action",
-                                    "stage2"))
 
 
 @dataclass
 class _Params:
-    """Per-environment constants sampled at reset (dispersions and wind)."""
+    """Per-environment constants sampled at reset (dispersions and wind); scales are 1 and offsets 0 when
+    a dispersion is off."""
 
     thrust_scale: np.ndarray
     isp_scale: np.ndarray
@@ -55,6 +48,38 @@ class _Params:
     cp_offset_m: np.ndarray
     wind_x_mps: np.ndarray
     wind_z_mps: np.ndarray
+    inertia_scale: np.ndarray
+    cg_offset_m: np.ndarray
+    normal_scale: np.ndarray
+    engine_lag_scale: np.ndarray
+    servo_lag_scale: np.ndarray
+    misalignment_rad: np.ndarray          # (N, 2): pitch and yaw of the thrust vector against the gimbal's
+    sensor_bias: np.ndarray               # (N, 13): added to the readings of running episodes
+
+    @classmethod
+    def nominal(cls, n: int) -> "_Params":
+        ones = ("thrust_scale", "isp_scale", "drag_scale", "inertia_scale", "normal_scale", "engine_lag_scale",
+                "servo_lag_scale")
+        shapes = {"misalignment_rad": (n, 2), "sensor_bias": (n, OBS_DIM)}
+        return cls(**{f: (np.ones(n) if f in ones else np.zeros(shapes.get(f, n))) for f in _PARAMS})
+
+
+_PARAMS = ("thrust_scale", "isp_scale", "drag_scale", "cp_offset_m", "wind_x_mps", "wind_z_mps", "inertia_scale",
+           "cg_offset_m", "normal_scale", "engine_lag_scale", "servo_lag_scale", "misalignment_rad", "sensor_bias")
+
+
+# Parameters added after snapshots were first written (training checkpoints hold them): absent, nominal.
+_NOMINAL_IF_MISSING = frozenset(f"p.{a}" for a in _PARAMS[6:])
+# Every per-environment array of the plant: (holder, attribute, environment axis). Everything else in a
+# RocketCore is configuration. snapshot/restore copy exactly these, so a restored environment continues
+# bit for bit as the one it was taken from would have.
+_ENV_STATE = tuple(("core", a, 1) for a in ("Y", "delta", "turb", "_Y_term")) + tuple(
+    ("core", a, 0) for a in ("thrust_centre", "thrust_outer", "stage2", "axial_load", "mdot", "time_s", "steps",
+                             "seeds", "episode_ids", "reason", "done", "applied", "_applied_prev", "_pending",
+                             "f2_sum", "terminal_obs", "terminal_mass_kg", "_obs")) + tuple(
+    ("p", a, 0) for a in _PARAMS) + tuple(
+    ("baseline", a, 0) for a in ("int_vy", "int_vx", "int_vz", "tilt_x", "tilt_z", "mass_kg", "last_action",
+                                    "stage2"))
 
 
 class RocketCore:
@@ -109,8 +134,11 @@ class RocketCore:
         self.terminal_mass_kg = np.full(n, np.nan)
         self._Y_term = np.zeros((N_STATE, n))
         self._obs = np.zeros((n, OBS_DIM))
-        self.p = _Params(*(np.zeros(n) for _ in range(6)))
-        self.p.thrust_scale[:] = self.p.isp_scale[:] = self.p.drag_scale[:] = 1.0
+        self.p = _Params.nominal(n)
+        d = c.dispersion
+        self._disp = {k: bool(getattr(d, k)) for k in PARAMETER_DISPERSIONS}
+        self._bias = any(self._disp[k] for k in ("position_bias_m", "velocity_bias_mps", "angle_bias_deg",
+                                                 "rate_bias_dps"))
         self.baseline = BaselineController(self.config, n)
 
     # ----------------------------------------------------------------------------------------- reset
@@ -140,13 +168,20 @@ class RocketCore:
         rates = [draw(k, getattr(ini, f)) * _DEG for k, f in
                  (("pitch_rate", "pitch_rate_dps"), ("yaw_rate", "yaw_rate_dps"), ("roll_rate", "roll_rate_dps"))]
         mass = draw("mass", ini.mass_kg)
-        if c.dispersion.initial_mass_kg > 0:
-            offset = np.clip(seeding.normal(seed, ids, _STREAMS["mass_dispersion"]), -3.0, 3.0)
-            mass = np.maximum(mass + c.dispersion.initial_mass_kg * offset, c.terminal.mass_floor_kg + 1.0)
+        d = c.dispersion
+
+        def gauss(stream: int) -> np.ndarray:
+            if d.fixed_draw:
+                return np.full(idx.size, float(d.at_sigma))
+            return np.clip(seeding.normal(seed, ids, stream), -3.0, 3.0)
+
+        if d.initial_mass_kg > 0:
+            mass = np.maximum(mass + d.initial_mass_kg * gauss(_STREAMS["mass_dispersion"]), c.terminal.mass_floor_kg + 1.0)
+        self._draw_dispersions(idx, gauss)
         q = euler_to_quat(pitch, yaw, roll)
         w_b = euler_rates_to_body_rates(*rates, yaw, roll)
         r = quat_to_dcm(q)
-        x_cg = self._cg_height(mass)
+        x_cg = self._cg_height(mass, idx)
         # CoM = base + x_cg·(body axis); v_cm = v_base − ω × (−x_cg·e_x), written in world axes.
         cm = base + x_cg * np.stack([r[0], r[3], r[6]])
         rel_b = np.stack([np.zeros_like(x_cg), -x_cg * w_b[2], x_cg * w_b[1]])   # ω_b × (−x_cg e_x)
@@ -167,15 +202,6 @@ class RocketCore:
         heading = 2 * math.pi * seeding.uniform01(seed, ids, _STREAMS["wind_heading"])
         self.p.wind_x_mps[idx] = speed * np.cos(heading)
         self.p.wind_z_mps[idx] = speed * np.sin(heading)
-        d = c.dispersion
-
-        def gauss(name: str) -> np.ndarray:
-            return np.clip(seeding.normal(seed, ids, _STREAMS[name]), -3.0, 3.0)
-
-        self.p.thrust_scale[idx] = 1.0 + d.thrust_rel * gauss("thrust")
-        self.p.isp_scale[idx] = 1.0 + d.isp_rel * gauss("isp")
-        self.p.drag_scale[idx] = np.maximum(1.0 + d.drag_rel * gauss("drag"), 0.0)
-        self.p.cp_offset_m[idx] = d.cp_offset_m * gauss("cp")
 
         # Engines start lit at the throttle floor: the landing burn is being commanded when control begins.
         floor = c.engine.throttle_floor
@@ -201,8 +227,35 @@ class RocketCore:
         self.axial_load[idx], self.mdot[idx] = self._axial_load_now(idx)
         # The CoM also moves in the body as propellant burns: v_cm = v_base + ... + ẋ_cg·(body axis).
         self.Y[3:6, idx] += self._cg_rate(mass, self.mdot[idx]) * np.stack([r[0], r[3], r[6]])
-        self._obs[idx] = self._observe(self.Y[:, idx], self.axial_load[idx], self.mdot[idx])
+        self._obs[idx] = self._observe(self.Y[:, idx], self.axial_load[idx], self.mdot[idx], idx)
         return self.observation()
+
+    def _draw_dispersions(self, idx: np.ndarray, gauss: Callable[[int], np.ndarray]) -> None:
+        """The per-environment parameters of environments idx; gauss(stream) gives sigmas per environment."""
+        d, p, s = self.config.dispersion, self.p, _STREAMS
+        p.thrust_scale[idx] = 1.0 + d.thrust_rel * gauss(s["thrust"])
+        p.isp_scale[idx] = 1.0 + d.isp_rel * gauss(s["isp"])
+        p.drag_scale[idx] = np.maximum(1.0 + d.drag_rel * gauss(s["drag"]), 0.0)
+        p.cp_offset_m[idx] = d.cp_offset_m * gauss(s["cp"])
+        # The draws below exist only when their dispersion is on, so a plant without them is unchanged.
+        on = self._disp
+        if on["inertia_rel"]:
+            p.inertia_scale[idx] = 1.0 + d.inertia_rel * gauss(s["inertia"])
+        if on["cg_offset_m"]:
+            p.cg_offset_m[idx] = d.cg_offset_m * gauss(s["cg"])
+        if on["normal_rel"]:
+            p.normal_scale[idx] = 1.0 + d.normal_rel * gauss(s["normal"])
+        if on["engine_lag_rel"]:
+            p.engine_lag_scale[idx] = 1.0 + d.engine_lag_rel * gauss(s["engine_lag"])
+        if on["servo_lag_rel"]:
+            p.servo_lag_scale[idx] = 1.0 + d.servo_lag_rel * gauss(s["servo_lag"])
+        if on["misalignment_deg"]:
+            p.misalignment_rad[idx] = d.misalignment_deg * _DEG * np.stack(
+                [gauss(s["misalignment"]), gauss(s["misalignment"] + 1)], axis=1)
+        if self._bias:
+            sig = np.array([d.position_bias_m] * 3 + [d.velocity_bias_mps] * 3 + [d.angle_bias_deg] * 3
+                           + [d.rate_bias_dps] * 3 + [0.0])
+            p.sensor_bias[idx] = np.stack([gauss(s["bias"] + k) for k in range(OBS_DIM)], axis=1) * sig
 
     # ------------------------------------------------------------------------------------------ step
     def step(self, action: np.ndarray, use_baseline: np.ndarray | None = None):
@@ -254,19 +307,20 @@ class RocketCore:
             self._advance_turbulence()
         newly = np.zeros(n, dtype=bool)
         dt = self.dt
+        servo_alpha, engine_alpha, engine_mean = self._lag_factors()
         for k in range(self.substeps):
             delta_cmd, throttle_cmd = old_cmd if k < held else new_cmd
             # Lags advance exactly over the substep; the forces use their substep averages, so the
             # thrust impulse and mass flow are integrated to second order like the rigid body.
-            step = np.clip((delta_cmd - self.delta) * self._servo_alpha, -self._servo_step, self._servo_step)
+            step = np.clip((delta_cmd - self.delta) * servo_alpha, -self._servo_step, self._servo_step)
             delta_new = np.clip(self.delta + step, -self._delta_max, self._delta_max)
             delta_avg = 0.5 * (self.delta + delta_new)
             self.delta = delta_new
-            thr_c_avg = throttle_cmd + (self.thrust_centre - throttle_cmd) * self._engine_mean
-            self.thrust_centre += (throttle_cmd - self.thrust_centre) * self._engine_alpha
+            thr_c_avg = throttle_cmd + (self.thrust_centre - throttle_cmd) * engine_mean
+            self.thrust_centre += (throttle_cmd - self.thrust_centre) * engine_alpha
             outer_target = np.where(self.stage2, 0.0, throttle_cmd)
-            outer_alpha = np.where(self.stage2, self._decay_alpha, self._engine_alpha)
-            outer_mean = np.where(self.stage2, self._decay_mean, self._engine_mean)
+            outer_alpha = np.where(self.stage2, self._decay_alpha, engine_alpha)
+            outer_mean = np.where(self.stage2, self._decay_mean, engine_mean)
             thr_o_avg = outer_target + (self.thrust_outer - outer_target) * outer_mean
             self.thrust_outer += (outer_target - self.thrust_outer) * outer_alpha
             ctx = self._substep_context(delta_avg, thr_c_avg, thr_o_avg)
@@ -285,7 +339,7 @@ class RocketCore:
             if switching.any():
                 # The switch happened inside this substep: decay the outer engines over the part of it
                 # since the crossing, so the switch time does not snap to the substep grid.
-                _, vy0 = self._base_vertical(y_prev[:, switching], mdot_prev[switching])
+                _, vy0 = self._base_vertical(y_prev[:, switching], mdot_prev[switching], switching)
                 v1 = base_vy[switching]
                 frac = np.clip((c.engine.switch_vy_mps - vy0) / np.maximum(v1 - vy0, 1e-12), 0.0, 1.0)
                 self.thrust_outer[switching] *= np.exp(-(1.0 - frac) * dt / c.engine.shutdown_decay_s)
@@ -317,7 +371,7 @@ class RocketCore:
             tidx = np.flatnonzero(truncated)
             self.reason[tidx] = Reason.TIME_LIMIT
             self._Y_term[:, tidx] = self.Y[:, tidx]
-            self.terminal_obs[tidx] = self._observe(self.Y[:, tidx], self.axial_load[tidx], self.mdot[tidx])
+            self.terminal_obs[tidx] = self._observe(self.Y[:, tidx], self.axial_load[tidx], self.mdot[tidx], tidx)
             self.terminal_mass_kg[tidx] = self.Y[13, tidx]
         self.done |= newly | truncated
         if self.done.any():
@@ -343,6 +397,8 @@ class RocketCore:
         """The (N, 13) observation, with sensor noise when enabled (end states are reported clean)."""
         obs = self._obs.copy()
         d = self.config.dispersion
+        if self._bias:
+            obs += np.where(self.done[:, None], 0.0, self.p.sensor_bias)
         if d.sensor_noise:
             sig = np.array([d.position_noise_m] * 3 + [d.velocity_noise_mps] * 3 + [d.angle_noise_deg] * 3
                            + [d.rate_noise_dps] * 3 + [0.0])
@@ -371,11 +427,15 @@ class RocketCore:
         idx = np.asarray(env_indices, dtype=np.int64)
         for holder, attr, axis in _ENV_STATE:
             key = f"{holder}.{attr}"
-            if key not in snap:
-                raise ValueError(f"snapshot: missing {key!r}")
-            rows = snap[key]
             arr = getattr(self._holder(holder), attr)
             view = np.moveaxis(arr, axis, 0)
+            if key not in snap:
+                if key in _NOMINAL_IF_MISSING:
+                    # a snapshot from before this dispersion existed: its environments had it off
+                    view[idx] = getattr(_Params.nominal(1), attr)[0]
+                    continue
+                raise ValueError(f"snapshot: missing {key!r}")
+            rows = snap[key]
             if rows.shape != (idx.size, *view.shape[1:]):
                 raise ValueError(f"snapshot: {key} has shape {rows.shape}, expected {(idx.size, *view.shape[1:])}")
             view[idx] = rows
@@ -414,8 +474,26 @@ class RocketCore:
         self.p.wind_z_mps[idx] = speed_mps * np.sin(h)
 
     # ----------------------------------------------------------------------------------- internals
-    def _cg_height(self, mass: np.ndarray) -> np.ndarray:
-        return self.config.vehicle.cg_height_m(mass)
+    def _cg_height(self, mass: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """CoM height above the base (m) of environments `rows` (index or mask; None: all), its
+        dispersion included."""
+        x = self.config.vehicle.cg_height_m(mass)
+        if self._disp["cg_offset_m"]:
+            x = x + (self.p.cg_offset_m if rows is None else self.p.cg_offset_m[rows])
+        return x
+
+    def _lag_factors(self):
+        """(servo, engine, engine-mean) lag factors over a substep: scalars, or per environment when the
+        lags are dispersed."""
+        c, p = self.config, self.p
+        servo, engine, mean = self._servo_alpha, self._engine_alpha, self._engine_mean
+        if self._disp["servo_lag_rel"]:
+            servo = -np.expm1(-self.dt / (c.actuator.lag_s * p.servo_lag_scale))
+        if self._disp["engine_lag_rel"]:
+            tau = c.engine.thrust_lag_s * p.engine_lag_scale
+            engine = -np.expm1(-self.dt / tau)
+            mean = engine * tau / self.dt
+        return servo, engine, mean
 
     def _substep_context(self, delta: np.ndarray, thrust_centre: np.ndarray, thrust_outer: np.ndarray) -> dict:
         """Thrust forces (body axes, N), roll torque (N·m) and mass flow (kg/s) held over a substep."""
@@ -424,8 +502,9 @@ class RocketCore:
         t_centre = thrust_centre * tmax
         t_outer = thrust_outer * tmax
         t_total = t_centre + 2.0 * t_outer
-        sp, cp = np.sin(delta[0]), np.cos(delta[0])
-        sy, cy = np.sin(delta[1]), np.cos(delta[1])
+        d0, d1 = self._thrust_angles(delta)
+        sp, cp = np.sin(d0), np.cos(d0)
+        sy, cy = np.sin(d1), np.cos(d1)
         return {
             "fx": t_total * cp * cy, "fy": -t_total * sp, "fz": t_total * cp * sy,
             "roll_torque": 2.0 * c.engine.outer_offset_m * t_outer * np.sin(delta[2]),
@@ -435,7 +514,14 @@ class RocketCore:
     def _axial_thrust(self, delta: np.ndarray, thrust_centre: np.ndarray, thrust_outer: np.ndarray) -> np.ndarray:
         """Thrust component along the body axis (N)."""
         tmax = self.config.engine.max_thrust_per_engine_n * self.p.thrust_scale
-        return (thrust_centre + 2.0 * thrust_outer) * tmax * np.cos(delta[0]) * np.cos(delta[1])
+        d0, d1 = self._thrust_angles(delta)
+        return (thrust_centre + 2.0 * thrust_outer) * tmax * np.cos(d0) * np.cos(d1)
+
+    def _thrust_angles(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pitch and yaw of the thrust vector: the gimbal's deflections plus any misalignment."""
+        if self._disp["misalignment_deg"]:
+            return delta[0] + self.p.misalignment_rad[:, 0], delta[1] + self.p.misalignment_rad[:, 1]
+        return delta[0], delta[1]
 
     def _wind_at(self, altitude_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         w = self.config.wind
@@ -453,7 +539,9 @@ class RocketCore:
         c = self.config
         v = c.vehicle
         m = Y[13]
-        x_cg, i_roll, i_perp = v.cg_height_m(m), v.inertia_roll_kgm2(m), v.inertia_perp_kgm2(m)
+        x_cg, i_roll, i_perp = self._cg_height(m), v.inertia_roll_kgm2(m), v.inertia_perp_kgm2(m)
+        if self._disp["inertia_rel"]:
+            i_roll, i_perp = i_roll * self.p.inertia_scale, i_perp * self.p.inertia_scale
         q = Y[6:10]
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_dcm(q)
         fx, fy, fz = ctx["fx"], ctx["fy"], ctx["fz"]
@@ -476,6 +564,8 @@ class RocketCore:
             # (Jorgensen), along the crossflow, so F_lat = −qS (v_lat/V)(C_Nα cosα + C_cross sinα).
             lat = np.sqrt(vb * vb + wb * wb)
             k_lat = -qs * inv_v * (cna * np.abs(u) * inv_v + self._crossflow * lat * inv_v)
+            if self._disp["normal_rel"]:
+                k_lat = k_lat * self.p.normal_scale
             fax = -qs * ca * u * inv_v
             fay, faz = k_lat * vb, k_lat * wb
             arm = c.aero.cp_above_base_m + self.p.cp_offset_m - x_cg
@@ -506,13 +596,14 @@ class RocketCore:
 
     def _cg_rate(self, mass: np.ndarray, mdot: np.ndarray) -> np.ndarray:
         """dx_cg/dt (m/s): the CoM climbs in the body as the low-lying propellant burns."""
-        v = self.config.vehicle
-        return (v.cg_propellant_m - self._cg_height(mass)) / mass * -mdot
+        v = self.config.vehicle      # a CoM offset is constant: the nominal law gives its rate
+        return (v.cg_propellant_m - v.cg_height_m(mass)) / mass * -mdot
 
-    def _base_vertical(self, Y: np.ndarray, mdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Altitude (m) and vertical velocity (m/s) of the base."""
+    def _base_vertical(self, Y: np.ndarray, mdot: np.ndarray,
+                       rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Altitude (m) and vertical velocity (m/s) of the base (Y: the columns of environments rows)."""
         w, x, y, z = Y[6:10]
-        x_cg = self._cg_height(Y[13])
+        x_cg = self._cg_height(Y[13], rows)
         r10 = 2 * (x * y + w * z)
         r11 = 1 - 2 * (x * x + z * z)
         r12 = 2 * (y * z - w * x)
@@ -520,10 +611,12 @@ class RocketCore:
         base_vy = Y[4] + x_cg * (r12 * Y[11] - r11 * Y[12]) - self._cg_rate(Y[13], mdot) * r10
         return base_y, base_vy
 
-    def _observe(self, Y: np.ndarray, axial_load: np.ndarray, mdot: np.ndarray) -> np.ndarray:
-        """(n, 13) observations of base kinematics, Euler angles (deg), Euler rates (deg/s), axial load."""
+    def _observe(self, Y: np.ndarray, axial_load: np.ndarray, mdot: np.ndarray,
+                 rows: np.ndarray | None = None) -> np.ndarray:
+        """(n, 13) observations of base kinematics, Euler angles (deg), Euler rates (deg/s), axial load
+        (Y: the columns of environments rows; None: all)."""
         r = quat_to_dcm(Y[6:10])
-        x_cg = self._cg_height(Y[13])
+        x_cg = self._cg_height(Y[13], rows)
         cg_rate = self._cg_rate(Y[13], mdot)
         p, q, rr = Y[10], Y[11], Y[12]
         rel1, rel2 = -x_cg * rr, x_cg * q                # ω_b × (−x_cg e_x) = (0, rel1, rel2)
@@ -558,8 +651,8 @@ class RocketCore:
         frac = np.ones(idx.size)
         li, fi = landed[idx], fuel[idx]
         if li.any():
-            h0, _ = self._base_vertical(y0[:, li], mdot_prev[idx][li])
-            h1, _ = self._base_vertical(y1[:, li], self.mdot[idx][li])
+            h0, _ = self._base_vertical(y0[:, li], mdot_prev[idx][li], idx[li])
+            h1, _ = self._base_vertical(y1[:, li], self.mdot[idx][li], idx[li])
             frac[li] = np.clip(h0 / np.maximum(h0 - h1, 1e-12), 0.0, 1.0)
         if fi.any():
             m0, m1 = y0[13, fi], y1[13, fi]
@@ -567,7 +660,7 @@ class RocketCore:
         yt = y0 + frac * (y1 - y0)
         yt[6:10] /= np.sqrt((yt[6:10] ** 2).sum(axis=0))
         nxt = nx_prev[idx] + frac * (self.axial_load[idx] - nx_prev[idx])
-        obs = self._observe(yt, nxt, self.mdot[idx])
+        obs = self._observe(yt, nxt, self.mdot[idx], idx)
         obs[li, 1] = 0.0     # the interpolated crossing is the ground by construction
         self._Y_term[:, idx] = yt
         self.terminal_obs[idx] = obs

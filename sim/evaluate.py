@@ -102,7 +102,7 @@ def _fly_compacting(config: PlantConfig, core: RocketCore, policy) -> dict[str, 
 
 
 # The controllers sim/ itself provides, by name: (factory, description). rajs-eval's table and the
-# workers' resolution (sim.shard) both read this one.
+# workers' resolution (evaluation.resolve) both read this one.
 BUILTIN_POLICIES: dict[str, tuple[PolicyFactory, str]] = {
     "baseline": (baseline_factory, "PID baseline (reference trajectories + PID), wind unobserved"),
     "baseline-ff": (privileged_baseline_factory, "baseline with nominal-aerodynamics feed-forward, told the true wind"),

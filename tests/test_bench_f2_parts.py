@@ -49,7 +49,7 @@ def test_failure_map_puts_each_episode_in_its_wind_and_start_cell():
 
 def test_robustness_conditions_are_flags_rajs_eval_accepts():
     mod = bench_module("robustness")
-    from sim.eval_cli import build_parser
+    from evaluation.cli import build_parser
     parser = build_parser()
     names = [name for name, _ in mod.CONDITIONS]
     assert len(set(names)) == len(names) and names[0] == "nominal" and mod.CONDITIONS[0][1] == []

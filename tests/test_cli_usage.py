@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from export import cli as export_cli
-from sim import atomic, eval_cli as sim_eval_cli
-from export import eval_cli
+from sim import atomic
+from evaluation import cli as eval_cli
 from train import average as AV
 from train import policy as P
 from tests.export_helpers import DEFAULT_POLICY
@@ -30,7 +30,7 @@ def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentP
     return {}
 
 
-PARSERS = {"rajs-eval": sim_eval_cli.build_parser(), "python -m train.policy": P.build_parser(),
+PARSERS = {"rajs-eval": eval_cli.build_parser(), "python -m train.policy": P.build_parser(),
            "python -m train.average": AV.build_parser(),
            **{f"rajs-export {k}": v for k, v in _subparsers(export_cli.build_parser()).items()}}
 
@@ -86,7 +86,7 @@ def test_export_validation_errors_exit_2(argv: list[str], needle: str, tmp_path:
                                           (["--turbulence", "--wind-max", "3"], "--turbulence")])
 def test_eval_refuses_flags_that_no_wind_would_ignore(extra: list[str], needle: str,
                                                       capsys: pytest.CaptureFixture[str]) -> None:
-    assert sim_eval_cli.main(["--no-wind", *extra, "--episodes", "2", "--no-progress"]) == 2
+    assert eval_cli.main(["--no-wind", *extra, "--episodes", "2", "--no-progress"]) == 2
     _one_line_error(capsys.readouterr().err, "rajs-eval", "--no-wind", needle)
 
 
@@ -98,7 +98,7 @@ def test_usage_errors_exit_2_in_eval_and_policy_commands() -> None:
 
 
 def test_eval_title_lists_the_plant_options(capsys: pytest.CaptureFixture[str]) -> None:
-    assert sim_eval_cli.main(["--episodes", "2", "--no-progress", "--shear", "--wind-max", "7"]) == 0
+    assert eval_cli.main(["--episodes", "2", "--no-progress", "--shear", "--wind-max", "7"]) == 0
     out = capsys.readouterr().out
     assert "plant: wind U(0, 7) m/s, shear, no turbulence, no sensor noise, no delay, no dispersions, " \
            "no early termination, control period 0.1 s" in out
@@ -106,7 +106,7 @@ def test_eval_title_lists_the_plant_options(capsys: pytest.CaptureFixture[str]) 
 
 
 def test_baseline_ff_is_named_for_what_it_does() -> None:
-    desc = sim_eval_cli.POLICIES["baseline-ff"][1]
+    desc = eval_cli.POLICIES["baseline-ff"][1]
     assert "nominal-aerodynamics feed-forward" in desc and "told the true wind" in desc
     assert "privileged baseline told" not in desc
 
@@ -121,7 +121,7 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     """Any evaluation, policy load or export fails the test: the path check must come first."""
     from export import onnx_export
     from train import policy
-    from sim import shard
+    from evaluation import shard
     monkeypatch.setattr(shard, "run_local", _must_not_run)
     monkeypatch.setattr(shard, "run_ray", _must_not_run)
     monkeypatch.setattr(onnx_export, "to_onnx", _must_not_run)
@@ -243,7 +243,7 @@ def test_eval_checks_json_before_loading_a_policy_file(tmp_path: Path, monkeypat
                                                        capsys: pytest.CaptureFixture[str]) -> None:
     from train import controller
     monkeypatch.setattr(controller, "policy_factory", _must_not_run)
-    from sim import shard
+    from evaluation import shard
     monkeypatch.setattr(shard, "run_local", _must_not_run)
     monkeypatch.setattr(shard, "run_ray", _must_not_run)
     assert eval_cli.main(["--policy", str(DEFAULT_POLICY), "--episodes", "2", "--json", str(tmp_path)]) == 2

@@ -12,7 +12,7 @@ import shutil
 import numpy as np
 import pytest
 
-from export.eval_cli import main as eval_main
+from evaluation.cli import main as eval_main
 from sim.config import PlantConfig
 from sim.core import RocketCore
 from train import policy as pf

@@ -2,7 +2,7 @@
 
 import json
 
-from sim.eval_cli import main
+from evaluation.cli import main
 
 
 def test_eval_writes_table_iii_json(tmp_path, capsys):

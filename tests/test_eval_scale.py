@@ -13,12 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from evaluation.resolve import resolve
 from export import loop
-from export.eval_cli import main as eval_main
+from evaluation.cli import main as eval_main
 from sim.config import PlantConfig
 from sim.core import RocketCore
 from sim.evaluate import baseline_factory, fly, run_episodes
-from sim.shard import chunks, evaluate_chunk, run_local
+from evaluation.shard import chunks, evaluate_chunk, run_local
 from sim.stats import EvalStats, ExactSum, LogHistogram, wilson_interval
 from sim.terminal import CONSTRAINED_NAMES, Reason
 from tests.export_helpers import DEFAULT_POLICY
@@ -124,9 +125,9 @@ def test_run_episodes_reports_each_episodes_true_wind():
 
 
 # ----------------------------------------------------------------------------- split invariance
-def _stats(policy, seed, start, stop, batch, resolver=loop.resolve):
+def _stats(policy, seed, start, stop, batch):
     cfg = PlantConfig()
-    c = chunks(cfg, policy, resolver, seed, stop, batch)
+    c = chunks(cfg, policy, seed, stop, batch)
     c = [x for x in c if x.start >= start]
     return run_local(c, 1)
 
@@ -135,11 +136,11 @@ def test_one_run_of_2n_equals_two_runs_of_n_merged_with_a_trained_policy():
     one = _stats(POLICY, 9, 0, 48, 48).to_dict()
     # two runs of N = 24, each in chunks of 7 (batches of 7 and 3 rows: the padded forward keeps the bits)
     cfg = PlantConfig()
-    a = run_episodes(cfg, loop.resolve(POLICY, cfg)[0], 24, 9, batch_size=7)
-    b = run_episodes(cfg, loop.resolve(POLICY, cfg)[0], 24, 9, batch_size=7, first_episode=24)
+    a = run_episodes(cfg, resolve(POLICY, cfg)[0], 24, 9, batch_size=7)
+    b = run_episodes(cfg, resolve(POLICY, cfg)[0], 24, 9, batch_size=7, first_episode=24)
     merged = EvalStats.from_results(a).merge(EvalStats.from_results(b)).to_dict()
     assert json.dumps(one, sort_keys=True) == json.dumps(merged, sort_keys=True)
-    whole = run_episodes(cfg, loop.resolve(POLICY, cfg)[0], 48, 9, batch_size=48)
+    whole = run_episodes(cfg, resolve(POLICY, cfg)[0], 48, 9, batch_size=48)
     for k in ("terminal_obs", "f2", "time_s"):
         got = np.concatenate([a[k], b[k]])
         assert np.array_equal(np.nan_to_num(got).view(np.uint64), np.nan_to_num(whole[k]).view(np.uint64)), k
@@ -161,7 +162,7 @@ def test_cli_workers_2_and_ray_local_write_the_same_json_as_workers_1(tmp_path):
 # ------------------------------------------------------------------------------ C in the loop
 def _fly_recorded(spec: str, episodes: int, seed: int):
     cfg = PlantConfig()
-    factory, _ = loop.resolve(spec, cfg)
+    factory, _ = resolve(spec, cfg)
     core = RocketCore(cfg, episodes)
     core.reset(seed, np.arange(episodes))
     ctl = factory(cfg, episodes)
@@ -223,7 +224,7 @@ def test_c_return_codes_are_counted_over_running_episodes(spec, c_folder):
     from export.golden import ERR_NONFINITE_INPUT
     cfg = PlantConfig()
     name = f"golden:{POLICY}" if spec == "golden" else f"{spec}:{c_folder}"
-    ctl = loop.resolve(name, cfg)[0](cfg, 3)
+    ctl = resolve(name, cfg)[0](cfg, 3)
     obs = np.zeros((3, 13))
     obs[1, 4] = np.nan                   # a sensor fault on row 1
     obs[2, 0] = np.inf                   # and on row 2, whose episode has ended
@@ -354,7 +355,7 @@ def test_compacting_a_chunk_changes_no_bit(spec, c_folder, monkeypatch):
     import sim.evaluate as ev
     cfg = PlantConfig()
     name = f"c:{c_folder}" if spec == "c" else spec
-    factory = ev.baseline_factory if spec == "baseline" else loop.resolve(name, cfg)[0]
+    factory = ev.baseline_factory if spec == "baseline" else resolve(name, cfg)[0]
     monkeypatch.setattr(ev, "COMPACT_MIN_ENVS", 2)
     monkeypatch.setattr(ev, "COMPACT_BELOW", 0.9)
     calls = []

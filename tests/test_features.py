@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from export import cbuild, cgen, golden, graph as G, onnx_export
-from export.eval_cli import main as eval_main
+from evaluation.cli import main as eval_main
 from sim.config import PlantConfig
 from sim.core import RocketCore
 from train import features as F

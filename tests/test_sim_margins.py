@@ -9,7 +9,7 @@ import pytest
 
 from sim.config import ConfigError, PlantConfig
 from sim.core import RocketCore
-from sim.eval_cli import build_parser, config_from_args, main as eval_main
+from evaluation.cli import build_parser, config_from_args, main as eval_main
 from sim.stats import margin
 from tests.sim_helpers import fixed_initial
 

@@ -1,6 +1,6 @@
 """The trajectory figure command writes a PNG atomically and refuses a bad output path."""
 
-from sim.plot import main
+from evaluation.trajectories import main
 
 
 def test_plot_writes_png(tmp_path):

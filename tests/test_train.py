@@ -300,7 +300,7 @@ def test_non_finite_loss_stops_naming_the_iteration():
 
 # ----------------------------------------------------------------------------------- CLI
 def test_cli_smoke_run_writes_an_inspectable_run_folder_and_the_policy_flies(tmp_path, capsys):
-    from export.eval_cli import main as eval_main
+    from evaluation.cli import main as eval_main
 
     out = tmp_path / "run"
     rc = train_main(["--preset", "ppo-rajs", "--steps", "6000", "--out", str(out), "--no-progress",
@@ -347,7 +347,7 @@ def test_cli_refuses_a_non_empty_out_and_a_file(tmp_path, capsys):
 
 
 def test_rajs_eval_says_a_directory_is_not_a_policy_file(tmp_path, capsys):
-    from export.eval_cli import main as eval_main
+    from evaluation.cli import main as eval_main
 
     assert eval_main(["--policy", str(tmp_path), "--episodes", "1", "--no-progress"]) == 2
     assert "is a directory" in capsys.readouterr().err

@@ -6,10 +6,9 @@ statistics of a range are exact, mergeable counts and sums (`sim.stats.EvalStats
 Ranges are the chunks of `batch_size` ids (episode ids k·B .. (k+1)·B−1), so a run's chunks are the same
 whatever the number of workers.
 
-A worker knows a controller only by its name (`policy`, e.g. "baseline", a policy file, "c:DIR") and
-a `resolver` — a module-level function `resolver(name, config) -> (factory, description) | None` given
-by the caller above sim/ (train/ or export/ own the policy files and the C) — so that sim imports
-nothing of them and the job pickles into another process or onto another machine.
+A worker knows a controller only by its name (`policy`, e.g. "baseline", a policy file, "c:DIR"), which
+evaluation.resolve turns into a factory once per process, so the job pickles into another process or
+onto another machine.
 """
 
 from __future__ import annotations
@@ -18,11 +17,11 @@ import os
 from dataclasses import dataclass
 from typing import Callable
 
-from .config import PlantConfig
-from .evaluate import BUILTIN_POLICIES, PolicyFactory, run_episodes
-from .stats import EvalStats
+from sim.config import PlantConfig
+from sim.evaluate import run_episodes
+from sim.stats import EvalStats
 
-Resolver = Callable[[str, PlantConfig], "tuple[PolicyFactory, str] | None"]
+from .resolve import factory_for
 
 
 class RayUnavailable(RuntimeError):
@@ -35,26 +34,16 @@ class Chunk:
 
     plant: dict
     policy: str
-    resolver: Resolver | None
     seed: int
     start: int
     stop: int
     batch_size: int
 
 
-def factory_for(policy: str, config: PlantConfig, resolver: Resolver | None) -> PolicyFactory:
-    if policy in BUILTIN_POLICIES:
-        return BUILTIN_POLICIES[policy][0]
-    resolved = resolver(policy, config) if resolver is not None else None
-    if resolved is None:
-        raise ValueError(f"--policy: unknown policy {policy!r}")
-    return resolved[0]
-
-
 def evaluate_chunk(chunk: Chunk) -> EvalStats:
     """Fly one chunk and return its statistics (runs in a worker process or a Ray task)."""
     config = PlantConfig.from_dict(chunk.plant)
-    factory = factory_for(chunk.policy, config, chunk.resolver)
+    factory = factory_for(chunk.policy, config)
     timings: list[dict] = []
     codes: list[dict] = []
 
@@ -76,10 +65,9 @@ def evaluate_chunk(chunk: Chunk) -> EvalStats:
     return stats
 
 
-def chunks(config: PlantConfig, policy: str, resolver: Resolver | None, seed: int, episodes: int,
-           batch_size: int) -> list[Chunk]:
+def chunks(config: PlantConfig, policy: str, seed: int, episodes: int, batch_size: int) -> list[Chunk]:
     plant = config.to_dict()
-    return [Chunk(plant, policy, resolver, seed, a, min(a + batch_size, episodes), batch_size)
+    return [Chunk(plant, policy, seed, a, min(a + batch_size, episodes), batch_size)
             for a in range(0, episodes, batch_size)]
 
 

@@ -1,6 +1,6 @@
 """Trajectory figure in the style of the paper's Fig. "100 trajectories", for a controller.
 
-    python -m sim.plot --policy baseline --episodes 100 --seed 0 -o docs/figures/baseline_trajectories.png
+    python -m evaluation.trajectories --policy baseline --episodes 100 --seed 0 -o docs/figures/baseline_trajectories.png
 """
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ import sys
 
 import numpy as np
 
-from .atomic import atomic_write
-from .config import PlantConfig
-from .core import RocketCore
-from .evaluate import BUILTIN_POLICIES as POLICIES
-from .evaluate import PolicyFactory, fly_closing
+from sim.atomic import atomic_write
+from sim.config import PlantConfig
+from sim.core import RocketCore
+from sim.evaluate import BUILTIN_POLICIES as POLICIES
+from sim.evaluate import PolicyFactory, fly_closing
 
 
 def record(config: PlantConfig, policy: "str | PolicyFactory", episodes: int, seed: int,
@@ -60,7 +60,7 @@ def plot(frames: np.ndarray, ok: np.ndarray, steps: np.ndarray, title: str, path
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m sim.plot", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m evaluation.trajectories", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--policy", default="baseline", choices=sorted(POLICIES))
     p.add_argument("--episodes", type=int, default=100)
@@ -68,10 +68,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("-o", "--output", required=True)
     args = p.parse_args(argv)
     if args.episodes < 1 or args.seed < 0:
-        print("python -m sim.plot: error: --episodes must be >= 1 and --seed >= 0", file=sys.stderr)
+        print("python -m evaluation.trajectories: error: --episodes must be >= 1 and --seed >= 0", file=sys.stderr)
         return 2
     if not os.path.isdir(os.path.dirname(os.path.abspath(args.output))):
-        print(f"python -m sim.plot: error: -o: directory of {args.output!r} does not exist", file=sys.stderr)
+        print(f"python -m evaluation.trajectories: error: -o: directory of {args.output!r} does not exist", file=sys.stderr)
         return 2
     frames, ok, steps = record(PlantConfig(), args.policy, args.episodes, args.seed)
     plot(frames, ok, steps, f"{args.policy}, seed {args.seed}", args.output)

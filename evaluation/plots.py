@@ -15,14 +15,14 @@ import os
 
 import numpy as np
 
-from .atomic import atomic_write
-from .config import PlantConfig
-from .core import RocketCore
-from .evaluate import PolicyFactory, fly_closing
-from .plot import plot as plot_trajectories
-from .plot import record
-from .stats import EvalStats, bin_label
-from .terminal import ACTION_NAMES, CONSTRAINED_NAMES, targets_and_ranges
+from sim.atomic import atomic_write
+from sim.config import PlantConfig
+from sim.core import RocketCore
+from sim.evaluate import PolicyFactory, fly_closing
+from .trajectories import plot as plot_trajectories
+from .trajectories import record
+from sim.stats import EvalStats, bin_label
+from sim.terminal import ACTION_NAMES, CONSTRAINED_NAMES, targets_and_ranges
 
 UNITS = {"x": "m", "z": "m", "vx": "m/s", "vy": "m/s", "vz": "m/s", "pitch": "deg", "yaw": "deg",
          "pitch_rate": "deg/s", "yaw_rate": "deg/s"}

@@ -1,4 +1,8 @@
-"""rajs-eval: fly N episodes with a controller and print Table III statistics."""
+"""rajs-eval: fly N episodes with a controller and print Table III statistics.
+
+Any controller evaluation.resolve knows (the classical ones, policy files, their golden, the C on this
+host or under qemu) on the plant the flags describe, in this process, K local processes or on Ray.
+"""
 
 from __future__ import annotations
 
@@ -10,10 +14,12 @@ import time
 
 from tqdm import tqdm
 
-from .atomic import OutputPathError, atomic_write, check_output_dir, check_output_file
-from .config import ConfigError, PlantConfig
-from .evaluate import BUILTIN_POLICIES, format_table
+from sim.atomic import OutputPathError, atomic_write, check_output_dir, check_output_file
+from sim.config import ConfigError, PlantConfig
+from sim.evaluate import BUILTIN_POLICIES, format_table
+
 from . import shard
+from .resolve import policy_file_of, resolve_once
 
 POLICIES = BUILTIN_POLICIES
 
@@ -108,8 +114,7 @@ def plant_options(cfg: PlantConfig) -> str:
         parts.append("turbulence" if w.turbulence else "no turbulence")
     parts.append("sensor noise" if d.sensor_noise else "no sensor noise")
     parts.append("delay" if d.computation_delay else "no delay")
-    disp = any(getattr(d, k) for k in ("thrust_rel", "isp_rel", "drag_rel", "cp_offset_m", "initial_mass_kg"))
-    parts.append("dispersions" if disp else "no dispersions")
+    parts.append("dispersions" if d.any_parameter() else "no dispersions")
     parts.append("early termination" if cfg.termination.early_termination else "no early termination")
     parts.append(f"control period {cfg.timing.control_period_s:g} s")
     if cfg.timing.latency_s:
@@ -170,34 +175,13 @@ def write_json_atomic(path: str, data: dict) -> None:
     atomic_write(path, lambda f: f.write((json.dumps(data, indent=2) + "\n").encode()), suffix=".json")
 
 
-def policy_file_of(name: str) -> str | None:
-    """The file a --policy string names (PATH, golden:PATH), or None (a built-in, c:DIR, pil:DIR)."""
-    if name in POLICIES or name.startswith(("c:", "pil:")):
-        return None
-    path = name.partition(":")[2] if name.startswith("golden:") else name
-    return path if os.path.isfile(path) else None
-
-
 def sha256_file(path: str) -> str:
     import hashlib
     with open(path, "rb") as f:
         return hashlib.sha256(f.read()).hexdigest()
 
 
-def _resolve(name: str, cfg: PlantConfig, resolve, flag: str):
-    if name in POLICIES:
-        return POLICIES[name]
-    resolved = resolve(name, cfg) if resolve is not None else None
-    if resolved is None:
-        raise ValueError(f"{flag}: unknown policy {name!r}; choose from {sorted(POLICIES)}"
-                         + (" or a policy file" if resolve is not None else ""))
-    return resolved
-
-
-def main(argv: list[str] | None = None, resolve=None) -> int:
-    """resolve(name, config) -> (factory, description) or None: how a caller above sim/ (train/, which
-    owns the policy file, export/, which owns the C) adds controllers named by a path. It must be a
-    module-level function: --workers and --ray send it to other processes by name."""
+def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         check_conflicts(args)
@@ -221,15 +205,15 @@ def main(argv: list[str] | None = None, resolve=None) -> int:
             except OutputPathError as e:
                 raise ValueError(f"--plots: {e}") from None
         cfg = config_from_args(args)
-        factory, description = _resolve(args.policy, cfg, resolve, "--policy")
-        compare = _resolve(args.compare, cfg, resolve, "--compare") if args.compare else None
+        factory, description = resolve_once(args.policy, cfg, "--policy")
+        compare = resolve_once(args.compare, cfg, "--compare") if args.compare else None
         if args.ray is not None:
             shard.ray_connect(args.ray)
     except (ValueError, ConfigError, shard.RayUnavailable) as exc:
         print(f"rajs-eval: error: {exc}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
-    work = shard.chunks(cfg, args.policy, resolve, args.seed, args.episodes, args.batch_size)
+    work = shard.chunks(cfg, args.policy, args.seed, args.episodes, args.batch_size)
     where = f"Ray cluster {args.ray}" if args.ray is not None else f"{workers} local process" + "es" * (workers > 1)
     try:
         with tqdm(total=args.episodes, unit="ep", disable=args.no_progress, file=sys.stderr,
@@ -273,7 +257,7 @@ def main(argv: list[str] | None = None, resolve=None) -> int:
             print(f"rajs-eval: error: --json: {args.json}: cannot write: {e.strerror or e}", file=sys.stderr)
             return 1
     if args.plots:
-        from .eval_plots import write_all
+        from .plots import write_all
         try:
             paths = write_all(args.plots, cfg, acc, args.policy, factory, args.seed,
                               (args.compare, compare[0]) if compare else None)
