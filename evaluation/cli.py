@@ -55,8 +55,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "'ray://host:port' joins one (needs pip install 'rajs[ray]'); same results as "
                         "--workers 1; conflicts with --workers (default: no Ray)")
     p.add_argument("--plots", metavar="DIR",
-                   help="write the figures (trajectories, terminal errors, success by initial state; with "
-                        "--compare also the actions) as PNG into DIR, created if missing (default: none)")
+                   help="write the figures (trajectories, terminal errors, success by initial state, touchdown "
+                        "dispersion with 3-sigma ellipses per wind band, propellant, time histories of throttle, "
+                        "thrust tilt, angle of attack and q*alpha, success against wind 0-25 m/s; with --compare "
+                        "also the actions) as PNG into DIR, created if missing (default: none)")
+    p.add_argument("--figure-episodes", type=int, default=1000, metavar="N",
+                   help="with --plots: episodes flown and recorded step by step for the touchdown dispersion, "
+                        "propellant, time-history and success-against-wind figures (default: 1000)")
     p.add_argument("--compare", metavar="NAME|FILE",
                    help="with --plots: a second controller whose commands are drawn beside the first's from "
                         "episode 0's initial state (paper Fig. 6) (default: none)")
@@ -189,6 +194,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--episodes: must be >= 1, got {args.episodes}")
         if args.seed < 0:
             raise ValueError(f"--seed: must be >= 0, got {args.seed}")
+        if args.figure_episodes < 1:
+            raise ValueError(f"--figure-episodes: must be >= 1, got {args.figure_episodes}")
         if args.batch_size < 1:
             raise ValueError(f"--batch-size: must be >= 1, got {args.batch_size}")
         workers = 1 if args.workers is None else args.workers
@@ -260,7 +267,8 @@ def main(argv: list[str] | None = None) -> int:
         from .plots import write_all
         try:
             paths = write_all(args.plots, cfg, acc, args.policy, factory, args.seed,
-                              (args.compare, compare[0]) if compare else None)
+                              (args.compare, compare[0]) if compare else None,
+                              figure_episodes=args.figure_episodes)
         except OSError as e:
             print(f"rajs-eval: error: --plots: {args.plots}: cannot write: {e.strerror or e}", file=sys.stderr)
             return 1

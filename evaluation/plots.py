@@ -6,7 +6,17 @@
   (from the streamed statistics' log-bucketed counts) with the Table I tolerance marked;
 - success_by_start.png: success rate with 95 % Wilson intervals over bins of Table I's initial states
   (horizontal distance |r0| from the pad, and the direction of the horizontal velocity against the
-  bearing to the pad) and of the unobserved wind's speed, so a user sees where a controller fails.
+  bearing to the pad) and of the unobserved wind's speed, so a user sees where a controller fails;
+- touchdown_dispersion.png: touchdown x–z of every landing, by wind band, with each band's 3σ ellipse
+  (its covariance's) and the ±5 m tolerance box;
+- propellant.png: propellant used and left at touchdown, beside the minimum-fuel plans of an optimal-control
+  study with this plant's limits (median margin 1.97 t, p10 0.87 t: docs/plant.md);
+- time_histories.png: throttle, thrust tilt, angle of attack and q·α against time before the end of the
+  flight: median, 1–99 % band and five sample flights;
+- success_vs_wind.png: success against the mean wind, 0–25 m/s, flown on episodes whose wind is drawn
+  U(0, 25) (the plant draws U(0, 15): the right of the figure is outside the training envelope).
+
+The last four fly their own `figure_episodes` episodes of the same seed (ids 0..), recorded step by step.
 """
 
 from __future__ import annotations
@@ -21,12 +31,15 @@ from sim.core import RocketCore
 from sim.evaluate import PolicyFactory, fly_closing
 from .trajectories import plot as plot_trajectories
 from .trajectories import record
-from sim.stats import EvalStats, bin_label
+from sim.stats import EvalStats, bin_label, wilson_interval
 from sim.terminal import ACTION_NAMES, CONSTRAINED_NAMES, targets_and_ranges
 
 UNITS = {"x": "m", "z": "m", "vx": "m/s", "vy": "m/s", "vz": "m/s", "pitch": "deg", "yaw": "deg",
          "pitch_rate": "deg/s", "yaw_rate": "deg/s"}
-FILES = ("trajectories.png", "terminal_errors.png", "success_by_start.png")
+FILES = ("trajectories.png", "terminal_errors.png", "success_by_start.png", "touchdown_dispersion.png",
+         "propellant.png", "time_histories.png", "success_vs_wind.png")
+WIND_BANDS_MPS = (0.0, 5.0, 10.0, 15.0)
+MARGIN_STUDY_T = {"median": 1.97, "p10": 0.87}   # minimum-fuel plans, docs/plant.md
 
 
 def _pyplot():
@@ -124,8 +137,165 @@ def compare_actions(config: PlantConfig, policies: list[tuple[str, PolicyFactory
     _save(fig, path)
 
 
+def record_flights(config: PlantConfig, factory: PolicyFactory, episodes: int, seed: int) -> dict:
+    """Fly episodes 0..N−1 of `seed` recording RocketCore.flight_quantities() every control period: (T, N)
+    arrays (NaN after an episode's end), each episode's steps and its end results."""
+    core = RocketCore(config, episodes)
+    core.reset(seed, np.arange(episodes))
+    initial_mass = core.Y[13].copy()
+    wind = core.wind_mps.copy()
+    frames: list[dict] = []
+
+    def on_step(_: np.ndarray) -> None:
+        q = core.flight_quantities()
+        running = ~core.done
+        frames.append({k: np.where(running, v, np.nan) for k, v in q.items()})
+
+    fly_closing(core, factory(config, episodes), on_step)
+    res = core.episode_results(np.arange(episodes))
+    res.update(initial_mass_kg=initial_mass, wind_mps=wind, steps=core.steps.copy())
+    res["series"] = {k: np.array([f[k] for f in frames]) for k in frames[0]} if frames else {}
+    return res
+
+
+def touchdown_dispersion(res: dict, config: PlantConfig, title: str, path: str) -> None:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.8, 6.4))
+    landed = res["landed"]
+    x, z = res["terminal_obs"][:, 0], res["terminal_obs"][:, 2]
+    speed = np.hypot(res["wind_mps"][:, 0], res["wind_mps"][:, 1])
+    tol_x, tol_z = config.terminal.x_m, config.terminal.z_m
+    ax.add_patch(plt.Rectangle((-tol_z, -tol_x), 2 * tol_z, 2 * tol_x, fill=False, ec="k", lw=1.2,
+                               label=f"tolerance ±{tol_x:g} m"))
+    t = np.linspace(0, 2 * np.pi, 200)
+    edges = (*WIND_BANDS_MPS[:-1], np.inf)
+    for (lo, hi), color in zip(zip(edges, edges[1:]), ("tab:blue", "tab:orange", "tab:red")):
+        m = landed & (speed >= lo) & (speed < hi)
+        name = f"wind {lo:g}-{hi:g} m/s" if np.isfinite(hi) else f"wind ≥ {lo:g} m/s"
+        axes_txt = ""
+        if m.sum() >= 3:
+            pts = np.stack([z[m], x[m]])
+            mean, cov = pts.mean(axis=1), np.cov(pts)
+            w, v = np.linalg.eigh(cov)
+            semi = 3.0 * np.sqrt(np.maximum(w, 0.0))
+            ell = v @ (semi[:, None] * np.stack([np.cos(t), np.sin(t)]))
+            ax.plot(mean[0] + ell[0], mean[1] + ell[1], color=color, lw=1.5)
+            axes_txt = f", 3σ {semi[1]:.1f} × {semi[0]:.1f} m"
+        ax.scatter(z[m], x[m], s=5, alpha=0.5, color=color, label=f"{name} ({m.sum()} landings{axes_txt})")
+    ax.set_xlabel("touchdown z [m]")
+    ax.set_ylabel("touchdown x [m]")
+    lim = max(3 * tol_x, float(np.nanpercentile(np.abs(np.r_[x[landed], z[landed]]), 99)) if landed.any() else 0)
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper right")
+    ax.set_title(f"{title}: touchdown points, 3σ ellipse per wind band", fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def propellant(res: dict, config: PlantConfig, title: str, path: str) -> None:
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
+    landed, ok = res["landed"], res["success"]
+    used = (res["initial_mass_kg"] - res["terminal_mass_kg"]) / 1000.0
+    left = (res["terminal_mass_kg"] - config.vehicle.dry_mass_kg) / 1000.0
+    for ax, v, label in ((axes[0], used, "propellant used [t]"), (axes[1], left, "propellant left at the end [t]")):
+        bins = np.linspace(np.nanmin(v) if v.size else 0, np.nanmax(v) if v.size else 1, 40)
+        ax.hist([v[ok], v[landed & ~ok]], bins=bins, stacked=True, color=["tab:green", "tab:red"], alpha=0.8,
+                label=["successful", "landed, a tolerance missed"])
+        ax.set_xlabel(label)
+        ax.set_ylabel("episodes")
+        ax.grid(alpha=0.3)
+    for name, val in MARGIN_STUDY_T.items():
+        axes[1].axvline(val, color="k", ls="--" if name == "median" else ":",
+                        label=f"minimum-fuel plans, {name} margin {val:g} t")
+    fuel = int((res["reason"] == 2).sum())
+    axes[0].set_title(f"median used {np.nanmedian(used[landed]) if landed.any() else float('nan'):.2f} t "
+                      f"(landings); fuel exhausted in {fuel} of {used.size}", fontsize=10)
+    axes[1].set_title(f"median left {np.nanmedian(left[landed]) if landed.any() else float('nan'):.2f} t "
+                      "(landings)", fontsize=10)
+    for ax in axes:
+        ax.legend(fontsize=7)
+    fig.suptitle(f"{title}: propellant")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def time_histories(res: dict, config: PlantConfig, title: str, path: str, samples: int = 5) -> None:
+    """Each quantity against the time before the episode's end (aligned at touchdown)."""
+    plt = _pyplot()
+    series = res["series"]
+    panels = (("throttle", "centre-engine throttle", 1.0), ("thrust_tilt_deg", "thrust tilt from vertical [deg]", 1.0),
+              ("alpha_deg", "angle of attack [deg]", 1.0), ("q_alpha_pa_deg", "q·α [kPa·deg]", 1e-3))
+    fig, axes = plt.subplots(2, 2, figsize=(12, 7.5), sharex=True)
+    dt = config.timing.control_period_s
+    steps = res["steps"]
+    t_max = int(steps.max()) if steps.size else 0
+    for ax, (key, label, scale) in zip(axes.ravel(), panels):
+        v = series.get(key)
+        if v is None or not t_max:
+            continue
+        # aligned[j, i]: episode i's value j steps before its end
+        aligned = np.full((t_max, v.shape[1]), np.nan)
+        for i in range(v.shape[1]):
+            k = int(steps[i])
+            aligned[:k, i] = v[:k, i][::-1]
+        tt = -dt * np.arange(1, t_max + 1)
+        have = np.sum(np.isfinite(aligned), axis=1) >= max(3, v.shape[1] // 20)
+        with np.errstate(all="ignore"):
+            lo, med, hi = (np.nanpercentile(aligned[have], q, axis=1) for q in (1, 50, 99))
+        ax.fill_between(tt[have], lo * scale, hi * scale, color="tab:blue", alpha=0.2, label="1–99 %")
+        ax.plot(tt[have], med * scale, color="tab:blue", lw=1.5, label="median")
+        for i in range(min(samples, v.shape[1])):
+            ax.plot(tt, aligned[:, i] * scale, lw=0.6, alpha=0.8, color="tab:gray")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("time before the end of the flight [s]")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"{title}: time histories of {steps.size} flights (gray: {min(samples, steps.size)} samples)")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def success_vs_wind(res: dict, title: str, path: str, trained_max_mps: float) -> None:
+    plt = _pyplot()
+    speed = np.hypot(res["wind_mps"][:, 0], res["wind_mps"][:, 1])
+    edges = np.arange(0.0, 25.0 + 1e-9, 2.5)
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    mids, p, lo, hi, n = [], [], [], [], []
+    for a, b in zip(edges, edges[1:]):
+        m = (speed >= a) & (speed < b)
+        if not m.any():
+            continue
+        k = int(res["success"][m].sum())
+        ci = wilson_interval(k, int(m.sum()))
+        mids.append(0.5 * (a + b))
+        p.append(k / m.sum())
+        lo.append(ci[0])
+        hi.append(ci[1])
+        n.append(int(m.sum()))
+    p, lo, hi = np.array(p), np.array(lo), np.array(hi)
+    ax.errorbar(mids, p, yerr=[p - lo, hi - p], marker="o", capsize=3, color="tab:green")
+    for x, y, k in zip(mids, hi, n):
+        ax.text(x, min(1.0, y) + 0.02, str(k), ha="center", fontsize=7)
+    ax.axvspan(trained_max_mps, 25.0, color="k", alpha=0.07, label=f"beyond the plant's U(0, {trained_max_mps:g}) m/s")
+    ax.set_xlim(0, 25)
+    ax.set_ylim(0, 1.08)
+    ax.set_xlabel("mean wind speed (unobserved) [m/s]")
+    ax.set_ylabel("success rate (95 % Wilson; episodes above)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower left")
+    ax.set_title(f"{title}: success against the wind", fontsize=10)
+    fig.tight_layout()
+    _save(fig, path)
+
+
 def write_all(out_dir: str, config: PlantConfig, stats: EvalStats, label: str, factory: PolicyFactory,
-              seed: int, compare: tuple[str, PolicyFactory] | None = None, trajectories: int = 100) -> list[str]:
+              seed: int, compare: tuple[str, PolicyFactory] | None = None, trajectories: int = 100,
+              figure_episodes: int = 1000) -> list[str]:
     """Every figure into out_dir (created); returns the paths written."""
     os.makedirs(out_dir, exist_ok=True)
     paths = [os.path.join(out_dir, f) for f in FILES]
@@ -133,6 +303,13 @@ def write_all(out_dir: str, config: PlantConfig, stats: EvalStats, label: str, f
     plot_trajectories(frames, ok, steps, f"{label}, seed {seed}", paths[0])
     terminal_errors(stats, config, label, paths[1])
     success_by_start(stats, label, paths[2])
+    flights = record_flights(config, factory, figure_episodes, seed)
+    touchdown_dispersion(flights, config, label, paths[3])
+    propellant(flights, config, label, paths[4])
+    time_histories(flights, config, label, paths[5])
+    windy = config.replace(wind={"speed_min_mps": 0.0, "speed_max_mps": 25.0}) if config.wind.enabled else config
+    success_vs_wind(record_flights(windy, factory, figure_episodes, seed), label, paths[6],
+                    config.wind.speed_max_mps)
     if compare is not None:
         paths.append(os.path.join(out_dir, "actions.png"))
         compare_actions(config, [(label, factory), compare], seed, 0, paths[-1])

@@ -9,8 +9,8 @@ instruction stream (`forward_trace`).
   in-order dual issue, latencies and pipes, but every load as an L1 hit: the weights (279 KiB) do not
   fit the A53's 32 KiB L1 data cache, so the real forward is slower by the cost of streaming them.
 - Upper estimate: the stream's instruction count times a cycles-per-instruction range (CPI_RANGE).
-Both at CLOCK_HZ. The step function (NAME_step) adds its clip and increment of 4 commands to a
-forward; the figures here are the forward's.
+Both at CLOCK_HZ. The step function (NAME_step) adds its state checks, input features and the clip and
+increment of 4 commands to a forward: `step_instructions` counts a whole step the same way.
 """
 
 from __future__ import annotations
@@ -141,6 +141,27 @@ def forward_trace(src_dir: Path, prefix: str, in_dim: int, work: Path, cc: "cbui
     vec = work / "zero.bin"
     np.zeros((1, in_dim), np.float32).tofile(vec)
     return executed_trace(exe, lambda name: name.startswith(f"{prefix}_"), ["--repeat", "1", str(vec)], work)
+
+
+STEP_REPEATS = 4
+"""Control periods traced for the step function's cost (the mean per period is reported)."""
+
+
+def step_instructions(src_dir: Path, prefix: str, obs: np.ndarray, cc: "cbuild.Compiler | None" = None) -> float | None:
+    """Mean aarch64 instructions per NAME_step call (the forward included) over one vehicle's first
+    STEP_REPEATS control periods from `obs`, counted like the forward's; None without the tools."""
+    if not (shutil.which(A53_CC) and all(shutil.which(t) for t in ("aarch64-linux-gnu-objdump", "aarch64-linux-gnu-nm",
+                                                                   "qemu-aarch64"))):
+        return None
+    with tempfile.TemporaryDirectory() as td:
+        work = Path(td)
+        exe = cbuild.build_vecrun(src_dir, prefix, work / "step_a53", cc or cbuild.a53_gcc("-O2"),
+                                  harness="harness_step.c.j2", step=True)
+        vec = work / "obs.bin"
+        np.asarray(obs, np.float32).tofile(vec)
+        trace = executed_trace(exe, lambda name: name.startswith(f"{prefix}_") and name != f"{prefix}_reset",
+                               [str(STEP_REPEATS), str(vec)], work)
+    return len(trace) / STEP_REPEATS
 
 
 def trace_mca_cycles(trace: list[str]) -> int:

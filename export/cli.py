@@ -15,6 +15,7 @@ import hashlib
 import json
 import math
 import os
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -23,6 +24,7 @@ from typing import Sequence
 import numpy as np
 
 from sim.atomic import OutputPathError, atomic_write, check_output_dir, check_output_file, make_dirs, remove_dirs
+from sim.terminal import OBS_DIM
 
 EXIT_USAGE = 2      # usage or input error: nothing ran, nothing written
 EXIT_FAILED = 1     # the export ran and was refused or failed: nothing written
@@ -183,6 +185,12 @@ def cmd_c(a: argparse.Namespace) -> int:
             missing = budget.tools_missing()
             est = budget.estimate(tmp, prefix, g)
             fp = budget.footprint(tmp, prefix)
+            step_insns = None
+            if step is not None and est.qemu_insns is not None:
+                try:       # from the normalizer's mean observation: a typical mid-descent state
+                    step_insns = budget.step_instructions(tmp, prefix, policy.obs_mean.numpy()[:OBS_DIM])
+                except (RuntimeError, subprocess.TimeoutExpired) as e:
+                    print(f"WARNING: step function not measured: {str(e).splitlines()[0] if str(e) else e!r}")
         except cbuild.BuildError as e:
             first = str(e).strip().splitlines()
             return _fail(f"the generated C failed to build (an exporter bug; please report it), nothing written: "
@@ -199,6 +207,10 @@ def cmd_c(a: argparse.Namespace) -> int:
     elif worst > a.budget_ms:
         return _fail(f"estimated {worst:.3f} ms per forward exceeds --budget-ms {a.budget_ms:g}; nothing written",
                      EXIT_FAILED)
+    if step_insns is not None:
+        print(f"step function: {step_insns:,.0f} A53 instructions per control period (mean of the first "
+              f"{budget.STEP_REPEATS}): the forward's {est.qemu_insns:,} + {step_insns - est.qemu_insns:,.0f} for the "
+              f"state checks{', input features' if step.features else ''} and the command update")
     if fp is not None:
         print(_footprint_line(fp))
     manifest = {
@@ -213,7 +225,7 @@ def cmd_c(a: argparse.Namespace) -> int:
         **({"features": list(policy.spec.features)} if policy is not None and policy.spec.features else {}),
         "tile": cgen.TILE, "weights_sha256": cgen.weights_digest(g),
         "estimate_a53": {**est.to_dict(), "clock_hz": budget.CLOCK_HZ, "cpi_range": list(budget.CPI_RANGE),
-                         "budget_ms": a.budget_ms},
+                         "budget_ms": a.budget_ms, "step_insns": step_insns},
         "footprint_a53": fp.to_dict() if fp else None,
         "test_vectors": int(x.shape[0]),
         "files": {n: hashlib.sha256(t.encode()).hexdigest() for n, t in sorted(files.items())},

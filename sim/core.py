@@ -460,6 +460,27 @@ class RocketCore:
             "time_s": self.time_s[idx].copy(),
         }
 
+    def flight_quantities(self) -> dict[str, np.ndarray]:
+        """(N,) quantities a GNC engineer plots against time, for analysis only: throttle of the centre
+        engine (its actual thrust over the maximum), thrust tilt (the thrust vector's angle from the
+        vertical, deg), angle of attack (between the reversed air-relative velocity and the body axis,
+        deg: 0 in a clean tail-first descent), dynamic pressure (Pa) and q·α (Pa·deg)."""
+        Y = self.Y
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_dcm(Y[6:10])
+        d0, d1 = self._thrust_angles(self.delta)
+        # thrust direction in body axes (as in _substep_context), then its world-up component
+        bx, by, bz = np.cos(d0) * np.cos(d1), -np.sin(d0), np.cos(d0) * np.sin(d1)
+        up = r10 * bx + r11 * by + r12 * bz
+        wx, wy, wz = self._wind_at(Y[1])
+        vrx, vry, vrz = Y[3] - wx, Y[4] - wy, Y[5] - wz
+        u = r00 * vrx + r10 * vry + r20 * vrz
+        speed = np.sqrt(vrx * vrx + vry * vry + vrz * vrz) + 1e-9
+        alpha = np.degrees(np.arccos(np.clip(-u / speed, -1.0, 1.0)))
+        rho, _ = isa(Y[1])
+        q = 0.5 * rho * speed * speed
+        return {"throttle": self.thrust_centre.copy(), "thrust_tilt_deg": np.degrees(np.arccos(np.clip(up, -1.0, 1.0))),
+                "alpha_deg": alpha, "q_pa": q, "q_alpha_pa_deg": q * alpha}
+
     @property
     def wind_mps(self) -> np.ndarray:
         """(N, 2) true mean wind (x, z), for analysis and the feed-forward baseline (baseline-ff) only."""

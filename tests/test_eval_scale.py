@@ -334,9 +334,10 @@ def test_corrupt_policy_file_and_unwritable_outputs_leave_nothing(tmp_path, caps
 def test_plots_render(tmp_path, capsys):
     out = tmp_path / "figs"
     assert eval_main(["--policy", POLICY, "--episodes", "12", "--seed", "2", "--no-progress",
-                      "--plots", str(out), "--compare", "baseline"]) == 0
+                      "--plots", str(out), "--compare", "baseline", "--figure-episodes", "16"]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["actions.png", "success_by_start.png", "terminal_errors.png", "trajectories.png"]
+    assert names == ["actions.png", "propellant.png", "success_by_start.png", "success_vs_wind.png",
+                     "terminal_errors.png", "time_histories.png", "touchdown_dispersion.png", "trajectories.png"]
     for p in out.iterdir():
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
     assert "wrote" in capsys.readouterr().out
@@ -380,3 +381,28 @@ def test_success_by_start_bins_use_the_noise_free_start():
     assert np.array_equal(noisy["initial_obs"], clean["initial_obs"])
     core = RocketCore(noisy_cfg, 4)
     assert not np.array_equal(core.reset(5, np.arange(4)), clean["initial_obs"])     # the reading is noisy
+
+
+def test_recorded_flights_hold_each_flight_until_its_end_and_the_quantities_are_physical():
+    from evaluation.plots import record_flights
+    from sim.evaluate import baseline_factory
+    cfg = PlantConfig()
+    res = record_flights(cfg, baseline_factory, 8, 5)
+    s = res["series"]
+    assert set(s) == {"throttle", "thrust_tilt_deg", "alpha_deg", "q_pa", "q_alpha_pa_deg"}
+    for i, k in enumerate(res["steps"]):
+        col = s["throttle"][:, i]
+        assert np.isfinite(col[:k - 1]).all() and np.isnan(col[k:]).all()
+    th = s["throttle"][np.isfinite(s["throttle"])]
+    assert (th >= cfg.engine.throttle_floor - 1e-9).all() and (th <= 1 + 1e-9).all()
+    a = s["alpha_deg"][np.isfinite(s["alpha_deg"])]
+    assert (a >= 0).all() and (a <= 180).all()
+    qa = s["q_alpha_pa_deg"]
+    assert np.allclose(qa[np.isfinite(qa)], (s["q_pa"] * s["alpha_deg"])[np.isfinite(qa)])
+    used = res["initial_mass_kg"] - res["terminal_mass_kg"]
+    assert (used > 0).all()
+
+
+def test_figure_episodes_must_be_positive(capsys):
+    assert eval_main(["--plots", "/tmp", "--figure-episodes", "0", "--episodes", "2", "--no-progress"]) == 2
+    assert "--figure-episodes" in capsys.readouterr().err

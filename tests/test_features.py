@@ -160,7 +160,12 @@ def test_a_version_2_policy_exports_and_flies_with_c_pil_golden_and_torch_alike(
     assert export_main(["c", "--policy", str(tmp_path / "v2.pt"), "-o", str(tmp_path / "c"), "--vectors", "10"]) == 0
     header = (tmp_path / "c" / "rajs_policy.h").read_text()
     assert "RAJS_POLICY_FEAT_STATE_DIM 7" in header and "float feat[RAJS_POLICY_FEAT_STATE_DIM]" in header
-    assert json.loads((tmp_path / "c" / "rajs_policy_manifest.json").read_text())["features"] == list(BOTH)
+    manifest = json.loads((tmp_path / "c" / "rajs_policy_manifest.json").read_text())
+    assert manifest["features"] == list(BOTH)
+    if shutil.which("qemu-aarch64") and shutil.which("aarch64-linux-gnu-gcc"):
+        # the step function's A53 cost is counted beside the forward's: the features cost something, not much
+        e = manifest["estimate_a53"]
+        assert e["qemu_insns"] + 20 < e["step_insns"] < 1.2 * e["qemu_insns"]
 
     def stats(policy: str, n: int) -> dict:
         out = tmp_path / f"{abs(hash(policy))}-{n}.json"
