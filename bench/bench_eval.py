@@ -1,12 +1,14 @@
 """Evaluation throughput: episodes per second of `rajs-eval` at 1 and K workers, and where the time goes.
 
-    python bench/bench_eval.py --policy policies/ppo-rajs-s.pt --episodes 10000 --workers 1 2
+    python bench/bench_eval.py --policy policies/ppo-rajs-s.pt --episodes 10000 --workers 1 2 [--peer baseline]
 
 For each worker count it runs the same sharded evaluation rajs-eval runs (evaluation.shard over evaluation.resolve)
 and reports episodes/s and the projected wall clock for 10^6 episodes. A single-process pass
 with a timing wrapper around the controller splits the time into plant stepping and policy forward
 (torch, one thread) — the peer each is measured against is the other, in the same run. Run it on an
-idle machine: every process here is CPU-bound.
+idle machine: every process here is CPU-bound. The peer (default: the PID baseline, the bare plant plus a
+cheap controller) flies the same episodes on the same workers in the same run: the ratio of episodes/s
+says what the policy forward and its bookkeeping cost, whatever the machine.
 """
 
 from __future__ import annotations
@@ -56,6 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--batch-size", type=int, default=4096)
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     p.add_argument("--no-split", action="store_true", help="skip the one-process plant/policy split")
+    p.add_argument("--peer", default="baseline",
+                   help="controller flown on the same episodes and workers in the same run, the ratio's "
+                        "denominator (default: baseline, the bare plant plus a cheap controller; 'none': skip)")
     p.add_argument("--json", help="write the figures as JSON")
     a = p.parse_args(argv)
     import torch
@@ -89,6 +94,17 @@ def main(argv: list[str] | None = None) -> int:
                                   "success_rate": stats.successes / stats.n}
         print(f"--workers {k}: {dt:.1f} s, {eps:,.0f} episodes/s -> 10^6 episodes in {1e6 / eps / 60:.1f} min "
               f"(success {stats.successes / stats.n:.4f})")
+    if a.peer != "none":
+        out["peer"] = {"policy": a.peer, "workers": {}}
+        for k in a.workers:
+            work = shard.chunks(cfg, a.peer, a.seed, a.episodes, a.batch_size)
+            t0 = time.perf_counter()
+            shard.run_local(work, k)
+            eps = a.episodes / (time.perf_counter() - t0)
+            ratio = out["workers"][str(k)]["episodes_per_s"] / eps
+            out["peer"]["workers"][str(k)] = {"episodes_per_s": eps, "ratio": ratio}
+            print(f"--workers {k}: {a.peer} {eps:,.0f} episodes/s on the same episodes; {a.policy} / {a.peer} = "
+                  f"{ratio:.2f}x")
     base = out["workers"].get("1")
     for k, v in out["workers"].items():
         if base and k != "1":

@@ -59,6 +59,7 @@ DISPERSIONS = (
     Dispersion("normal_rel", 0.1, "", "normal-force coefficients"),
     Dispersion("engine_lag_rel", 0.2, "", "engine thrust time constant (0.15 s nominal)"),
     Dispersion("servo_lag_rel", 0.2, "", "gimbal servo time constant (0.05 s nominal)"),
+    Dispersion("gimbal_gain_rel", 0.1, "", "gimbal deflection per unit command"),
     Dispersion("misalignment_deg", 0.1, "deg", "thrust misalignment, pitch and yaw"),
     Dispersion("position_bias_m", 0.3, "m", "position sensor bias, every axis"),
     Dispersion("velocity_bias_mps", 0.05, "m/s", "velocity sensor bias, every axis"),

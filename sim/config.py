@@ -253,6 +253,9 @@ class DispersionConfig:
     velocity_bias_mps: float = 0.0
     angle_bias_deg: float = 0.0
     rate_bias_dps: float = 0.0
+    gimbal_gain_rel: float = 0.0          # deflection per unit command (a command-gain dispersion)
+    latency_max_s: float = 0.0            # each episode's latency drawn U(0, max), in whole substeps, added
+                                          # to timing.latency_s (uniform, not Gaussian: fixed_draw ignores it)
     sensor_noise: bool = False
     position_noise_m: float = 0.1
     velocity_noise_mps: float = 0.02
@@ -276,15 +279,16 @@ class DispersionConfig:
 
     def any_parameter(self) -> bool:
         """Whether any parameter dispersion (not noise or delay) is switched on."""
-        return any(getattr(self, k) for k in PARAMETER_DISPERSIONS)
+        return any(getattr(self, k) for k in PARAMETER_DISPERSIONS) or self.latency_max_s > 0
 
 
 RELATIVE_DISPERSIONS = ("thrust_rel", "isp_rel", "drag_rel", "inertia_rel", "normal_rel", "engine_lag_rel",
-                        "servo_lag_rel")
+                        "servo_lag_rel", "gimbal_gain_rel")
 PARAMETER_DISPERSIONS = ("thrust_rel", "isp_rel", "drag_rel", "cp_offset_m", "initial_mass_kg", "inertia_rel",
                          "cg_offset_m", "normal_rel", "engine_lag_rel", "servo_lag_rel", "misalignment_deg",
-                         "position_bias_m", "velocity_bias_mps", "angle_bias_deg", "rate_bias_dps")
-"""The DispersionConfig fields that disperse a parameter of the plant (one row each in a Monte Carlo)."""
+                         "position_bias_m", "velocity_bias_mps", "angle_bias_deg", "rate_bias_dps",
+                         "gimbal_gain_rel")
+"""The DispersionConfig fields that disperse a parameter of the plant, Gaussian (one row each in a Monte Carlo)."""
 
 
 @dataclass(frozen=True)
@@ -385,6 +389,9 @@ class PlantConfig:
                  "terminal.mass_floor_kg", "must be below the lightest initial mass")
         _require(self.vehicle.dry_mass_kg == self.terminal.mass_floor_kg, "vehicle.dry_mass_kg",
                  "must equal terminal.mass_floor_kg (fuel exhaustion is the mass floor)")
+        _require(self.timing.latency_s + self.dispersion.latency_max_s <= self.timing.control_period_s + 1e-12,
+                 "dispersion.latency_max_s", f"timing.latency_s + latency_max_s must not exceed the control period "
+                 f"{self.timing.control_period_s:g} s, got {self.timing.latency_s:g} + {self.dispersion.latency_max_s:g}")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -416,5 +423,8 @@ class PlantConfig:
         for name, changes in sections.items():
             if name not in _SECTIONS:
                 raise ConfigError(f"plant config: unknown section {name!r}")
+            bad = sorted(set(changes) - {f.name for f in dataclasses.fields(_SECTIONS[name])})
+            if bad:
+                raise ConfigError(f"{name}: unknown field(s) {bad}")
             kwargs[name] = dataclasses.replace(getattr(self, name), **changes)
         return dataclasses.replace(self, **kwargs)

@@ -32,6 +32,7 @@ _STREAMS = {"x": 1, "y": 2, "z": 3, "vx": 4, "vy": 5, "vz": 6, "pitch": 7, "yaw"
             "pitch_rate": 10, "yaw_rate": 11, "roll_rate": 12, "mass": 13, "wind_speed": 14,
             "wind_heading": 15, "thrust": 16, "isp": 17, "drag": 18, "cp": 19, "mass_dispersion": 21,
             "inertia": 22, "cg": 23, "normal": 24, "engine_lag": 25, "servo_lag": 26, "misalignment": 27,
+            "gimbal_gain": 29, "latency": 80,
             "turb": 30, "noise": 40, "bias": 60}
 N_STATE = 14
 _DEG = math.pi / 180.0
@@ -55,17 +56,20 @@ class _Params:
     servo_lag_scale: np.ndarray
     misalignment_rad: np.ndarray          # (N, 2): pitch and yaw of the thrust vector against the gimbal's
     sensor_bias: np.ndarray               # (N, 13): added to the readings of running episodes
+    gimbal_gain: np.ndarray
+    latency_substeps: np.ndarray          # integer-valued: substeps of each period the previous command acts
 
     @classmethod
     def nominal(cls, n: int) -> "_Params":
         ones = ("thrust_scale", "isp_scale", "drag_scale", "inertia_scale", "normal_scale", "engine_lag_scale",
-                "servo_lag_scale")
+                "servo_lag_scale", "gimbal_gain")
         shapes = {"misalignment_rad": (n, 2), "sensor_bias": (n, OBS_DIM)}
         return cls(**{f: (np.ones(n) if f in ones else np.zeros(shapes.get(f, n))) for f in _PARAMS})
 
 
 _PARAMS = ("thrust_scale", "isp_scale", "drag_scale", "cp_offset_m", "wind_x_mps", "wind_z_mps", "inertia_scale",
-           "cg_offset_m", "normal_scale", "engine_lag_scale", "servo_lag_scale", "misalignment_rad", "sensor_bias")
+           "cg_offset_m", "normal_scale", "engine_lag_scale", "servo_lag_scale", "misalignment_rad", "sensor_bias",
+           "gimbal_gain", "latency_substeps")
 
 
 # Parameters added after snapshots were first written (training checkpoints hold them): absent, nominal.
@@ -139,6 +143,7 @@ class RocketCore:
         self._disp = {k: bool(getattr(d, k)) for k in PARAMETER_DISPERSIONS}
         self._bias = any(self._disp[k] for k in ("position_bias_m", "velocity_bias_mps", "angle_bias_deg",
                                                  "rate_bias_dps"))
+        self._latency_dispersed = d.latency_max_s > 0
         self.baseline = BaselineController(self.config, n)
 
     # ----------------------------------------------------------------------------------------- reset
@@ -177,7 +182,7 @@ class RocketCore:
 
         if d.initial_mass_kg > 0:
             mass = np.maximum(mass + d.initial_mass_kg * gauss(_STREAMS["mass_dispersion"]), c.terminal.mass_floor_kg + 1.0)
-        self._draw_dispersions(idx, gauss)
+        self._draw_dispersions(idx, gauss, lambda stream: seeding.uniform01(seed, ids, stream))
         q = euler_to_quat(pitch, yaw, roll)
         w_b = euler_rates_to_body_rates(*rates, yaw, roll)
         r = quat_to_dcm(q)
@@ -230,8 +235,10 @@ class RocketCore:
         self._obs[idx] = self._observe(self.Y[:, idx], self.axial_load[idx], self.mdot[idx], idx)
         return self.observation()
 
-    def _draw_dispersions(self, idx: np.ndarray, gauss: Callable[[int], np.ndarray]) -> None:
-        """The per-environment parameters of environments idx; gauss(stream) gives sigmas per environment."""
+    def _draw_dispersions(self, idx: np.ndarray, gauss: Callable[[int], np.ndarray],
+                          uniform: Callable[[int], np.ndarray]) -> None:
+        """The per-environment parameters of environments idx; gauss(stream) gives sigmas per environment,
+        uniform(stream) U(0, 1) draws."""
         d, p, s = self.config.dispersion, self.p, _STREAMS
         p.thrust_scale[idx] = 1.0 + d.thrust_rel * gauss(s["thrust"])
         p.isp_scale[idx] = 1.0 + d.isp_rel * gauss(s["isp"])
@@ -252,6 +259,13 @@ class RocketCore:
         if on["misalignment_deg"]:
             p.misalignment_rad[idx] = d.misalignment_deg * _DEG * np.stack(
                 [gauss(s["misalignment"]), gauss(s["misalignment"] + 1)], axis=1)
+        if on["gimbal_gain_rel"]:
+            p.gimbal_gain[idx] = 1.0 + d.gimbal_gain_rel * gauss(s["gimbal_gain"])
+        if self._latency_dispersed:
+            # U(0, max) in whole substeps: floor(u·(k_max + 1)) is uniform on 0..k_max
+            k_max = int(math.floor(d.latency_max_s / self.dt + 1e-9))
+            u = uniform(s["latency"])
+            p.latency_substeps[idx] = np.minimum(np.floor(u * (k_max + 1)), k_max)
         if self._bias:
             sig = np.array([d.position_bias_m] * 3 + [d.velocity_bias_mps] * 3 + [d.angle_bias_deg] * 3
                            + [d.rate_bias_dps] * 3 + [0.0])
@@ -294,22 +308,32 @@ class RocketCore:
         floor = c.engine.throttle_floor
         gain = c.actuator.gimbal_gain
 
+        if self._disp["gimbal_gain_rel"]:
+            gain = gain * self.p.gimbal_gain
+
         def actuator_commands(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             """(gimbal deflections commanded, throttle commanded) of an (N, 4) command."""
             d = a[:, :3].T * self._delta_max
-            return (d * gain if gain != 1.0 else d), floor + (1.0 - floor) * 0.5 * (a[:, 3] + 1.0)
+            return (d if np.isscalar(gain) and gain == 1.0 else d * gain), floor + (1.0 - floor) * 0.5 * (a[:, 3] + 1.0)
 
         new_cmd = actuator_commands(self.applied)
-        # Latency: the previous command still acts for the first latency_substeps of the period.
+        # Latency: the previous command still acts for the first latency_substeps of the period (per
+        # environment when the latency is dispersed).
         held = c.timing.latency_substeps
-        old_cmd = actuator_commands(self._applied_prev) if held else new_cmd
+        held_env = held + self.p.latency_substeps if self._latency_dispersed else None
+        old_cmd = actuator_commands(self._applied_prev) if held or held_env is not None else new_cmd
         if c.wind.turbulence:
             self._advance_turbulence()
         newly = np.zeros(n, dtype=bool)
         dt = self.dt
         servo_alpha, engine_alpha, engine_mean = self._lag_factors()
         for k in range(self.substeps):
-            delta_cmd, throttle_cmd = old_cmd if k < held else new_cmd
+            if held_env is not None:
+                late = k < held_env
+                delta_cmd = np.where(late[None, :], old_cmd[0], new_cmd[0])
+                throttle_cmd = np.where(late, old_cmd[1], new_cmd[1])
+            else:
+                delta_cmd, throttle_cmd = old_cmd if k < held else new_cmd
             # Lags advance exactly over the substep; the forces use their substep averages, so the
             # thrust impulse and mass flow are integrated to second order like the rigid body.
             step = np.clip((delta_cmd - self.delta) * servo_alpha, -self._servo_step, self._servo_step)

@@ -145,3 +145,34 @@ def test_the_command_fills_its_markers_and_refuses_a_file_without_them(tmp_path,
     assert "nonesuch" in capsys.readouterr().err
     assert mc.main(["--policy", "baseline", "--only", "thrust+9"]) == 2
     assert "thrust+9" in capsys.readouterr().err
+
+
+def _episode_bits(cfg: PlantConfig, ids, seed: int = 7, steps: int = 25) -> np.ndarray:
+    core = RocketCore(cfg, len(ids))
+    core.reset(seed, np.asarray(ids))
+    cmd = np.tile([0.4, -0.3, 0.2, 0.1], (len(ids), 1))
+    for k in range(steps):
+        core.step(cmd * (-1) ** (k // 3))         # a command that changes, so latency matters
+    return core.Y.copy()
+
+
+def test_a_drawn_latency_flies_exactly_like_that_fixed_latency():
+    cfg = PlantConfig().replace(dispersion={"latency_max_s": 0.05})
+    core = RocketCore(cfg, 40)
+    core.reset(7)
+    k = core.p.latency_substeps.astype(int)
+    assert set(k) == set(range(6))                         # 0..5 substeps of 10 ms
+    y = _episode_bits(cfg, range(40))
+    for kk in (0, 3, 5):
+        i = int(np.flatnonzero(k == kk)[0])
+        fixed = PlantConfig().replace(timing={"latency_s": kk * 0.01})
+        assert np.array_equal(_episode_bits(fixed, [i])[:, 0], y[:, i]), kk
+    with pytest.raises(ConfigError, match="dispersion.latency_max_s"):
+        PlantConfig().replace(dispersion={"latency_max_s": 0.08}, timing={"latency_s": 0.05})
+
+
+def test_a_drawn_gimbal_gain_flies_exactly_like_that_fixed_gain():
+    cfg = PlantConfig().replace(dispersion={"gimbal_gain_rel": 0.1, "fixed_draw": True, "at_sigma": -3.0})
+    y = _episode_bits(cfg, [0, 1])
+    fixed = PlantConfig().replace(actuator={"gimbal_gain": 1.0 - 0.3})
+    assert np.allclose(_episode_bits(fixed, [0, 1]), y, rtol=0, atol=1e-9)

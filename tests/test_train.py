@@ -833,3 +833,42 @@ def test_the_braking_guide_flies_the_jump_start_in_the_fleet_and_in_the_training
 
 def _drop_time(m: dict) -> dict:
     return {k: repr(v) for k, v in m.items() if not k.startswith("time/") and k != "charts/SPS"}   # NaN == NaN
+
+
+# ---------------------------------------------------------------------------- domain randomization
+ROBUST = {"dispersion": {"thrust_rel": 0.02, "latency_max_s": 0.05, "gimbal_gain_rel": 0.1},
+          "wind": {"speed_max_mps": 20.0}}
+
+
+def test_the_training_plant_randomizes_the_environments_and_the_guide_fleet(tmp_path):
+    tr = Trainer(tiny("ppo-rajs", guide="braking", plant=ROBUST))
+    assert tr.plant == tr.cfg.training_plant() and tr.plant.wind.speed_max_mps == 20.0
+    for core in (tr.core, tr.fleet.core):
+        assert core.config.dispersion.latency_max_s == 0.05
+        assert np.unique(core.p.thrust_scale).size > 1 and np.unique(core.p.latency_substeps).size > 1
+    assert tr.plant.termination.early_termination == tr.cfg.reward.early_termination
+    tr.iterate()
+    # a checkpoint resumes on the same randomized plant, bit for bit
+    ckpt.save(tr, tmp_path / "c.pt")
+    back = ckpt.load(tmp_path / "c.pt")
+    assert back.plant == tr.plant
+    assert _drop_time(tr.iterate()) == _drop_time(back.iterate())
+    # the policy file records the plant it was trained on
+    assert tr.policy().spec.plant_config["dispersion"]["latency_max_s"] == 0.05
+
+
+def test_a_fork_may_randomize_the_plant_of_a_nominal_run(tmp_path):
+    tr = Trainer(tiny("ppo-rajs", guide="braking"))
+    tr.iterate()
+    ckpt.save(tr, tmp_path / "c.pt")
+    forked = ckpt.load(tmp_path / "c.pt", runtime={"plant": ROBUST})
+    assert forked.plant.dispersion.gimbal_gain_rel == 0.1 and tr.plant.dispersion.gimbal_gain_rel == 0.0
+    forked.iterate()
+
+
+def test_a_bad_training_plant_is_refused_naming_the_field():
+    for bad, needle in (({"nosuch": {}}, "nosuch"), ({"wind": {"bogus": 1}}, "bogus"), ({"wind": 3}, "wind"),
+                        ({"dispersion": {"latency_max_s": 0.5}}, "latency_max_s")):
+        with pytest.raises(TrainConfigError, match="curriculum.plant") as e:
+            tiny(plant=bad)
+        assert needle in str(e.value)

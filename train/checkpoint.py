@@ -127,7 +127,6 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
     runtime: overrides of fields that do not change the computation (torch threads, checkpoint interval).
     guide: the guide policy file to use instead of the recorded one (a relative recorded path is read from
     the checkpoint's folder); a guide whose sha256 differs from the recorded one is refused."""
-    from sim.config import PlantConfig
 
     path = Path(path)
     meta, blob = read_metadata(path)
@@ -135,14 +134,15 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
         changes = dict(runtime or {})
         if guide is not None:
             changes["guide_policy"] = str(guide)
-        cfg = TrainConfig.from_dict(meta["train_config"]).replace(**changes)
+        saved = TrainConfig.from_dict(meta["train_config"])
+        cfg = saved.replace(**changes)
     except (KeyError, TypeError, TrainConfigError) as e:
         raise CheckpointError(f"{path}: invalid training configuration: {e}") from None
     if expect_preset is not None and cfg.preset != expect_preset:
         raise CheckpointError(f"{path}: checkpoint of preset {cfg.preset!r}, not {expect_preset!r}")
-    plant = PlantConfig().replace(termination={"early_termination": cfg.reward.early_termination})
-    if not _same_plant(plant, meta):
+    if not _same_plant(saved.training_plant(), meta):
         raise CheckpointError(f"{path}: made with a different plant configuration than this code's")
+    plant = cfg.training_plant()          # a fork may change the training plant (curriculum.plant)
     from .ppo import guide_path
     gfile = guide_path(cfg, path.parent)
     want = meta.get("provenance", {}).get("guide_sha256")
@@ -213,7 +213,6 @@ def check_warm_start(cfg: TrainConfig, path: str | Path) -> dict:
 
 def _checked_source(cfg: TrainConfig, path: Path) -> tuple[dict, dict]:
     """check_warm_start's checks; returns the checkpoint's (metadata, blob), read once."""
-    from sim.config import PlantConfig
     meta, blob = read_metadata(path)
     try:
         src_flat = TrainConfig.from_dict(meta.get("train_config", {})).flat()
@@ -223,8 +222,7 @@ def _checked_source(cfg: TrainConfig, path: Path) -> tuple[dict, dict]:
         have, want = src_flat.get(name), cfg.flat().get(name)
         if json.dumps(have) != json.dumps(want):
             raise CheckpointError(f"{path}: networks of {name} = {have!r}; this run needs {want!r}")
-    plant = PlantConfig().replace(termination={"early_termination": cfg.reward.early_termination})
-    if not _same_plant(plant, meta):
+    if not _same_plant(TrainConfig.from_dict(meta["train_config"]).training_plant(), meta):
         raise CheckpointError(f"{path}: made with a different plant configuration than this run's")
     return meta, blob
 

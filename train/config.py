@@ -27,6 +27,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from sim.config import ConfigError, PlantConfig
+
 PRESETS = ("paper", "ppo", "ppo-track", "ppo-jsrl", "ppo-rajs", "ppo-rajs-s")
 GUIDES = ("none", "baseline", "braking", "policy")
 ANNEALS = ("none", "success", "ramp")
@@ -163,6 +165,10 @@ class CurriculumConfig:
     Evaluation keeps the plant's U(min, max). 0: off (the plant's draw for every episode)."""
     high_wind_min_mps: float = _f(10.0, "curriculum", "fork")
     """Lower bound of the re-drawn wind speed of high_wind_share's episodes."""
+    plant: dict = dataclasses.field(default_factory=dict, metadata={"section": "curriculum", "change": "fork"})
+    """Changes to the training environments' plant (and the guide's), by sim.config.PlantConfig section, e.g.
+    {"dispersion": {"thrust_rel": 0.02, "latency_max_s": 0.05}, "wind": {"speed_max_mps": 20.0}}: domain
+    randomization. Evaluation and a recipe's select stage keep the nominal plant. {}: the nominal plant."""
     anneal: str = _f("success", "curriculum", "fork")
     """How β falls: "none" (JSRL), "success" (paper: β ← max(β − α·I(P ≥ P_thresh), 0) per iteration)
     or "ramp" (the paper's alternative: β = clip(1 − steps/anneal_ramp_steps, 0, 1))."""
@@ -318,6 +324,12 @@ class TrainConfig:
                            ("f2_coef", "the temporal smoothness loss on consecutive increments")):
             if f[name] > 0 and f.action_mode != "incremental":
                 bad(name, f"{what} needs action_mode = 'incremental'")
+        if not isinstance(f.plant, dict):
+            bad("plant", f"must be a table of plant sections, got {f.plant!r}")
+        try:
+            self.training_plant()
+        except (ConfigError, TypeError) as e:
+            bad("plant", str(e))
         from .features import FeatureError, check
         try:
             check(f.features)
@@ -325,6 +337,17 @@ class TrainConfig:
             bad("features", str(e))
         if f.action_k > 2:
             bad("action_k", f"must lie in (0, 2], got {f.action_k}")
+
+    def training_plant(self) -> PlantConfig:
+        """The plant the training environments fly: nominal, with curriculum.plant's changes and the
+        reward section's early termination."""
+        changes = {}
+        for sec, fields in self.curriculum.plant.items():
+            if not isinstance(fields, dict):
+                raise TypeError(f"{sec}: must be a table of that section's fields, got {fields!r}")
+            changes[sec] = fields
+        plant = PlantConfig().replace(**changes) if changes else PlantConfig()
+        return plant.replace(termination={"early_termination": self.reward.early_termination})
 
     @property
     def batch_steps(self) -> int:

@@ -234,7 +234,7 @@ class Trainer:
         self.guide_file = guide_path(cfg, base_dir)
         self.provenance: dict = {}        # recipe, stage, seed and the guide's and init's sha256 (recorded)
         self.device = torch.device(device)
-        plant = plant if plant is not None else PlantConfig()
+        plant = plant if plant is not None else cfg.training_plant()
         if cfg.reward.early_termination != plant.termination.early_termination:
             plant = plant.replace(termination={"early_termination": cfg.reward.early_termination})
         self.plant = plant
