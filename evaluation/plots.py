@@ -8,13 +8,15 @@
   (horizontal distance |r0| from the pad, and the direction of the horizontal velocity against the
   bearing to the pad) and of the unobserved wind's speed, so a user sees where a controller fails;
 - touchdown_dispersion.png: touchdown x–z of every landing, by wind band, with each band's 3σ ellipse
-  (its covariance's) and the ±5 m tolerance box;
+  (the covariance of its landings within 4 tolerances of the pad; the gross misses beyond are counted) and
+  the ±5 m tolerance box;
 - propellant.png: propellant used and left at touchdown, beside the minimum-fuel plans of an optimal-control
   study with this plant's limits (median margin 1.97 t, p10 0.87 t: docs/plant.md);
 - time_histories.png: throttle, thrust tilt, angle of attack and q·α against time before the end of the
   flight: median, 1–99 % band and five sample flights;
 - success_vs_wind.png: success against the mean wind, 0–25 m/s, flown on episodes whose wind is drawn
-  U(0, 25) (the plant draws U(0, 15): the right of the figure is outside the training envelope).
+  U(0, 25) (the plant draws U(0, 15): the right of the figure is outside the training envelope), its
+  bins also as success_vs_wind.json.
 
 The last four fly their own `figure_episodes` episodes of the same seed (ids 0..), recorded step by step.
 """
@@ -39,6 +41,7 @@ UNITS = {"x": "m", "z": "m", "vx": "m/s", "vy": "m/s", "vz": "m/s", "pitch": "de
 FILES = ("trajectories.png", "terminal_errors.png", "success_by_start.png", "touchdown_dispersion.png",
          "propellant.png", "time_histories.png", "success_vs_wind.png")
 WIND_BANDS_MPS = (0.0, 5.0, 10.0, 15.0)
+NEAR_FACTOR = 4.0          # the dispersion ellipses use the landings within 4 tolerances of the pad
 MARGIN_STUDY_T = {"median": 1.97, "p10": 0.87}   # minimum-fuel plans, docs/plant.md
 
 
@@ -173,14 +176,18 @@ def touchdown_dispersion(res: dict, config: PlantConfig, title: str, path: str) 
         m = landed & (speed >= lo) & (speed < hi)
         name = f"wind {lo:g}-{hi:g} m/s" if np.isfinite(hi) else f"wind ≥ {lo:g} m/s"
         axes_txt = ""
-        if m.sum() >= 3:
-            pts = np.stack([z[m], x[m]])
+        # The ellipse of the landings near the pad: a few gross misses (tens of metres away) would otherwise
+        # set the covariance alone; they are counted in the legend.
+        near = m & (np.hypot(x, z) <= NEAR_FACTOR * max(tol_x, tol_z))
+        far = int(m.sum() - near.sum())
+        if near.sum() >= 3:
+            pts = np.stack([z[near], x[near]])
             mean, cov = pts.mean(axis=1), np.cov(pts)
             w, v = np.linalg.eigh(cov)
             semi = 3.0 * np.sqrt(np.maximum(w, 0.0))
             ell = v @ (semi[:, None] * np.stack([np.cos(t), np.sin(t)]))
             ax.plot(mean[0] + ell[0], mean[1] + ell[1], color=color, lw=1.5)
-            axes_txt = f", 3σ {semi[1]:.1f} × {semi[0]:.1f} m"
+            axes_txt = f", 3σ {semi[1]:.1f} × {semi[0]:.1f} m" + (f"; {far} beyond {NEAR_FACTOR * max(tol_x, tol_z):g} m" if far else "")
         ax.scatter(z[m], x[m], s=5, alpha=0.5, color=color, label=f"{name} ({m.sum()} landings{axes_txt})")
     ax.set_xlabel("touchdown z [m]")
     ax.set_ylabel("touchdown x [m]")
@@ -190,7 +197,8 @@ def touchdown_dispersion(res: dict, config: PlantConfig, title: str, path: str) 
     ax.set_aspect("equal")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper right")
-    ax.set_title(f"{title}: touchdown points, 3σ ellipse per wind band", fontsize=10)
+    ax.set_title(f"{title}: touchdown points, 3σ ellipse per wind band (landings within "
+                 f"{NEAR_FACTOR * max(tol_x, tol_z):g} m)", fontsize=10)
     fig.tight_layout()
     _save(fig, path)
 
@@ -260,18 +268,22 @@ def time_histories(res: dict, config: PlantConfig, title: str, path: str, sample
     _save(fig, path)
 
 
-def success_vs_wind(res: dict, title: str, path: str, trained_max_mps: float) -> None:
+def success_vs_wind(res: dict, title: str, path: str, trained_max_mps: float) -> list[dict]:
+    """The figure; returns its bins (wind range, episodes, success, 95 % interval), also written beside it
+    as JSON (same name, .json)."""
     plt = _pyplot()
     speed = np.hypot(res["wind_mps"][:, 0], res["wind_mps"][:, 1])
     edges = np.arange(0.0, 25.0 + 1e-9, 2.5)
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    mids, p, lo, hi, n = [], [], [], [], []
+    mids, p, lo, hi, n, rows = [], [], [], [], [], []
     for a, b in zip(edges, edges[1:]):
         m = (speed >= a) & (speed < b)
         if not m.any():
             continue
         k = int(res["success"][m].sum())
         ci = wilson_interval(k, int(m.sum()))
+        rows.append({"wind_mps": [float(a), float(b)], "episodes": int(m.sum()), "success_rate": k / int(m.sum()),
+                     "success_rate_ci95": list(ci)})
         mids.append(0.5 * (a + b))
         p.append(k / m.sum())
         lo.append(ci[0])
@@ -291,6 +303,10 @@ def success_vs_wind(res: dict, title: str, path: str, trained_max_mps: float) ->
     ax.set_title(f"{title}: success against the wind", fontsize=10)
     fig.tight_layout()
     _save(fig, path)
+    import json
+    atomic_write(os.path.splitext(path)[0] + ".json",
+                 lambda f: f.write((json.dumps({"title": title, "bins": rows}, indent=2) + "\n").encode()), suffix=".json")
+    return rows
 
 
 def write_all(out_dir: str, config: PlantConfig, stats: EvalStats, label: str, factory: PolicyFactory,
@@ -310,6 +326,7 @@ def write_all(out_dir: str, config: PlantConfig, stats: EvalStats, label: str, f
     windy = config.replace(wind={"speed_min_mps": 0.0, "speed_max_mps": 25.0}) if config.wind.enabled else config
     success_vs_wind(record_flights(windy, factory, figure_episodes, seed), label, paths[6],
                     config.wind.speed_max_mps)
+    paths.append(os.path.splitext(paths[6])[0] + ".json")
     if compare is not None:
         paths.append(os.path.join(out_dir, "actions.png"))
         compare_actions(config, [(label, factory), compare], seed, 0, paths[-1])

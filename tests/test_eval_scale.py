@@ -336,9 +336,12 @@ def test_plots_render(tmp_path, capsys):
     assert eval_main(["--policy", POLICY, "--episodes", "12", "--seed", "2", "--no-progress",
                       "--plots", str(out), "--compare", "baseline", "--figure-episodes", "16"]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["actions.png", "propellant.png", "success_by_start.png", "success_vs_wind.png",
-                     "terminal_errors.png", "time_histories.png", "touchdown_dispersion.png", "trajectories.png"]
-    for p in out.iterdir():
+    assert names == ["actions.png", "propellant.png", "success_by_start.png", "success_vs_wind.json",
+                     "success_vs_wind.png", "terminal_errors.png", "time_histories.png", "touchdown_dispersion.png",
+                     "trajectories.png"]
+    bins = json.loads((out / "success_vs_wind.json").read_text())["bins"]
+    assert sum(b["episodes"] for b in bins) == 16 and all(0 <= b["wind_mps"][0] < 25 for b in bins)
+    for p in out.glob("*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
     assert "wrote" in capsys.readouterr().out
 
