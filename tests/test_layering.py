@@ -35,3 +35,23 @@ def test_the_checker_sees_a_lazy_upward_import(tmp_path):
     f = tmp_path / "m.py"
     f.write_text("def f():\n    from export.loop import resolve\n    import evaluation.cli\n")
     assert _imports(f) == {"export", "evaluation"}
+
+
+def test_a_run_resolves_its_policy_file_once_however_many_chunks(monkeypatch, tmp_path, capsys):
+    import shutil
+    import train.controller as tc
+    from evaluation import resolve as R
+    from evaluation.cli import main as eval_main
+    calls = []
+    real = tc.policy_factory
+
+    def counting(path, *a, **kw):
+        calls.append(path)
+        return real(path, *a, **kw)
+
+    monkeypatch.setattr(tc, "policy_factory", counting)
+    R._cached.cache_clear()
+    pol = tmp_path / "p.pt"
+    shutil.copy(ROOT / "policies" / "untrained.pt", pol)       # a path no other test has cached
+    assert eval_main(["--policy", str(pol), "--episodes", "6", "--batch-size", "2", "--no-progress"]) == 0
+    assert calls == [str(pol)]                                  # 3 chunks, one resolution
