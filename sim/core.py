@@ -74,6 +74,14 @@ _PARAMS = ("thrust_scale", "isp_scale", "drag_scale", "cp_offset_m", "wind_x_mps
 
 # Parameters added after snapshots were first written (training checkpoints hold them): absent, nominal.
 _NOMINAL_IF_MISSING = frozenset(f"p.{a}" for a in _PARAMS[6:])
+LATER_PARAMETERS = tuple(_PARAMS[6:])
+"""Per-environment parameters newer than the first snapshots and checkpoints: a record without one reads
+as that parameter's nominal value (its dispersion was off)."""
+
+
+def nominal_parameter(name: str, n: int) -> np.ndarray:
+    """The nominal (dispersion off) values of per-environment parameter `name` for n environments."""
+    return getattr(_Params.nominal(n), name)
 # Every per-environment array of the plant: (holder, attribute, environment axis). Everything else in a
 # RocketCore is configuration. snapshot/restore copy exactly these, so a restored environment continues
 # bit for bit as the one it was taken from would have.

@@ -872,3 +872,19 @@ def test_a_bad_training_plant_is_refused_naming_the_field():
         with pytest.raises(TrainConfigError, match="curriculum.plant") as e:
             tiny(plant=bad)
         assert needle in str(e.value)
+
+
+def test_a_checkpoint_from_before_the_later_plant_parameters_resumes_bit_for_bit(tmp_path):
+    """Checkpoints written before the plant had its later per-environment parameters (sim.core.LATER_PARAMETERS,
+    e.g. inertia or latency dispersions) hold none of them, in the environments or the queued snapshots;
+    they resume as if those were nominal, which they were."""
+    from sim.core import LATER_PARAMETERS
+    tr = Trainer(tiny("ppo-rajs", guide="braking"))
+    tr.iterate()
+    ckpt.save(tr, tmp_path / "new.pt")
+    blob = torch.load(tmp_path / "new.pt", weights_only=True)
+    old = {k: v for k, v in blob["arrays"].items() if k.rpartition(".")[2] not in LATER_PARAMETERS}
+    assert len(old) < len(blob["arrays"]) and any(k.startswith("queue.p.") for k in blob["arrays"])
+    torch.save({**blob, "arrays": old}, tmp_path / "old.pt")
+    a, b = ckpt.load(tmp_path / "new.pt"), ckpt.load(tmp_path / "old.pt")
+    assert _drop_time(a.iterate()) == _drop_time(b.iterate())

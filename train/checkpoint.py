@@ -95,6 +95,26 @@ def _same_plant(plant, meta: dict) -> bool:
         return False
 
 
+def _with_later_parameters(arrays: dict, fresh: dict) -> dict:
+    """A checkpoint written before the plant had some per-environment parameters (sim.core.LATER_PARAMETERS)
+    holds none of them, for its environments nor its queued snapshots: those were flown with the parameter
+    nominal, so that is what they get back."""
+    from sim.core import LATER_PARAMETERS, nominal_parameter
+    queued = [v for k, v in arrays.items() if k.startswith("queue.")]
+    for key in fresh:
+        if key in arrays:
+            continue
+        prefix, _, attr = key.rpartition(".")
+        if attr not in LATER_PARAMETERS or not prefix.endswith("p"):
+            continue
+        if key.startswith("queue."):
+            if queued:
+                arrays[key] = torch.from_numpy(nominal_parameter(attr, queued[0].shape[0]))
+        else:
+            arrays[key] = torch.from_numpy(nominal_parameter(attr, fresh[key].shape[0]))
+    return arrays
+
+
 def _normalizer(arrays: dict, meta: dict) -> RunningMeanStd:
     return RunningMeanStd(arrays["trainer.obs_rms.mean"].numpy().copy(), arrays["trainer.obs_rms.var"].numpy().copy(),
                           float(meta["obs_rms_count"]))
@@ -158,8 +178,8 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
         tr.agent.load_state_dict(blob["agent"])
         tr.optimizer.load_state_dict(blob["optimizer"])
         tr.gen.set_state(blob["torch_generator"])
-        arrays = blob["arrays"]
         fresh = _arrays(tr)
+        arrays = _with_later_parameters(dict(blob["arrays"]), fresh)
         stored_queue = {k for k in arrays if k.startswith("queue.")}
         fresh_queue = {k for k in fresh if k.startswith("queue.")}
         if tr.fleet is not None and stored_queue and fresh_queue and stored_queue != fresh_queue:
