@@ -131,3 +131,21 @@ def test_cli_refuses_bad_input_naming_it_and_writes_nothing(tmp_path: Path, caps
         assert out.read_bytes() == before
     else:
         assert not out.exists()
+
+
+def test_plant_records_from_before_a_plant_field_existed_average_with_newer_ones():
+    import dataclasses
+    from sim.config import PlantConfig
+    from train import average as AV
+    from train import policy as P
+    pol = P.load("policies/untrained.pt")
+    old = PlantConfig().to_dict()
+    del old["dispersion"]["latency_max_s"]                 # a record written before that field existed
+    older = dataclasses.replace(pol.spec, plant_config=old)
+    a = P.Policy(older, pol.weights, pol.biases, pol.obs_mean, pol.obs_std)
+    b = P.Policy(dataclasses.replace(pol.spec, plant_config=PlantConfig().to_dict()), pol.weights, pol.biases,
+                 pol.obs_mean, pol.obs_std)
+    AV.average([a, b])
+    other = dataclasses.replace(pol.spec, plant_config=PlantConfig().replace(wind={"speed_max_mps": 20.0}).to_dict())
+    with pytest.raises(ValueError, match="plant_config"):
+        AV.average([P.Policy(other, pol.weights, pol.biases, pol.obs_mean, pol.obs_std), b])

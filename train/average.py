@@ -59,7 +59,10 @@ def average(policies: Sequence[pf.Policy], name: str | None = None, sources: Seq
     label = list(sources) if sources is not None else [f"policy {k}" for k in range(len(policies))]
     for k, p in enumerate(policies[:-1]):
         for field in KIND_FIELDS:
-            if getattr(p.spec, field) != getattr(last.spec, field):
+            a, b = getattr(p.spec, field), getattr(last.spec, field)
+            # plant records compare as plants: one written before a plant field existed reads as its default
+            same = pf.same_plant_config(a, b) if field == "plant_config" else a == b
+            if not same:
                 raise ValueError(f"{label[k]}: {field} differs from {label[-1]}'s; "
                                  "only policies of one kind can be averaged")
     f64 = torch.float64

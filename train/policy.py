@@ -284,7 +284,7 @@ def read_blob(path: Path, what: str, fmt: str, error: type[Exception]) -> dict:
     return blob
 
 
-def _same_plant_config(a: dict[str, Any], b: dict[str, Any]) -> bool:
+def same_plant_config(a: dict[str, Any], b: dict[str, Any]) -> bool:
     """Two PlantConfig.to_dict() records of one plant (a record made before a field existed reads as its
     default)."""
     from sim.config import ConfigError, PlantConfig
@@ -320,7 +320,7 @@ def load(path: str | os.PathLike[str], plant_config: dict[str, Any] | None = Non
         raise
     except (KeyError, TypeError, ValueError, json.JSONDecodeError) as e:
         raise PolicyFileError(f"{path}: invalid policy: {type(e).__name__}: {e}") from None
-    if plant_config is not None and not _same_plant_config(policy.spec.plant_config, plant_config):
+    if plant_config is not None and not same_plant_config(policy.spec.plant_config, plant_config):
         raise PolicyFileError(f"{path}: made for a different plant configuration than the one given")
     return policy
 
