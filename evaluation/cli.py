@@ -22,6 +22,7 @@ from . import shard
 from .resolve import policy_file_of, resolve_once
 
 POLICIES = BUILTIN_POLICIES
+MAX_FIGURE_EPISODES = 20_000
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -194,8 +195,9 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--episodes: must be >= 1, got {args.episodes}")
         if args.seed < 0:
             raise ValueError(f"--seed: must be >= 0, got {args.seed}")
-        if args.figure_episodes < 1:
-            raise ValueError(f"--figure-episodes: must be >= 1, got {args.figure_episodes}")
+        if not 1 <= args.figure_episodes <= MAX_FIGURE_EPISODES:
+            raise ValueError(f"--figure-episodes: must lie in [1, {MAX_FIGURE_EPISODES}] (they are recorded "
+                             f"step by step, about 25 kB each), got {args.figure_episodes}")
         if args.batch_size < 1:
             raise ValueError(f"--batch-size: must be >= 1, got {args.batch_size}")
         workers = 1 if args.workers is None else args.workers
