@@ -88,11 +88,21 @@ A53_BUILDS = [cbuild.a53_gcc("-std=c99", "-O0"), cbuild.a53_gcc("-std=c99", "-O2
               cbuild.a53_gcc("-std=c99", "-O2", "-DRAJS_POLICY_DENSE_TILE=32", "-DRAJS_POLICY_DENSE_UNROLL=1")]
 
 
+def qemu_rows(x: np.ndarray, every: int = 8, edge_rows: int = 2_000) -> np.ndarray:
+    """The rows a non-default aarch64 build runs under qemu, to keep the suite's time (the whole set is a
+    minute per build): every `every`-th row (flights, plausible and log-uniform magnitudes alike), every row
+    with a NaN or an infinity, and the whole observation-clip block at the end."""
+    special = ~np.isfinite(x).all(axis=1)
+    return np.union1d(np.union1d(np.arange(0, len(x), every), np.flatnonzero(special)),
+                      np.arange(len(x) - edge_rows, len(x)))
+
+
 @pytest.mark.parametrize("cc", A53_BUILDS, ids=lambda c: c.name)
 def test_aarch64_qemu_bit_exact(cc: cbuild.Compiler, setup: dict) -> None:
     require_tools(cc.cmd[0], "qemu-aarch64")
     exe = cbuild.build_vecrun(setup["src"], PREFIX, setup["tmp"] / cc.name.replace(" ", "_") / "vecrun", cc)
-    idx = np.arange(len(setup["x"]))                 # the whole input set on every build
+    # the whole input set on the default build (-O2), an eighth of it plus every special row on the others
+    idx = np.arange(len(setup["x"])) if cc.name == A53_BUILDS[1].name else qemu_rows(setup["x"])
     y, rc = cbuild.run_vecrun(exe, setup["x"][idx], 4, aarch64=True)
     assert (rc == setup["grc"][idx]).all()
     assert_bits_equal(y, setup["gy"][idx], f"{cc.name} under qemu -cpu cortex-a53")
@@ -240,3 +250,12 @@ def test_accuracy_against_torch_and_onnxruntime(setup: dict) -> None:
     e2 = np.abs(y[ok][:3000] - ort)
     print("vs onnxruntime: max abs per output", e2.max(axis=0), "max ULP", onnx_export.ulp_error(y[ok][:3000], ort).max(axis=0))
     assert e2.max() <= 1e-5
+
+
+def test_the_qemu_subset_keeps_every_special_row(setup: dict) -> None:
+    x = setup["x"]
+    idx = qemu_rows(x)
+    special = np.flatnonzero(~np.isfinite(x).all(axis=1))
+    huge = np.flatnonzero((np.abs(np.nan_to_num(x)) > 1e6).any(axis=1))
+    assert special.size >= 600 and np.isin(special, idx).all() and np.isin(huge, idx).sum() > huge.size / 10
+    assert np.isin(np.arange(len(x) - 2_000, len(x)), idx).all() and len(x) / 10 < idx.size < len(x) / 4
