@@ -19,7 +19,7 @@ from sim.config import ConfigError, PlantConfig
 from sim.evaluate import BUILTIN_POLICIES, format_table
 
 from . import shard
-from .resolve import policy_file_of, resolve_once
+from .resolve import policy_sha256, resolve_once
 
 POLICIES = BUILTIN_POLICIES
 MAX_FIGURE_EPISODES = 20_000
@@ -181,12 +181,6 @@ def write_json_atomic(path: str, data: dict) -> None:
     atomic_write(path, lambda f: f.write((json.dumps(data, indent=2) + "\n").encode()), suffix=".json")
 
 
-def sha256_file(path: str) -> str:
-    import hashlib
-    with open(path, "rb") as f:
-        return hashlib.sha256(f.read()).hexdigest()
-
-
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -240,9 +234,9 @@ def main(argv: list[str] | None = None) -> int:
     elapsed = time.perf_counter() - t0
     stats = acc.to_dict()
     stats["policy"] = args.policy
-    policy_file = policy_file_of(args.policy)
-    if policy_file is not None:
-        stats["policy_sha256"] = sha256_file(policy_file)
+    digest = policy_sha256(args.policy)
+    if digest is not None:
+        stats["policy_sha256"] = digest
     stats["seed"] = args.seed
     stats["wind"] = cfg.wind.enabled
     stats["plant"] = plant_options(cfg)

@@ -78,3 +78,25 @@ def policy_file_of(name: str) -> str | None:
         return None
     path = name.partition(":")[2] if name.startswith("golden:") else name
     return path if os.path.isfile(path) else None
+
+
+def policy_sha256(name: str) -> str | None:
+    """The sha256 of the policy file a controller flies: the file itself (PATH, golden:PATH), or the one a
+    `rajs-export c` folder was exported from (c:DIR, pil:DIR, from its manifest); None for a built-in or a C
+    folder exported from an ONNX graph. So the statistics of a policy and of its C name the same network."""
+    import glob
+    import hashlib
+    path = policy_file_of(name)
+    if path is not None:
+        with open(path, "rb") as f:
+            return hashlib.sha256(f.read()).hexdigest()
+    if name.startswith(("c:", "pil:")):
+        manifests = glob.glob(os.path.join(name.partition(":")[2], "*_manifest.json"))
+        if len(manifests) == 1:
+            try:
+                with open(manifests[0]) as f:
+                    return json.load(f)["source"]["policy"]["sha256"]
+            except (OSError, ValueError, KeyError, TypeError):
+                return None
+    return None
+

@@ -409,3 +409,17 @@ def test_recorded_flights_hold_each_flight_until_its_end_and_the_quantities_are_
 def test_figure_episodes_must_be_positive(capsys):
     assert eval_main(["--plots", "/tmp", "--figure-episodes", "0", "--episodes", "2", "--no-progress"]) == 2
     assert "--figure-episodes" in capsys.readouterr().err
+
+
+def test_the_statistics_of_a_policy_its_golden_and_its_c_name_the_same_network(c_folder, tmp_path):
+    import hashlib
+    want = hashlib.sha256(Path(POLICY).read_bytes()).hexdigest()
+    got = {}
+    for name in (POLICY, f"golden:{POLICY}", f"c:{c_folder}"):
+        out = tmp_path / f"{len(got)}.json"
+        assert eval_main(["--policy", name, "--episodes", "2", "--no-progress", "--json", str(out)]) == 0
+        got[name] = json.loads(out.read_text()).get("policy_sha256")
+    assert set(got.values()) == {want}
+    out = tmp_path / "b.json"
+    assert eval_main(["--policy", "baseline", "--episodes", "2", "--no-progress", "--json", str(out)]) == 0
+    assert "policy_sha256" not in json.loads(out.read_text())
