@@ -103,3 +103,31 @@ def test_the_policy_controller_keeps_its_own_command_under_a_delay():
     # an explicit handover is the only way in from outside
     ctl.handover(np.array([1]), np.array([[0.5, -0.5, 2.0, 0.0]]))
     np.testing.assert_array_equal(ctl.applied[1], [0.5, -0.5, 1.0, 0.0])
+
+
+# The Monte Carlo's plants (each new dispersion at a corner, and everything drawn together): the figures of
+# docs/flight-readiness.md are the torch policy's, so its C and golden must fly them alike too.
+MC_ROWS = ("all", "gimbal_gain_rel-3", "misalignment_deg+3", "cg_offset_m+3", "position_bias_m+3",
+           "engine_lag_rel+3", "servo_lag_rel-3", "inertia_rel+3", "normal_rel-3")
+
+
+def test_torch_golden_and_c_give_the_same_statistics_on_the_monte_carlo_plants(c_folder, tmp_path):
+    from evaluation import montecarlo as mc
+    rows = [r for r in MC_ROWS if r in {x.name for x in mc.rows()}]
+    assert rows == list(MC_ROWS)
+    out = tmp_path / "mc.json"
+    argv = ["--policy", POLICY, "--policy", f"golden:{POLICY}", "--policy", f"c:{c_folder}",
+            "--episodes", "8", "--seed", str(SEED), "--no-progress", "--json", str(out)]
+    for r in rows:
+        argv += ["--only", r]
+    assert mc.main(argv) == 0
+    for row in json.loads(out.read_text())["rows"]:
+        s = {k: {x: y for x, y in v.items() if x not in ("policy", "policy_sha256", "c_return_codes")}
+             for k, v in row["controllers"].items()}
+        gold, c, t = s[f"golden:{POLICY}"], s[f"c:{c_folder}"], _flat(s[POLICY])
+        assert c == gold, row["name"]
+        for k, v in _flat(gold).items():
+            if k.startswith("f2"):
+                assert v == pytest.approx(t[k], rel=1e-3, abs=1e-7), (row["name"], k)
+            else:
+                assert t[k] == v, (row["name"], k)
