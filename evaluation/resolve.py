@@ -85,11 +85,10 @@ def policy_sha256(name: str) -> str | None:
     `rajs-export c` folder was exported from (c:DIR, pil:DIR, from its manifest); None for a built-in or a C
     folder exported from an ONNX graph. So the statistics of a policy and of its C name the same network."""
     import glob
-    import hashlib
+    from train.checkpoint import sha256
     path = policy_file_of(name)
     if path is not None:
-        with open(path, "rb") as f:
-            return hashlib.sha256(f.read()).hexdigest()
+        return sha256(path)
     if name.startswith(("c:", "pil:")):
         manifests = glob.glob(os.path.join(name.partition(":")[2], "*_manifest.json"))
         if len(manifests) == 1:

@@ -72,8 +72,6 @@ _PARAMS = ("thrust_scale", "isp_scale", "drag_scale", "cp_offset_m", "wind_x_mps
            "gimbal_gain", "latency_substeps")
 
 
-# Parameters added after snapshots were first written (training checkpoints hold them): absent, nominal.
-_NOMINAL_IF_MISSING = frozenset(f"p.{a}" for a in _PARAMS[6:])
 LATER_PARAMETERS = tuple(_PARAMS[6:])
 """Per-environment parameters newer than the first snapshots and checkpoints: a record without one reads
 as that parameter's nominal value (its dispersion was off)."""
@@ -82,6 +80,8 @@ as that parameter's nominal value (its dispersion was off)."""
 def nominal_parameter(name: str, n: int) -> np.ndarray:
     """The nominal (dispersion off) values of per-environment parameter `name` for n environments."""
     return getattr(_Params.nominal(n), name)
+
+
 # Every per-environment array of the plant: (holder, attribute, environment axis). Everything else in a
 # RocketCore is configuration. snapshot/restore copy exactly these, so a restored environment continues
 # bit for bit as the one it was taken from would have.
@@ -462,9 +462,9 @@ class RocketCore:
             arr = getattr(self._holder(holder), attr)
             view = np.moveaxis(arr, axis, 0)
             if key not in snap:
-                if key in _NOMINAL_IF_MISSING:
+                if holder == "p" and attr in LATER_PARAMETERS:
                     # a snapshot from before this dispersion existed: its environments had it off
-                    view[idx] = getattr(_Params.nominal(1), attr)[0]
+                    view[idx] = nominal_parameter(attr, 1)[0]
                     continue
                 raise ValueError(f"snapshot: missing {key!r}")
             rows = snap[key]
