@@ -97,7 +97,10 @@ _ENV_STATE = tuple(("core", a, 1) for a in ("Y", "delta", "turb", "_Y_term")) + 
 class RocketCore:
     """Steps N rocket landings at once. Finished environments stay frozen until they are reset."""
 
-    def __init__(self, config: PlantConfig | None = None, num_envs: int = 1):
+    def __init__(self, config: PlantConfig | None = None, num_envs: int = 1, *, builtin_baseline: bool = True):
+        """builtin_baseline: keep the built-in baseline controller (step's use_baseline) running beside the
+        plant. A core whose every command comes from an outside controller can leave it out: the plant's
+        results are the same, without the baseline's work each step (it then refuses use_baseline)."""
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs: must be a positive integer, got {num_envs!r}")
         self.config = config if config is not None else PlantConfig()
@@ -152,7 +155,7 @@ class RocketCore:
         self._bias = any(self._disp[k] for k in ("position_bias_m", "velocity_bias_mps", "angle_bias_deg",
                                                  "rate_bias_dps"))
         self._latency_dispersed = d.latency_max_s > 0
-        self.baseline = BaselineController(self.config, n)
+        self.baseline = BaselineController(self.config, n) if builtin_baseline else None
 
     # ----------------------------------------------------------------------------------------- reset
     def reset(self, seed: int, episode_ids: np.ndarray | None = None,
@@ -236,7 +239,8 @@ class RocketCore:
         self.f2_sum[idx] = 0.0
         self.terminal_obs[idx] = np.nan
         self.terminal_mass_kg[idx] = np.nan
-        self.baseline.reset(idx)
+        if self.baseline is not None:
+            self.baseline.reset(idx)
         self.axial_load[idx], self.mdot[idx] = self._axial_load_now(idx)
         # The CoM also moves in the body as propellant burns: v_cm = v_base + ... + ẋ_cg·(body axis).
         self.Y[3:6, idx] += self._cg_rate(mass, self.mdot[idx]) * np.stack([r[0], r[3], r[6]])
@@ -291,6 +295,8 @@ class RocketCore:
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (n, ACTION_DIM):
             raise ValueError(f"action: expected shape ({n}, {ACTION_DIM}), got {a.shape}")
+        if use_baseline is not None and self.baseline is None:
+            raise ValueError("use_baseline: this core was made without its built-in baseline (builtin_baseline=False)")
         mask = np.zeros(n, dtype=bool) if use_baseline is None else np.asarray(use_baseline, dtype=bool)
         if mask.shape != (n,):
             raise ValueError(f"use_baseline: expected shape ({n},), got {mask.shape}")
@@ -299,8 +305,9 @@ class RocketCore:
             raise ValueError(f"action: NaN or Inf for environment indices {np.flatnonzero(bad).tolist()}")
         # The built-in baseline observes every step (its integrators stay current) and keeps its own
         # command state, like every controller (unprivileged: no wind).
-        guide = self.baseline.act(self.observation())
-        a = np.where(mask[:, None], guide, a)
+        if self.baseline is not None:
+            guide = self.baseline.act(self.observation())
+            a = np.where(mask[:, None], guide, a)
         a = np.clip(a, -1.0, 1.0)
         c = self.config
         if c.dispersion.computation_delay:
@@ -440,6 +447,10 @@ class RocketCore:
         return obs
 
     # ------------------------------------------------------------------------- snapshot / restore
+    def _state(self):
+        """The per-environment arrays this core has (without the built-in baseline's when it has none)."""
+        return _ENV_STATE if self.baseline is not None else tuple(e for e in _ENV_STATE if e[0] != "baseline")
+
     def _holder(self, name: str):
         return {"core": self, "p": self.p, "baseline": self.baseline}[name]
 
@@ -448,7 +459,7 @@ class RocketCore:
         baseline), with the environment as the first axis of every array."""
         idx = np.asarray(env_indices, dtype=np.int64)
         out = {}
-        for holder, attr, axis in _ENV_STATE:
+        for holder, attr, axis in self._state():
             arr = getattr(self._holder(holder), attr)
             out[f"{holder}.{attr}"] = np.moveaxis(arr, axis, 0)[idx].copy()
         return out
@@ -457,7 +468,7 @@ class RocketCore:
         """Put snapshot rows (one per index, in order) into environments env_indices: they continue exactly
         as the environments the snapshot was taken from (same core configuration required)."""
         idx = np.asarray(env_indices, dtype=np.int64)
-        for holder, attr, axis in _ENV_STATE:
+        for holder, attr, axis in self._state():
             key = f"{holder}.{attr}"
             arr = getattr(self._holder(holder), attr)
             view = np.moveaxis(arr, axis, 0)

@@ -86,7 +86,7 @@ def _fly_compacting(config: PlantConfig, core: RocketCore, policy) -> dict[str, 
             break
         done, keep = np.flatnonzero(core.done), np.flatnonzero(~core.done)
         parts.append((rows[done], core.episode_results(done)))
-        small = RocketCore(config, keep.size)
+        small = RocketCore(config, keep.size, builtin_baseline=core.baseline is not None)
         small.restore(np.arange(keep.size), core.snapshot(keep))
         if policy is not None:
             policy.compact(keep)
@@ -140,12 +140,13 @@ def run_episodes(config: PlantConfig, factory: PolicyFactory, episodes: int, see
     parts: list[dict[str, np.ndarray]] = []
     for start in range(first_episode, first_episode + episodes, batch_size):
         n = min(batch_size, first_episode + episodes - start)
-        core = RocketCore(config, n)
-        core.reset(seed, np.arange(start, start + n))
-        initial = core.true_observation()         # the start itself, not a noisy reading of it
-        wind = core.wind_mps.copy()               # (x, z) mean wind, for the statistics only
         policy = factory(config, n)
         try:
+            # the plant's built-in baseline runs only when it is the controller
+            core = RocketCore(config, n, builtin_baseline=policy is None)
+            core.reset(seed, np.arange(start, start + n))
+            initial = core.true_observation()     # the start itself, not a noisy reading of it
+            wind = core.wind_mps.copy()           # (x, z) mean wind, for the statistics only
             res = _fly_compacting(config, core, policy)
         finally:
             _close(policy)

@@ -108,3 +108,33 @@ def test_snapshot_restored_into_another_core_continues_bit_for_bit():
     np.testing.assert_array_equal(b.Y[:, [0, 2]], a.Y[:, [4, 1]])
     np.testing.assert_array_equal(b.observation()[[0, 2]], a.observation()[[4, 1]])
     np.testing.assert_array_equal(b.f2_sum[[0, 2]], a.f2_sum[[4, 1]])
+
+
+def test_a_core_without_its_builtin_baseline_flies_the_same_and_refuses_use_baseline():
+    """builtin_baseline=False (rajs-eval's cores for outside controllers) leaves out only the baseline's
+    work: an outside controller's flight is bit for bit the one with the baseline running beside it."""
+    cfg = PlantConfig().replace(dispersion=dict(thrust_rel=0.02, latency_max_s=0.05, sensor_noise=True))
+    rng = np.random.default_rng(3)
+    acts = rng.uniform(-1, 1, (60, 5, 4))
+    acts[:, :, 3] = 0.6                                   # enough thrust to fly a while
+    with_b, without = RocketCore(cfg, 5), RocketCore(cfg, 5, builtin_baseline=False)
+    for core in (with_b, without):
+        core.reset(seed=2)
+        for a in acts[:30]:
+            core.step(a)
+    # a snapshot of a core with its baseline restores into one without (and continues the same)
+    small = RocketCore(cfg, 2, builtin_baseline=False)
+    small.restore(np.arange(2), with_b.snapshot(np.array([3, 0])))
+    for k, a in enumerate(acts[30:]):
+        with_b.step(a)
+        without.step(a)
+        small.step(a[[3, 0]])
+    np.testing.assert_array_equal(without.Y, with_b.Y)
+    np.testing.assert_array_equal(without.observation(), with_b.observation())
+    np.testing.assert_array_equal(small.Y, with_b.Y[:, [3, 0]])
+    assert not np.array_equal(with_b.Y[:, 0], with_b.Y[:, 1])
+    with pytest.raises(ValueError, match="use_baseline: this core was made without its built-in baseline"):
+        without.step(acts[0], use_baseline=np.ones(5, bool))
+    # and a core with its baseline cannot restore from one without (the baseline's state is not there)
+    with pytest.raises(ValueError, match="missing 'baseline"):
+        RocketCore(cfg, 1).restore(np.arange(1), without.snapshot(np.arange(1)))
