@@ -278,3 +278,34 @@ def test_run_folder_records_hold_no_absolute_paths(tmp_path):
                        "--set", "num_envs=8", "--set", "rollout_steps=4", "--set", "hidden=[8,8]"]) == 0
     cfg = json.loads((single / "config.json").read_text())
     assert cfg["command"][cfg["command"].index("--out") + 1] == "."
+
+
+def test_a_learning_rate_schedule_across_stages_and_a_checkpoint_from_before_it(tmp_path) -> None:
+    """ppo.anneal_lr_steps: lr = lr0 * (1 - step/anneal_lr_steps) whatever the run's --steps; a checkpoint
+    made with anneal_lr_steps 0 (before the field) by a run given --steps N is a checkpoint of a stage with
+    anneal_lr_steps = N (the same schedule), and of no other N."""
+    text = SMOKE.read_text().replace("update_epochs = 2\n", "update_epochs = 2\nlearning_rate = 2e-3\nanneal_lr = true\n"
+                                     "anneal_lr_steps = 5_000\n", 1)
+    (tmp_path / "recipes").mkdir()
+    path = tmp_path / "recipes" / "lr.toml"
+    path.write_text(text)
+    recipe = R.load(path)
+    cfg = R.config(recipe, "rajs", 0)
+    assert cfg.ppo.anneal_lr_steps == 5_000
+    tr = Trainer(cfg)
+    tr.total_steps = 3_000                      # the stage's own --steps: not what the schedule follows
+    tr.iterate()
+    lr = tr.optimizer.param_groups[0]["lr"]
+    assert lr == pytest.approx(2e-3 * (1 - tr.global_step / 5_000)) and lr != pytest.approx(2e-3 * (1 - tr.global_step / 3_000))
+    # the same run made before the field existed: anneal_lr_steps 0, --steps 5,000 in its config.json
+    old = Trainer(cfg.replace(anneal_lr_steps=0))
+    run = tmp_path / "old" / "rajs"
+    run.mkdir(parents=True)
+    ckpt.save(old, run / "checkpoint.pt")
+    (run / "config.json").write_text(json.dumps({"steps": 5_000}))
+    R._check_made_by(recipe, "rajs", 0, run / "checkpoint.pt")
+    (run / "config.json").write_text(json.dumps({"steps": 6_000}))
+    with pytest.raises(R.RecipeError, match="anneal_lr_steps"):
+        R._check_made_by(recipe, "rajs", 0, run / "checkpoint.pt")
+    with pytest.raises(Exception, match="anneal_lr_steps"):
+        cfg.replace(anneal_lr_steps=-5)

@@ -75,6 +75,9 @@ class PPOConfig:
     """Adam step size (the paper's 3e-4)."""
     anneal_lr: bool = _f(False, "ppo", "fork")
     """Linearly anneal the learning rate to 0 over --steps (CleanRL's option)."""
+    anneal_lr_steps: int = _f(0, "ppo", "fork")
+    """With anneal_lr: the global plant step at which the learning rate reaches 0 (0: the run's --steps), so
+    that a schedule can span a recipe's stages: lr = learning_rate · max(1 − step/anneal_lr_steps, 0)."""
     gamma: float = _f(0.995, "ppo", "fork")
     """Discount factor γ."""
     gae_lambda: float = _f(0.97, "ppo", "fork")
@@ -282,6 +285,8 @@ class TrainConfig:
                 bad(name, f"must be a positive integer, got {v!r}")
         if isinstance(f.seed, bool) or not isinstance(f.seed, int) or not 0 <= f.seed < 2**31:
             bad("seed", f"must be an integer in [0, 2^31), got {f.seed!r}")
+        if isinstance(f.anneal_lr_steps, bool) or not isinstance(f.anneal_lr_steps, int) or f.anneal_lr_steps < 0:
+            bad("anneal_lr_steps", f"must be a non-negative integer, got {f.anneal_lr_steps!r}")
         if not 0 < f.learning_rate < 1:
             bad("learning_rate", f"must lie in (0, 1), got {f.learning_rate}")
         if not 0 < f.gamma <= 1:

@@ -517,7 +517,8 @@ class Trainer:
             old_mean, old_logstd = agent.dist(b["x"])
             old_logstd = old_logstd.clone()           # a copy, not a view of the parameter Adam updates
         if cfg.ppo.anneal_lr:
-            frac = max(1.0 - self.global_step / max(self.total_steps, 1), 0.0)
+            end = cfg.ppo.anneal_lr_steps or self.total_steps
+            frac = max(1.0 - self.global_step / max(end, 1), 0.0)
             self.optimizer.param_groups[0]["lr"] = frac * cfg.ppo.learning_rate
         n_mb = max(1, round(nb / cfg.ppo.minibatch_size))               # minibatches of about minibatch_size
         clipfracs, approx_kl, n_grad = [], 0.0, 0

@@ -315,11 +315,22 @@ def config(recipe: Recipe, name: str, seed: int) -> TrainConfig:
 _IGNORED_IN_MATCH = set(fields_where(change="runtime")) | {"guide_policy"}
 
 
+def _run_steps(ck: Path) -> int:
+    """The --steps a checkpoint's run folder was started with (its config.json), 0 if not recorded."""
+    try:
+        return int(json.loads((ck.parent / "config.json").read_text()).get("steps", 0))
+    except (OSError, ValueError, TypeError):
+        return 0
+
+
 def _check_made_by(recipe: Recipe, name: str, seed: int, ck: Path) -> dict:
     """Refuse a checkpoint that is not stage `name` of this recipe (another configuration or seed)."""
     meta, _ = ckpt.read_metadata(ck)
     want = config(recipe, name, seed).flat()
     have = TrainConfig.from_dict(meta["train_config"]).flat()
+    if have["anneal_lr_steps"] == 0 and want["anneal_lr_steps"]:
+        # a schedule to the run's own --steps is the same schedule as one to that step named explicitly
+        have["anneal_lr_steps"] = _run_steps(ck)
     for key in sorted(want):
         if key not in _IGNORED_IN_MATCH and want[key] != have[key]:
             raise RecipeError(f"{ck}: not a checkpoint of stage {name} of {recipe.path} with seed {seed}: "
