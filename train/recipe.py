@@ -317,8 +317,9 @@ _IGNORED_IN_MATCH = set(fields_where(change="runtime")) | {"guide_policy"}
 
 def _run_steps(ck: Path) -> int:
     """The --steps a checkpoint's run folder was started with (its config.json), 0 if not recorded."""
+    from .cli import CONFIG
     try:
-        return int(json.loads((ck.parent / "config.json").read_text()).get("steps", 0))
+        return int(json.loads((ck.parent / CONFIG).read_text()).get("steps", 0))
     except (OSError, ValueError, TypeError):
         return 0
 
