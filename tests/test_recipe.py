@@ -138,7 +138,12 @@ def test_from_with_init_and_until_run_part_of_the_recipe(smoke_run, tmp_path, ca
     for stage in ("rajs-fork", "pick"):
         assert (out / stage / "policy.pt").read_bytes() == (smoke_run / stage / "policy.pt").read_bytes()
     # the init checkpoint was copied into the recipe folder; --resume (and a later --until) go on from there
+    init_copy = out / "inputs" / json.loads((out / "recipe.json").read_text())["init"]
+    assert init_copy.read_bytes() == (smoke_run / "rajs" / "checkpoint.pt").read_bytes()
+    # once the --from stage has its own checkpoint the copy is no longer needed: a folder without it resumes
+    init_copy.unlink()
     assert train_main(["--resume", str(out), "--until", "cascade", "--no-progress"]) == 0
+    assert not init_copy.exists()
     assert (out / "cascade" / "policy.pt").read_bytes() == (smoke_run / "cascade" / "policy.pt").read_bytes()
     # an --init checkpoint that is not the stage the --from stage forks from is refused before any work
     capsys.readouterr()

@@ -389,9 +389,15 @@ def plan(recipe: Recipe, seed: int, out: Path, from_stage: str | None, until: st
         st = recipe.stage(name)
         if st.kind == "train":
             checkpoints[name] = out / name / ckpt_name()
+    # a train stage that has its own checkpoint already (a resumed recipe) continues from it: the files it
+    # started from (its guide, its fork's or warm start's checkpoint) are no longer needed
+    begun = {n for n in run if recipe.stage(n).kind == "train" and (out / n / ckpt_name()).is_file()}
     pending_refs: list[tuple[str, str, str | FileRef]] = []
     for name in run:
         st = recipe.stage(name)
+        if name in begun:
+            used_init = used_init or (init is not None and name == from_stage)
+            continue
         for key in ("guide", "fork", "init", "source"):
             v = getattr(st, key)
             if v is not None:
@@ -434,7 +440,7 @@ def plan(recipe: Recipe, seed: int, out: Path, from_stage: str | None, until: st
     # a skipped fork source's own guide (the fork inherits it): its reference must resolve as well
     for name in run:
         st = recipe.stage(name)
-        if st.fork and st.fork not in run:
+        if st.fork and st.fork not in run and name not in begun:
             g, owner = _guide_of(recipe, st.fork), _chain_root(recipe, st.fork)
             if isinstance(g, FileRef):
                 outputs[f"{owner}.guide"] = _input(out, recipe, g, f"{recipe.path}: stage {owner}: guide")
