@@ -888,3 +888,41 @@ def test_a_checkpoint_from_before_the_later_plant_parameters_resumes_bit_for_bit
     torch.save({**blob, "arrays": old}, tmp_path / "old.pt")
     a, b = ckpt.load(tmp_path / "new.pt"), ckpt.load(tmp_path / "old.pt")
     assert _drop_time(a.iterate()) == _drop_time(b.iterate())
+
+
+def test_guide_flight_normalizer_covers_the_whole_flight_and_stays_fixed(tmp_path):
+    # the running normalizer fits the states the policy flies (at β = 1 only the last seconds); the
+    # guide-flight normalizer is fitted on whole guide flights before the first iteration and then fixed
+    from sim.core import RocketCore
+    from train.ppo import guide_flight_normalizer
+    cfg = tiny(guide="braking", normalizer="guide_flights", normalizer_flights=8, action_mode="incremental")
+    tr = Trainer(cfg)
+    mean0, var0 = tr.obs_rms.mean.copy(), tr.obs_rms.var.copy()
+    again = guide_flight_normalizer(cfg, tr.plant, None, tr.plant_seed)
+    assert np.array_equal(again.mean, mean0) and np.array_equal(again.var, var0)       # deterministic
+    # Table I's initial states (a fresh core's) normalize within the clip on every observation channel
+    core = RocketCore(tr.plant, 64)
+    core.reset(12345, np.arange(64))
+    obs = core.observation()
+    z = (obs - mean0[:obs.shape[1]]) / tr.obs_rms.std[:obs.shape[1]]
+    assert np.abs(z).max() < cfg.network.obs_clip
+    assert mean0[1] > 200.0          # the altitude's mean is a whole flight's, not the last seconds'
+    # the command channels keep a usable scale even where the guide never moves them (roll)
+    assert (tr.obs_rms.std[13:17] >= 0.1 - 1e-9).all()
+    for _ in range(2):
+        tr.iterate()
+    assert np.array_equal(tr.obs_rms.mean, mean0) and np.array_equal(tr.obs_rms.var, var0)
+    # a checkpoint carries it; the running normalizer, by contrast, moves with the batch
+    ckpt.save(tr, tmp_path / "c.pt")
+    back = ckpt.load(tmp_path / "c.pt")
+    assert np.array_equal(back.obs_rms.mean, mean0)
+    back.iterate()
+    assert np.array_equal(back.obs_rms.mean, mean0)
+    run = Trainer(tiny(guide="braking", action_mode="incremental"))
+    before = run.obs_rms.mean.copy()
+    run.iterate(), run.iterate()
+    assert not np.array_equal(run.obs_rms.mean, before)
+    with pytest.raises(TrainConfigError, match="normalizer"):
+        tiny(guide="none", anneal="none", normalizer="guide_flights")
+    with pytest.raises(TrainConfigError, match="normalizer"):
+        tiny(normalizer="batch")

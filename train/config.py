@@ -35,6 +35,7 @@ ANNEALS = ("none", "success", "ramp")
 KL_MODES = ("early_stop", "early_stop_minibatch", "adaptive_penalty")
 REWARDS = ("terminal", "track")
 HANDOVERS = ("time", "time_to_go")
+NORMALIZERS = ("running", "guide_flights")
 
 
 SECTIONS = ("run", "ppo", "network", "curriculum", "reward", "smoothness", "runtime")
@@ -117,6 +118,14 @@ class NetworkConfig:
     """Give the value network the true wind (asymmetric actor-critic); the policy never sees it."""
     obs_clip: float = _f(10.0, "network", "state")
     """Normalized observations are clipped to ±obs_clip (stored in the policy file)."""
+    normalizer: str = _f("running", "network", "state")
+    """Where the input normalizer's mean and std come from. "running": the running moments of the inputs
+    the policy itself flies, updated every iteration. "guide_flights": the moments of normalizer_flights
+    whole guide flights from Table I starts, fitted before the first iteration and then fixed, so the
+    inputs of the whole flight stay distinct (within ±obs_clip) while a jump start's policy still flies
+    only the last seconds (needs a guide)."""
+    normalizer_flights: int = _f(256, "network", "state")
+    """Guide flights whose inputs fit the normalizer = "guide_flights"."""
     action_mode: str = _f("absolute", "network", "network")
     """"absolute" (the network outputs the command) or "incremental" (it outputs Δa)."""
     action_k: float = _f(0.4, "network", "state")
@@ -278,7 +287,7 @@ class TrainConfig:
         if f.preset not in PRESETS:
             bad("preset", f"must be one of {PRESETS}, got {f.preset!r}")
         for name in ("num_envs", "rollout_steps", "update_epochs", "minibatch_size", "success_window",
-                     "fleet_envs", "snapshots_per_flight",
+                     "fleet_envs", "snapshots_per_flight", "normalizer_flights",
                      "anneal_ramp_steps", "torch_threads", "checkpoint_steps"):
             v = f[name]
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -318,9 +327,12 @@ class TrainConfig:
                                       for h in f.hidden):
             bad("hidden", f"need one or more layer sizes in [1, 4096], got {f.hidden!r}")
         for name, allowed in (("guide", GUIDES), ("anneal", ANNEALS), ("kl_mode", KL_MODES), ("handover", HANDOVERS),
-                              ("kind", REWARDS), ("action_mode", ("absolute", "incremental"))):
+                              ("kind", REWARDS), ("action_mode", ("absolute", "incremental")),
+                              ("normalizer", NORMALIZERS)):
             if f[name] not in allowed:
                 bad(name, f"must be one of {allowed}, got {f[name]!r}")
+        if f.normalizer == "guide_flights" and f.guide == "none":
+            bad("normalizer", "'guide_flights' needs a guide (curriculum.guide is 'none')")
         if f.guide == "policy" and not f.guide_policy:
             bad("guide_policy", "guide = 'policy' needs a guide policy file (--guide FILE)")
         if f.guide != "policy" and f.guide_policy:

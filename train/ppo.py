@@ -209,6 +209,41 @@ def adapt_kl_coef(kl_coef: float, kl: float, target_kl: float) -> float:
     return kl_coef
 
 
+def guide_flight_normalizer(cfg: TrainConfig, plant: PlantConfig, guide_file: Path | None,
+                            plant_seed: int) -> RunningMeanStd:
+    """The moments of the policy's inputs (observation, applied command, features) along
+    cfg.network.normalizer_flights whole guide flights from Table I starts (plant seed `plant_seed`,
+    episode ids above the training core's), every control period of each flight up to its end."""
+    n = cfg.network.normalizer_flights
+    core = RocketCore(plant, n)
+    core.reset(plant_seed, np.arange(2**41, 2**41 + n))
+    guide = make_guide(cfg, plant, guide_file, n)
+    features = FeatureState(cfg.network.features, n, plant.timing.control_period_s)
+    alive = np.ones(n, dtype=bool)
+    acc = RunningMeanStd(np.zeros(0), np.zeros(0), 0.0)
+    while alive.any():
+        obs = core.observation()
+        x = np.concatenate([obs, core.applied], axis=1) if cfg.network.action_mode == "incremental" else obs
+        if features.features:
+            x = np.concatenate([x, features.step(obs).astype(np.float64)], axis=1)
+        b_mean, b_var, b_n = moments(x[alive])
+        if acc.count == 0:
+            acc = RunningMeanStd(b_mean, b_var, float(b_n))
+        else:
+            acc.update_from_moments(b_mean, b_var, b_n)
+        if guide is None:
+            _, _, term, trunc, _ = core.step(np.zeros((n, ACTION_DIM)), use_baseline=np.ones(n, dtype=bool))
+        else:
+            _, _, term, trunc, _ = core.step(guide.act(obs))
+        alive &= ~(term | trunc)
+    if cfg.network.action_mode == "incremental":
+        # a command channel the guide hardly moves (roll) would map the policy's own commands on it to
+        # ±obs_clip: its std is at least a tenth of the command range's half-width
+        cmd = slice(OBS_DIM, OBS_DIM + ACTION_DIM)
+        acc.var[cmd] = np.maximum(acc.var[cmd], 0.1**2)
+    return acc
+
+
 # ---------------------------------------------------------------------------------- trainer
 @dataclass
 class EpisodeLog:
@@ -275,6 +310,8 @@ class Trainer:
                       if self.use_fleet else None)
         self._start_episodes(np.arange(n))
         self.track_ref = BaselineController(self.plant, 1) if cfg.reward.kind == "track" else None
+        if cfg.network.normalizer == "guide_flights":
+            self.obs_rms = guide_flight_normalizer(cfg, self.plant, self.guide_file, self.plant_seed)
 
     # -------------------------------------------------------------------------- inputs
     def _policy_input(self, obs: np.ndarray, commit: bool = True) -> np.ndarray:
@@ -580,7 +617,8 @@ class Trainer:
         """One rollout + update + β step; returns the iteration's metrics (CleanRL names)."""
         t0 = time.perf_counter()
         step0 = self.global_step
-        self.obs_rms.update_from_moments(*self.pending)   # stats of the previous rollout, frozen for this one
+        if self.cfg.network.normalizer == "running":
+            self.obs_rms.update_from_moments(*self.pending)   # stats of the previous rollout, frozen for this one
         buf, log = self.rollout()
         t1 = time.perf_counter()
         stats = self.update(buf)
