@@ -908,7 +908,7 @@ def test_guide_flight_normalizer_covers_the_whole_flight_and_stays_fixed(tmp_pat
     assert np.abs(z).max() < cfg.network.obs_clip
     assert mean0[1] > 200.0          # the altitude's mean is a whole flight's, not the last seconds'
     # the command channels keep a usable scale even where the guide never moves them (roll)
-    assert (tr.obs_rms.std[13:17] >= 0.1 - 1e-9).all()
+    assert (tr.obs_rms.std[13:17] >= 0.5 - 1e-9).all()
     for _ in range(2):
         tr.iterate()
     assert np.array_equal(tr.obs_rms.mean, mean0) and np.array_equal(tr.obs_rms.var, var0)

@@ -237,10 +237,10 @@ def guide_flight_normalizer(cfg: TrainConfig, plant: PlantConfig, guide_file: Pa
             _, _, term, trunc, _ = core.step(guide.act(obs))
         alive &= ~(term | trunc)
     if cfg.network.action_mode == "incremental":
-        # a command channel the guide hardly moves (roll) would map the policy's own commands on it to
-        # ±obs_clip: its std is at least a tenth of the command range's half-width
+        # a command channel the guide hardly moves (roll) would map the policy's own commands on it towards
+        # ±obs_clip: its std is at least half the command range's half-width (U(−1, 1) has 0.58)
         cmd = slice(OBS_DIM, OBS_DIM + ACTION_DIM)
-        acc.var[cmd] = np.maximum(acc.var[cmd], 0.1**2)
+        acc.var[cmd] = np.maximum(acc.var[cmd], 0.5**2)
     return acc
 
 

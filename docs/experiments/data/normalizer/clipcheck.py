@@ -34,7 +34,7 @@ while alive.any():
     _, _, te, tr, _ = core.step(guide.act(o))
     alive &= ~(te | tr)
 X, t = np.concatenate(rows), np.concatenate(times)
-clip = np.abs((X - pol.obs_mean.numpy()) / pol.obs_std.numpy())[:, :13] >= pol.spec.obs_clip
+clip = np.abs((X[:, :13] - pol.obs_mean.numpy()[:13]) / pol.obs_std.numpy()[:13]) >= pol.spec.obs_clip
 print(f"{len(X)} states; any observation channel clipped: {clip.any(1).mean():.3f}")
 for k, name in enumerate(["x", "y", "z", "vx", "vy", "vz"]):
     print(f"  {name}: {clip[:, k].mean():.3f}")
