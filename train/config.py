@@ -123,7 +123,7 @@ class NetworkConfig:
     the policy itself flies, updated every iteration. "guide_flights": the moments of normalizer_flights
     whole guide flights from Table I starts, fitted before the first iteration and then fixed, so the
     inputs of the whole flight stay distinct (within ±obs_clip) while a jump start's policy still flies
-    only the last seconds (needs a guide)."""
+    only the last seconds (needs a guide; the command channels' std is at least 0.5)."""
     normalizer_flights: int = _f(256, "network", "state")
     """Guide flights whose inputs fit the normalizer = "guide_flights"."""
     action_mode: str = _f("absolute", "network", "network")
