@@ -1,7 +1,7 @@
 """Swap a checkpoint's running input normalizer for the guide-flight one, preserving the networks' function
 (experiment 20).
 
-    python docs/experiments/data/normalizer/widen.py SRC_RUN_STAGE OUT_DIR
+    python docs/experiments/data/normalizer/widen.py SRC_RUN_STAGE OUT_DIR [SIGMA]
 
 Reads SRC_RUN_STAGE/checkpoint.pt (a stage trained with network.normalizer = "running"), fits the
 guide-flight normalizer (train.ppo.guide_flight_normalizer: 256 whole guide flights), takes its moments on every channel
@@ -11,8 +11,10 @@ computed on the old one wherever the old one did not clip: with x̂₁ = (x − 
 x̂₁ = (s₂/s₁)·x̂₂ + (m₂ − m₁)/s₁, so W' = W·diag(s₂/s₁) and b' = b + W·(m₂ − m₁)/s₁. The inputs the old
 normalizer clipped (the upper flight) now reach the network unclipped. Adam's moments are cleared (they
 are in the old parametrization's units). Writes OUT_DIR/checkpoint.pt with network.normalizer =
-"guide_flights" and a copy of the source's config.json.
+"guide_flights" and a copy of the source's config.json. SIGMA, if given, also resets the exploration
+noise (the policy's state-independent std) to SIGMA on every action channel.
 """
+import math
 import shutil
 import sys
 from pathlib import Path
@@ -43,6 +45,9 @@ with torch.no_grad():
         lin.bias += w @ shift
         lin.weight[:, :d] = w * scale
 tr.optimizer.state.clear()
+if len(sys.argv) > 3:
+    with torch.no_grad():
+        tr.agent.actor_logstd.fill_(math.log(float(sys.argv[3])))
 tr.cfg, tr.obs_rms = cfg, new
 out.mkdir(parents=True, exist_ok=True)
 ckpt.save(tr, out / "checkpoint.pt")
