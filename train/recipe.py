@@ -391,7 +391,7 @@ def plan(recipe: Recipe, seed: int, out: Path, from_stage: str | None, until: st
             checkpoints[name] = out / name / ckpt_name()
     # a train stage that has its own checkpoint already (a resumed recipe) continues from it: the files it
     # started from (its guide, its fork's or warm start's checkpoint) are no longer needed
-    begun = {n for n in run if recipe.stage(n).kind == "train" and (out / n / ckpt_name()).is_file()}
+    begun = {n for n, ck in checkpoints.items() if ck.is_file()}
     pending_refs: list[tuple[str, str, str | FileRef]] = []
     for name in run:
         st = recipe.stage(name)
