@@ -173,7 +173,7 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
             raise CheckpointError(f"{path}: guide {gfile} has sha256 {sha256(gfile)[:12]}..., the run's guide "
                                   f"had {want[:12]}...")
     try:
-        tr = Trainer(cfg, plant, device=device, base_dir=path.parent)
+        tr = Trainer(cfg, plant, device=device, base_dir=path.parent, fit_normalizer=False)
         tr.provenance = dict(meta.get("provenance", {}))
         tr.agent.load_state_dict(blob["agent"])
         tr.optimizer.load_state_dict(blob["optimizer"])

@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
+from typing import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -209,33 +210,49 @@ def adapt_kl_coef(kl_coef: float, kl: float, target_kl: float) -> float:
     return kl_coef
 
 
-def guide_flight_normalizer(cfg: TrainConfig, plant: PlantConfig, guide_file: Path | None,
-                            plant_seed: int) -> RunningMeanStd:
-    """The moments of the policy's inputs (observation, applied command, features) along
-    cfg.network.normalizer_flights whole guide flights from Table I starts (plant seed `plant_seed`,
-    episode ids above the training core's), every control period of each flight up to its end."""
+def policy_input(obs: np.ndarray, applied: np.ndarray, features: FeatureState, incremental: bool,
+                 commit: bool = True) -> np.ndarray:
+    """[observation, applied command (incremental), feature values]; commit=False leaves the feature state
+    as it is (the value bootstraps look ahead without stepping it)."""
+    x = np.concatenate([obs, applied], axis=1) if incremental else obs
+    if features.features:
+        x = np.concatenate([x, features.step(obs, commit).astype(np.float64)], axis=1)
+    return x
+
+
+def guide_flight_inputs(cfg: TrainConfig, plant: PlantConfig, guide_file: Path | None,
+                        plant_seed: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """The policy's inputs along cfg.network.normalizer_flights whole guide flights from Table I starts (plant
+    seed `plant_seed`, episode ids above the training core's): per control period, the inputs of the flights
+    still flying and their flight times (s), up to the end of the last flight."""
     n = cfg.network.normalizer_flights
     core = RocketCore(plant, n)
     core.reset(plant_seed, np.arange(2**41, 2**41 + n))
     guide = make_guide(cfg, plant, guide_file, n)
     features = FeatureState(cfg.network.features, n, plant.timing.control_period_s)
+    incremental = cfg.network.action_mode == "incremental"
     alive = np.ones(n, dtype=bool)
-    acc = RunningMeanStd(np.zeros(0), np.zeros(0), 0.0)
     while alive.any():
         obs = core.observation()
-        x = np.concatenate([obs, core.applied], axis=1) if cfg.network.action_mode == "incremental" else obs
-        if features.features:
-            x = np.concatenate([x, features.step(obs).astype(np.float64)], axis=1)
-        b_mean, b_var, b_n = moments(x[alive])
-        if acc.count == 0:
-            acc = RunningMeanStd(b_mean, b_var, float(b_n))
-        else:
-            acc.update_from_moments(b_mean, b_var, b_n)
+        yield policy_input(obs, core.applied, features, incremental)[alive], core.time_s[alive]
         if guide is None:
             _, _, term, trunc, _ = core.step(np.zeros((n, ACTION_DIM)), use_baseline=np.ones(n, dtype=bool))
         else:
             _, _, term, trunc, _ = core.step(guide.act(obs))
         alive &= ~(term | trunc)
+
+
+def guide_flight_normalizer(cfg: TrainConfig, plant: PlantConfig, guide_file: Path | None,
+                            plant_seed: int) -> RunningMeanStd:
+    """The moments of the policy's inputs (observation, applied command, features) along the whole guide
+    flights of guide_flight_inputs, every control period of each flight up to its end."""
+    acc = RunningMeanStd(np.zeros(0), np.zeros(0), 0.0)
+    for x, _ in guide_flight_inputs(cfg, plant, guide_file, plant_seed):
+        b_mean, b_var, b_n = moments(x)
+        if acc.count == 0:
+            acc = RunningMeanStd(b_mean, b_var, float(b_n))
+        else:
+            acc.update_from_moments(b_mean, b_var, b_n)
     if cfg.network.action_mode == "incremental":
         # a command channel the guide hardly moves (roll) would map the policy's own commands on it towards
         # ±obs_clip: its std is at least half the command range's half-width (U(−1, 1) has 0.58)
@@ -262,9 +279,10 @@ class Trainer:
     """Holds the plant, the agent and every piece of state a checkpoint must restore."""
 
     def __init__(self, cfg: TrainConfig, plant: PlantConfig | None = None, device: str = "cpu",
-                 base_dir: str | Path | None = None) -> None:
+                 base_dir: str | Path | None = None, fit_normalizer: bool = True) -> None:
         """base_dir: the folder a relative cfg.curriculum.guide_policy is read from (the run folder); default: the
-        working directory."""
+        working directory. fit_normalizer=False skips fitting the guide-flight normalizer (a checkpoint
+        being restored brings its own)."""
         self.cfg = cfg
         self.guide_file = guide_path(cfg, base_dir)
         self.provenance: dict = {}        # recipe, stage, seed and the guide's and init's sha256 (recorded)
@@ -310,17 +328,13 @@ class Trainer:
                       if self.use_fleet else None)
         self._start_episodes(np.arange(n))
         self.track_ref = BaselineController(self.plant, 1) if cfg.reward.kind == "track" else None
-        if cfg.network.normalizer == "guide_flights":
+        if cfg.network.normalizer == "guide_flights" and fit_normalizer:
             self.obs_rms = guide_flight_normalizer(cfg, self.plant, self.guide_file, self.plant_seed)
 
     # -------------------------------------------------------------------------- inputs
     def _policy_input(self, obs: np.ndarray, commit: bool = True) -> np.ndarray:
-        """[observation, applied command (incremental), feature values]; commit=False leaves the feature
-        state as it is (the value bootstraps look ahead without stepping it)."""
-        x = np.concatenate([obs, self.core.applied], axis=1) if self.incremental else obs
-        if self.features.features:
-            x = np.concatenate([x, self.features.step(obs, commit).astype(np.float64)], axis=1)
-        return x
+        """The training core's policy inputs (policy_input) for its observations obs."""
+        return policy_input(obs, self.core.applied, self.features, self.incremental, commit)
 
     def _normalize(self, x: np.ndarray) -> np.ndarray:
         return np.clip((x - self.obs_rms.mean) / self.obs_rms.std, -self.cfg.network.obs_clip, self.cfg.network.obs_clip)

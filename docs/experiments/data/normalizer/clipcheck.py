@@ -11,28 +11,14 @@ import sys
 
 import numpy as np
 
-from sim.core import RocketCore
 from train import policy as pf
 from train import recipe as R
-from train.curriculum import make_guide
-from train.features import FeatureState
-from train.ppo import TRAIN_SEED_OFFSET
+from train.ppo import TRAIN_SEED_OFFSET, guide_flight_inputs
 
 pol = pf.load(sys.argv[1])
 cfg = R.config(R.load(sys.argv[2] if len(sys.argv) > 2 else "recipes/ppo-rajs-braking.toml"), "rajs", 0)
-plant, n = cfg.training_plant(), 256
-core = RocketCore(plant, n)
-core.reset(TRAIN_SEED_OFFSET, np.arange(2**41, 2**41 + n))
-guide = make_guide(cfg, plant, None, n)
-feats = FeatureState(cfg.network.features, n, plant.timing.control_period_s)
-alive, rows, times = np.ones(n, bool), [], []
-while alive.any():
-    o = core.observation()
-    x = np.concatenate([o, core.applied, feats.step(o).astype(float)], 1)
-    rows.append(x[alive])
-    times.append(core.time_s[alive])
-    _, _, te, tr, _ = core.step(guide.act(o))
-    alive &= ~(te | tr)
+rows, times = zip(*guide_flight_inputs(cfg.replace(normalizer_flights=256), cfg.training_plant(), None,
+                                       TRAIN_SEED_OFFSET))
 X, t = np.concatenate(rows), np.concatenate(times)
 clip = np.abs((X[:, :13] - pol.obs_mean.numpy()[:13]) / pol.obs_std.numpy()[:13]) >= pol.spec.obs_clip
 print(f"{len(X)} states; any observation channel clipped: {clip.any(1).mean():.3f}")
