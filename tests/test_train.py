@@ -926,3 +926,53 @@ def test_guide_flight_normalizer_covers_the_whole_flight_and_stays_fixed(tmp_pat
         tiny(guide="none", anneal="none", normalizer="guide_flights")
     with pytest.raises(TrainConfigError, match="normalizer"):
         tiny(normalizer="batch")
+
+
+def test_tracking_normalizer_follows_the_inputs_and_keeps_the_networks_function(tmp_path):
+    # normalizer = "tracking": the moments cover a sliding window, and each change rewrites the first layers
+    # so that actor and critic compute the same function of the raw input wherever nothing clips
+    from train.ppo import refit_first_layer
+    cfg = tiny(normalizer="tracking", normalizer_window_steps=1000, action_mode="incremental")
+    tr = Trainer(cfg)
+    tr.iterate()                      # the first merge only fits (placeholder moments before it)
+    tr.iterate()
+    d = tr.obs_dim
+    rng = np.random.default_rng(3)
+    x = tr.obs_rms.mean + rng.standard_normal((256, d)) * tr.obs_rms.std       # raw inputs, within the clip
+    extra = rng.standard_normal((256, tr.critic_extra))
+
+    def outputs(t):
+        xn = torch.as_tensor((x - t.obs_rms.mean) / t.obs_rms.std, dtype=torch.float32)
+        with torch.no_grad():
+            return t.agent.actor_mean(xn), t.agent.critic(torch.cat([xn, torch.as_tensor(extra, dtype=torch.float32)], 1))
+
+    a0, v0 = outputs(tr)
+    m0, s0 = tr.obs_rms.mean.copy(), tr.obs_rms.std.copy()
+    # a wider, shifted batch (as when a curriculum reaches further up the flight), larger than the window
+    tr.pending = (m0 + 0.5 * s0, (1.7 * s0) ** 2, 2000)
+    tr._track_normalizer()
+    np.testing.assert_allclose(tr.obs_rms.mean, m0 + 0.5 * s0)            # the old moments are forgotten
+    np.testing.assert_allclose(tr.obs_rms.std, 1.7 * s0, rtol=1e-6)
+    a1, v1 = outputs(tr)
+    assert (x - tr.obs_rms.mean).__abs__().max() > 0                       # the normalized inputs did change
+    torch.testing.assert_close(a1, a0, atol=2e-5, rtol=1e-4)
+    torch.testing.assert_close(v1, v0, atol=2e-5, rtol=1e-4)
+    # within the window, the old moments keep their weight: a batch of half the window moves the mean halfway
+    tr.pending = (tr.obs_rms.mean + 2.0, tr.obs_rms.var, 500)
+    m1 = tr.obs_rms.mean.copy()
+    tr._track_normalizer()
+    np.testing.assert_allclose(tr.obs_rms.mean, m1 + 1.0)
+    # Adam's moments follow the columns into the new parametrization
+    lin = torch.nn.Linear(3, 2)
+    state = {lin.weight: {"exp_avg": torch.ones(2, 3), "exp_avg_sq": torch.ones(2, 3)}}
+    old = RunningMeanStd(np.zeros(2), np.ones(2), 10.0)
+    refit_first_layer(lin, 2, old, np.zeros(2), np.array([2.0, 4.0]), state)
+    torch.testing.assert_close(state[lin.weight]["exp_avg"], torch.tensor([[0.5, 0.25, 1.0]] * 2))
+    torch.testing.assert_close(state[lin.weight]["exp_avg_sq"], torch.tensor([[0.25, 0.0625, 1.0]] * 2))
+    # a checkpoint carries the state, and a resumed run goes on tracking
+    ckpt.save(tr, tmp_path / "c.pt")
+    back = ckpt.load(tmp_path / "c.pt")
+    np.testing.assert_array_equal(back.obs_rms.mean, tr.obs_rms.mean)
+    assert back.obs_rms.count == tr.obs_rms.count
+    with pytest.raises(TrainConfigError, match="normalizer_window_steps"):
+        tiny(normalizer="tracking", normalizer_window_steps=0)

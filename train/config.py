@@ -35,7 +35,7 @@ ANNEALS = ("none", "success", "ramp")
 KL_MODES = ("early_stop", "early_stop_minibatch", "adaptive_penalty")
 REWARDS = ("terminal", "track")
 HANDOVERS = ("time", "time_to_go")
-NORMALIZERS = ("running", "guide_flights")
+NORMALIZERS = ("running", "guide_flights", "tracking")
 
 
 SECTIONS = ("run", "ppo", "network", "curriculum", "reward", "smoothness", "runtime")
@@ -120,12 +120,19 @@ class NetworkConfig:
     """Normalized observations are clipped to ±obs_clip (stored in the policy file)."""
     normalizer: str = _f("running", "network", "state")
     """Where the input normalizer's mean and std come from. "running": the running moments of the inputs
-    the policy itself flies, updated every iteration. "guide_flights": the moments of normalizer_flights
+    the policy itself flies, updated every iteration. "tracking": the same moments over a sliding window
+    (normalizer_window_steps), the networks' first layers compensated at each update. "guide_flights": the moments of normalizer_flights
     whole guide flights from Table I starts, fitted before the first iteration and then fixed, so the
     inputs of the whole flight stay distinct (within ±obs_clip) while a jump start's policy still flies
     only the last seconds (needs a guide; the command channels' std is at least 0.5)."""
     normalizer_flights: int = _f(256, "network", "state")
     """Guide flights whose inputs fit the normalizer = "guide_flights"."""
+    normalizer_window_steps: int = _f(5_000_000, "network", "state")
+    """With normalizer = "tracking": the moments follow about the last normalizer_window_steps policy inputs
+    (the older ones are forgotten), and each time they change, the first layer of the actor and of the
+    critic is rewritten so that both compute the same function of the raw input as before wherever neither
+    normalizer clips: the scale follows a reverse curriculum's growing states without shifting what the
+    networks had learned under it."""
     action_mode: str = _f("absolute", "network", "network")
     """"absolute" (the network outputs the command) or "incremental" (it outputs Δa)."""
     action_k: float = _f(0.4, "network", "state")
@@ -287,7 +294,7 @@ class TrainConfig:
         if f.preset not in PRESETS:
             bad("preset", f"must be one of {PRESETS}, got {f.preset!r}")
         for name in ("num_envs", "rollout_steps", "update_epochs", "minibatch_size", "success_window",
-                     "fleet_envs", "snapshots_per_flight", "normalizer_flights",
+                     "fleet_envs", "snapshots_per_flight", "normalizer_flights", "normalizer_window_steps",
                      "anneal_ramp_steps", "torch_threads", "checkpoint_steps"):
             v = f[name]
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:

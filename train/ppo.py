@@ -102,6 +102,11 @@ def gaussian_kl(mean0: torch.Tensor, logstd0: torch.Tensor, mean1: torch.Tensor,
 
 
 # ----------------------------------------------------------------------- observation normalizer
+TRACKING_VAR_FLOOR = 1e-6
+"""Least variance of a "tracking" normalizer channel, so that a channel first seen (nearly) constant cannot
+scale its first-layer column by orders of magnitude when it starts to vary."""
+
+
 def moments(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     """(mean, variance, count) over the rows of x: all a RunningMeanStd needs of a batch."""
     if x.shape[0] == 0:
@@ -124,10 +129,13 @@ class RunningMeanStd:
     def update(self, x: np.ndarray) -> None:
         self.update_from_moments(*moments(x))
 
-    def update_from_moments(self, b_mean: np.ndarray, b_var: np.ndarray, b_n: int) -> None:
-        """Merge a batch given by its mean, variance and size (what update(x) merges)."""
+    def update_from_moments(self, b_mean: np.ndarray, b_var: np.ndarray, b_n: int, window: int | None = None) -> None:
+        """Merge a batch given by its mean, variance and size (what update(x) merges). window: weigh the old
+        moments as at most window − b_n samples, so that they cover about the last `window` samples."""
         if b_n == 0:
             return
+        if window is not None:
+            self.count = min(self.count, max(window - b_n, 0))
         delta, tot = b_mean - self.mean, self.count + b_n
         m2 = self.var * self.count + b_var * b_n + delta**2 * self.count * b_n / tot
         self.mean, self.var, self.count = self.mean + delta * b_n / tot, m2 / tot, tot
@@ -135,6 +143,24 @@ class RunningMeanStd:
     @property
     def std(self) -> np.ndarray:
         return np.sqrt(self.var + 1e-8)
+
+
+def refit_first_layer(lin: nn.Linear, cols: int, old: RunningMeanStd, new_mean: np.ndarray, new_std: np.ndarray,
+                      adam_state: dict | None = None) -> None:
+    """Rewrite lin (whose first `cols` inputs are normalized observations) so that it computes on
+    x̂₂ = (x − m₂)/s₂ what it computed on x̂₁ = (x − m₁)/s₁: x̂₁ = r·x̂₂ + (m₂ − m₁)/s₁ with r = s₂/s₁, so
+    W' = W·diag(r) and b' = b + W·(m₂ − m₁)/s₁ (exact wherever neither normalizer clips). Adam's moments of
+    those columns are carried into the new parametrization (∂L/∂W' = ∂L/∂W · diag(1/r))."""
+    r = torch.as_tensor(new_std / old.std, dtype=torch.float32)
+    shift = torch.as_tensor((new_mean - old.mean) / old.std, dtype=torch.float32)
+    with torch.no_grad():
+        w = lin.weight[:, :cols].clone()
+        lin.bias += w @ shift
+        lin.weight[:, :cols] = w * r
+        st = (adam_state or {}).get(lin.weight)
+        if st and "exp_avg" in st:
+            st["exp_avg"][:, :cols] /= r
+            st["exp_avg_sq"][:, :cols] /= r * r
 
 
 # ----------------------------------------------------------------------------------- GAE
@@ -624,6 +650,18 @@ class Trainer:
         })
         return stats
 
+    def _track_normalizer(self) -> None:
+        """normalizer = "tracking": merge the last rollout's moments over the sliding window and rewrite the
+        first layers so that the actor and critic keep their function (refit_first_layer). The first merge,
+        over the placeholder (0, 1) moments, only fits: there is no learned scale to keep yet."""
+        old = RunningMeanStd(self.obs_rms.mean.copy(), self.obs_rms.var.copy(), self.obs_rms.count)
+        self.obs_rms.update_from_moments(*self.pending, window=self.cfg.network.normalizer_window_steps)
+        self.obs_rms.var = np.maximum(self.obs_rms.var, TRACKING_VAR_FLOOR)
+        if old.count < 1 or self.pending[2] == 0:
+            return
+        for net in (self.agent.actor_mean, self.agent.critic):
+            refit_first_layer(net[0], self.obs_dim, old, self.obs_rms.mean, self.obs_rms.std, self.optimizer.state)
+
     # ----------------------------------------------------------------------- iteration
     total_steps = 0          # the run's --steps (for anneal_lr); set by the caller
 
@@ -633,6 +671,8 @@ class Trainer:
         step0 = self.global_step
         if self.cfg.network.normalizer == "running":
             self.obs_rms.update_from_moments(*self.pending)   # stats of the previous rollout, frozen for this one
+        elif self.cfg.network.normalizer == "tracking":
+            self._track_normalizer()
         buf, log = self.rollout()
         t1 = time.perf_counter()
         stats = self.update(buf)
