@@ -215,6 +215,7 @@ class WindConfig:
     speed_max_mps: float = 15.0
     enabled: bool = True
     shear: bool = False                   # MIL-F-8785C log law (optional, off by default)
+    shear_share: float = 0.0              # with shear off: the share of episodes (drawn per episode) that fly it
     shear_ref_height_m: float = 6.096     # 20 ft
     shear_roughness_m: float = 0.04572    # 0.15 ft
     turbulence: bool = False              # Dryden, low altitude (optional, off by default)
@@ -228,6 +229,9 @@ class WindConfig:
         _require(self.shear_ref_height_m > self.shear_roughness_m > 0, "wind.shear_roughness_m",
                  "need 0 < roughness < reference height")
         _require(self.turbulence_sigma_ratio >= 0, "wind.turbulence_sigma_ratio", "must be >= 0")
+        _require(0.0 <= self.shear_share <= 1.0, "wind.shear_share", f"must lie in [0, 1], got {self.shear_share}")
+        _require(not (self.shear and self.shear_share > 0), "wind.shear_share",
+                 "must be 0 when wind.shear is on (every episode already flies the shear)")
 
 
 @dataclass(frozen=True)

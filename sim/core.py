@@ -32,7 +32,7 @@ _STREAMS = {"x": 1, "y": 2, "z": 3, "vx": 4, "vy": 5, "vz": 6, "pitch": 7, "yaw"
             "pitch_rate": 10, "yaw_rate": 11, "roll_rate": 12, "mass": 13, "wind_speed": 14,
             "wind_heading": 15, "thrust": 16, "isp": 17, "drag": 18, "cp": 19, "mass_dispersion": 21,
             "inertia": 22, "cg": 23, "normal": 24, "engine_lag": 25, "servo_lag": 26, "misalignment": 27,
-            "gimbal_gain": 29, "latency": 80,
+            "gimbal_gain": 29, "latency": 80, "shear": 81,
             "turb": 30, "noise": 40, "bias": 60}
 N_STATE = 14
 _DEG = math.pi / 180.0
@@ -58,6 +58,7 @@ class _Params:
     sensor_bias: np.ndarray               # (N, 13): added to the readings of running episodes
     gimbal_gain: np.ndarray
     latency_substeps: np.ndarray          # integer-valued: substeps of each period the previous command acts
+    shear_on: np.ndarray                  # 1.0 where the episode flies the log-law shear (wind.shear_share)
 
     @classmethod
     def nominal(cls, n: int) -> "_Params":
@@ -69,7 +70,7 @@ class _Params:
 
 _PARAMS = ("thrust_scale", "isp_scale", "drag_scale", "cp_offset_m", "wind_x_mps", "wind_z_mps", "inertia_scale",
            "cg_offset_m", "normal_scale", "engine_lag_scale", "servo_lag_scale", "misalignment_rad", "sensor_bias",
-           "gimbal_gain", "latency_substeps")
+           "gimbal_gain", "latency_substeps", "shear_on")
 
 
 LATER_PARAMETERS = tuple(_PARAMS[6:])
@@ -273,6 +274,8 @@ class RocketCore:
                 [gauss(s["misalignment"]), gauss(s["misalignment"] + 1)], axis=1)
         if on["gimbal_gain_rel"]:
             p.gimbal_gain[idx] = 1.0 + d.gimbal_gain_rel * gauss(s["gimbal_gain"])
+        if self.config.wind.shear_share > 0:
+            p.shear_on[idx] = (uniform(s["shear"]) < self.config.wind.shear_share).astype(np.float64)
         if self._latency_dispersed:
             # U(0, max) in whole substeps: floor(u·(k_max + 1)) is uniform on 0..k_max
             k_max = int(math.floor(d.latency_max_s / self.dt + 1e-9))
@@ -590,9 +593,11 @@ class RocketCore:
     def _wind_at(self, altitude_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         w = self.config.wind
         wx, wz = self.p.wind_x_mps, self.p.wind_z_mps
-        if w.shear:
+        if w.shear or w.shear_share > 0:
             h = np.clip(altitude_m, w.shear_roughness_m * 1.01, 304.8)   # log law valid to 1000 ft
             f = np.log(h / w.shear_roughness_m) / math.log(w.shear_ref_height_m / w.shear_roughness_m)
+            if not w.shear:                   # only the episodes drawn to fly it (wind.shear_share)
+                f = np.where(self.p.shear_on > 0, f, 1.0)
             wx, wz = wx * f, wz * f
         if w.turbulence:
             return wx + self.turb[0], self.turb[1], wz + self.turb[2]

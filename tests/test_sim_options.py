@@ -37,3 +37,32 @@ def test_options_are_off_by_default():
     assert not (cfg.wind.turbulence or cfg.wind.shear or cfg.dispersion.sensor_noise
                 or cfg.dispersion.computation_delay or cfg.termination.early_termination)
     assert cfg.dispersion.thrust_rel == cfg.dispersion.isp_rel == cfg.dispersion.drag_rel == 0.0
+
+
+def test_shear_share_flies_the_shear_in_the_drawn_episodes_only():
+    # wind.shear_share: each episode draws whether it flies the log-law shear; the ones that do fly exactly
+    # what a plant with wind.shear flies, the others exactly the plant without it
+    n, seed = 24, 8
+    share = PlantConfig().replace(wind={"shear_share": 0.5})
+    a = run_episodes(share, baseline_factory, n, seed=seed)
+    b = run_episodes(share, baseline_factory, n, seed=seed)
+    np.testing.assert_array_equal(a["terminal_obs"], b["terminal_obs"])           # deterministic
+    sheared = run_episodes(PlantConfig().replace(wind={"shear": True}), baseline_factory, n, seed=seed)
+    calm = run_episodes(PlantConfig(), baseline_factory, n, seed=seed)
+    from sim.core import RocketCore
+    core = RocketCore(share, n)
+    core.reset(seed, np.arange(n))
+    on = core.p.shear_on > 0
+    assert 0 < on.sum() < n                                                         # both kinds drawn
+    np.testing.assert_array_equal(a["terminal_obs"][on], sheared["terminal_obs"][on])
+    np.testing.assert_array_equal(a["terminal_obs"][~on], calm["terminal_obs"][~on])
+    assert not np.allclose(sheared["terminal_obs"][on], calm["terminal_obs"][on])
+    # a snapshot from before the field existed restores as "no shear"
+    snap = core.snapshot(np.arange(n))
+    del snap["p.shear_on"]
+    core.restore(np.arange(n), snap)
+    assert not core.p.shear_on.any()
+    with pytest.raises(ValueError, match="wind.shear_share"):
+        PlantConfig().replace(wind={"shear_share": 1.5})
+    with pytest.raises(ValueError, match="wind.shear_share"):
+        PlantConfig().replace(wind={"shear": True, "shear_share": 0.5})
