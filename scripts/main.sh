@@ -85,8 +85,9 @@ PPO-RAJS-S: a cascade (PPO-RAJS with the PID guide; PPO-RAJS-S generation 1 with
   (python -m train.average): 95.9 % of 10,000 held-out starts (paper 97.4 %) at mean F2 0.46x
   PPO-RAJS's, p99 touchdown speed 0.79 m/s; what still fails is the strongest wind (about 88 % at
   12.5-15 m/s) and the largest offsets (generation 4's best single checkpoint,
-  policies/ppo-rajs-s-gen4.pt: 94.3 % at F2 0.43x). One command remakes it:
-  rajs-train --recipe recipes/ppo-rajs-s.toml --seed 0 --out RUN (docs/training.md, "Reproduce a result").
+  policies/ppo-rajs-s-gen4.pt: 94.3 % at F2 0.43x). One command reruns it:
+  rajs-train --recipe recipes/ppo-rajs-s.toml --seed 0 --out RUN (docs/training.md, "Reproduce a result");
+  reruns are not bit-identical across machines: its last stage rerun twice gave 96.7 % and 95.4 %.
 PPO-RAJS: the cascade's first stage and guide (about 30 %).
 Files: statistics runs/baseline.json, runs/baseline_no_wind.json, runs/baseline_ff.json, runs/ppo_rajs.json, runs/ppo_rajs_s.json,
   runs/c_loop.json, runs/pil_loop.json, runs/golden_loop.json;
