@@ -7,8 +7,8 @@ Reads SRC_RUN_STAGE/checkpoint.pt (a stage trained with network.normalizer = "ru
 guide-flight normalizer (train.ppo.guide_flight_normalizer: 256 whole guide flights), takes its moments on every channel
 where they are wider than the old ones, and rewrites the
 first layer of the actor and of the critic so that each computes on the new normalized input what it
-computed on the old one wherever the old one did not clip: with x̂₁ = (x − m₁)/s₁ and x̂₂ = (x − m₂)/s₂,
-x̂₁ = (s₂/s₁)·x̂₂ + (m₂ − m₁)/s₁, so W' = W·diag(s₂/s₁) and b' = b + W·(m₂ − m₁)/s₁. The inputs the old
+computed on the old one wherever the old one did not clip (train.ppo.refit_first_layer, the rewrite the
+"tracking" normalizer makes at every update: W' = W·diag(s₂/s₁), b' = b + W·(m₂ − m₁)/s₁). The inputs the old
 normalizer clipped (the upper flight) now reach the network unclipped. Adam's moments are cleared (they
 are in the old parametrization's units). Writes OUT_DIR/checkpoint.pt with network.normalizer =
 "guide_flights" and a copy of the source's config.json. SIGMA, if given, also resets the exploration
@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from train import checkpoint as ckpt
-from train.ppo import guide_flight_normalizer
+from train.ppo import guide_flight_normalizer, refit_first_layer
 
 src, out = Path(sys.argv[1]), Path(sys.argv[2])
 tr = ckpt.load(src / "checkpoint.pt")
@@ -35,15 +35,8 @@ fit = guide_flight_normalizer(cfg, tr.plant, tr.guide_file, tr.plant_seed)
 wider = fit.std > old.std
 new = type(old)(np.where(wider, fit.mean, old.mean), np.where(wider, fit.var, old.var), fit.count)
 s1, s2 = old.std, new.std
-scale = torch.as_tensor(s2 / s1, dtype=torch.float32)
-shift = torch.as_tensor((new.mean - old.mean) / s1, dtype=torch.float32)
-d = tr.obs_dim
-with torch.no_grad():
-    for net in (tr.agent.actor_mean, tr.agent.critic):
-        lin = net[0]
-        w = lin.weight[:, :d].clone()
-        lin.bias += w @ shift
-        lin.weight[:, :d] = w * scale
+for net in (tr.agent.actor_mean, tr.agent.critic):
+    refit_first_layer(net[0], tr.obs_dim, old, new.mean, new.std)
 tr.optimizer.state.clear()
 if len(sys.argv) > 3:
     with torch.no_grad():
