@@ -318,6 +318,8 @@ def _golden_graph(path: str, mtime_ns: int):
     from export import graph as G, onnx_export
     from train import policy as pf
     policy = pf.load(path)
+    if policy.spec.action_mode.residual:
+        raise LoopError(f"golden:{path}: a residual policy has no golden reference yet (its guide has no C)")
     return G.read_model(onnx_export.to_onnx(policy, dynamo=False)), policy.spec
 
 

@@ -110,6 +110,31 @@ class BaselineController:
         self.last_action[idx] = np.array([0.0, 0.0, 0.0, -1.0])
         self.stage2[idx] = False
 
+    STATE = ("int_vy", "int_vx", "int_vz", "tilt_x", "tilt_z", "mass_kg", "last_action", "stage2")
+    """The per-environment arrays: everything the next command depends on besides the observation."""
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Copies of the per-environment state arrays (STATE), e.g. for a checkpoint."""
+        return {k: getattr(self, k).copy() for k in self.STATE}
+
+    def set_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore what state() returned (the arrays' first dimension becomes the number of environments)."""
+        for k in self.STATE:
+            setattr(self, k, np.array(state[k], dtype=getattr(self, k).dtype))
+        self.num_envs = int(self.mass_kg.shape[0])
+
+    def compact(self, keep: np.ndarray) -> None:
+        """Keep only the environments `keep` (indices, in that order)."""
+        self.set_state({k: v[keep] for k, v in self.state().items()})
+
+    def peek(self, obs: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
+        """act(obs) without advancing the state: the command it would give now."""
+        saved = self.state()
+        try:
+            return self.act(obs, wind)
+        finally:
+            self.set_state(saved)
+
     def vy_reference(self, y_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(vy_ref m/s, planned deceleration m/s²) of the descent profile at altitude y.
 

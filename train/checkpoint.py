@@ -33,6 +33,8 @@ def _array_holders(tr: Trainer) -> dict[str, object]:
     holders = {"core": tr.core, "core.p": tr.core.p, "core.baseline": tr.core.baseline}
     if tr.guide is not None:
         holders["guide"] = tr.guide
+    if tr.res_guide is not None:                 # a residual policy's inner guide
+        holders["res_guide"] = tr.res_guide
     if tr.fleet is not None:
         holders.update({"fleet": tr.fleet, "fleet.core": tr.fleet.core, "fleet.core.p": tr.fleet.core.p,
                         "fleet.core.baseline": tr.fleet.core.baseline})

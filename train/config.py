@@ -104,6 +104,10 @@ class PPOConfig:
     """Value-loss weight."""
     max_grad_norm: float = _f(0.5, "ppo", "fork")
     """Global gradient-norm clip."""
+    critic_warmup_steps: int = _f(0, "ppo", "fork")
+    """For the first critic_warmup_steps plant steps only the value network learns (the policy loss is left
+    out of the update): a policy that starts competent (a residual policy starts as its guide) is not moved
+    by the advantages of an untrained critic."""
 
 
 @dataclass(frozen=True)
@@ -134,9 +138,13 @@ class NetworkConfig:
     normalizer clips: the scale follows a reverse curriculum's growing states without shifting what the
     networks had learned under it."""
     action_mode: str = _f("absolute", "network", "network")
-    """"absolute" (the network outputs the command) or "incremental" (it outputs Δa)."""
+    """"absolute" (the network outputs the command), "incremental" (it outputs Δa and sees the applied
+    command) or "residual" (the braking-aware guide, wind unobserved, flies inside the policy and the
+    network adds a correction k·y to its command g, seeing g; with curriculum.guide = "none" every episode
+    is a whole flight, with "braking" the jump start hands the guide's flight, its state included, to the
+    guide inside the policy)."""
     action_k: float = _f(0.4, "network", "state")
-    """k of the incremental update a' = clip(a + k·Δa, −1, 1)."""
+    """k of the incremental update a' = clip(a + k·Δa, −1, 1), or of the residual command clip(g + k·y, −1, 1)."""
     features: tuple[str, ...] = _f((), "network", "network")
     """Input features the policy's step function computes and appends to the network input
     (train/features.py: "position_integral", "disturbance_estimate"); () for none."""
@@ -334,10 +342,17 @@ class TrainConfig:
                                       for h in f.hidden):
             bad("hidden", f"need one or more layer sizes in [1, 4096], got {f.hidden!r}")
         for name, allowed in (("guide", GUIDES), ("anneal", ANNEALS), ("kl_mode", KL_MODES), ("handover", HANDOVERS),
-                              ("kind", REWARDS), ("action_mode", ("absolute", "incremental")),
+                              ("kind", REWARDS), ("action_mode", ("absolute", "incremental", "residual")),
                               ("normalizer", NORMALIZERS)):
             if f[name] not in allowed:
                 bad(name, f"must be one of {allowed}, got {f[name]!r}")
+        if f.action_mode == "residual" and (f.guide not in ("none", "braking")
+                                            or (f.guide == "braking" and not f.guide_fleet)):
+            bad("action_mode", "'residual' flies the braking guide inside the policy: needs curriculum.guide = "
+                f"'none', or 'braking' with guide_fleet (the inner guide takes over the fleet guide's state), "
+                f"got {f.guide!r}{'' if f.guide_fleet else ' without guide_fleet'}")
+        if isinstance(f.critic_warmup_steps, bool) or not isinstance(f.critic_warmup_steps, int) or f.critic_warmup_steps < 0:
+            bad("critic_warmup_steps", f"must be a non-negative integer, got {f.critic_warmup_steps!r}")
         if f.normalizer == "guide_flights" and f.guide == "none":
             bad("normalizer", "'guide_flights' needs a guide (curriculum.guide is 'none')")
         if f.guide == "policy" and not f.guide_policy:

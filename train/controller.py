@@ -6,8 +6,10 @@ command, outputs Δa, and the command becomes clip(a + k·Δa, −1, 1), as the 
 Like the C, the controller keeps its own command state: reset() sets it to the policy's reset action,
 handover() to the command a guide left (or the reset action, as the policy file says), and nothing the
 plant reports replaces it (under a computation delay the plant applies an older command than the one the
-controller sent, and the C never sees that). The network runs in float32 torch (the C is checked against
-its own golden reference elsewhere).
+controller sent, and the C never sees that). Residual mode: the braking-aware guide (sim/guide.py, wind
+unobserved) flies inside the controller with its own state, the network sees its command g and the command
+becomes clip(g + k·y, −1, 1). The network runs in float32 torch (the C is checked against its own golden
+reference elsewhere).
 """
 
 from __future__ import annotations
@@ -42,21 +44,28 @@ class PolicyController:
         self.module = policy.module().eval()
         am = policy.spec.action_mode
         self.incremental = am.incremental
+        self.command_input = am.command_input          # the network sees a command (applied, or the guide's)
         self.k = float(am.k)
         self.reset_action = np.asarray(am.reset_action, dtype=np.float64)
         self.applied = np.tile(self.reset_action, (num_envs, 1))
         self.features = FeatureState(policy.spec.features, num_envs, _control_period_s(policy.spec))
+        self.guide = residual_guide(policy.spec, num_envs) if am.residual else None
 
     def reset(self, env_indices: np.ndarray | None = None) -> None:
         idx = slice(None) if env_indices is None else env_indices
         self.applied[idx] = self.reset_action
         self.features.reset(env_indices)
+        if self.guide is not None:
+            self.guide.reset(env_indices)
 
     def handover(self, env_indices: np.ndarray | None, command: np.ndarray) -> None:
         """A guide-to-policy handover in env_indices: the command state becomes the guide's last command
         (clipped to [−1, 1]) for handover = "guide_command", the reset action for "reset_action"."""
         idx = slice(None) if env_indices is None else env_indices
         self.features.reset(env_indices)
+        if self.guide is not None:           # the inner guide starts afresh from the command it is given
+            self.guide.reset(env_indices)
+            self.guide.handover(env_indices, command)
         if self.policy.spec.action_mode.handover == "guide_command":
             self.applied[idx] = np.clip(np.asarray(command, dtype=np.float64), -1.0, 1.0)
         else:
@@ -66,11 +75,13 @@ class PolicyController:
         """Keep only the environments `keep` (in that order): the evaluation's batch shrank."""
         self.applied = self.applied[keep]
         self.features.compact(keep)
+        if self.guide is not None:
+            self.guide.compact(keep)
 
     def network(self, obs: np.ndarray, applied: np.ndarray, features: np.ndarray | None = None) -> np.ndarray:
-        """The network's clipped output for (N, 13) observations, (N, 4) applied commands and the (N, F)
+        """The network's clipped output for (N, 13) observations, (N, 4) applied (residual: guide) commands and the (N, F)
         feature values (none for a policy without features)."""
-        x = np.concatenate([obs, applied], axis=1) if self.incremental else obs
+        x = np.concatenate([obs, applied], axis=1) if self.command_input else obs
         if features is not None and features.shape[1]:
             x = np.concatenate([x, features.astype(np.float64)], axis=1)
         n = x.shape[0]
@@ -81,6 +92,11 @@ class PolicyController:
 
     def act(self, obs: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
         """Commands (N, 4) from observations (N, 13) and the controller's own command and feature state."""
+        if self.guide is not None:
+            g = self.guide.act(obs)
+            cmd = np.clip(g + self.k * self.network(obs, g, self.features.step(obs)), -1.0, 1.0)
+            self.applied = cmd
+            return cmd
         y = self.network(obs, self.applied, self.features.step(obs))
         if self.incremental:
             cmd = np.clip(self.applied + self.k * y, -1.0, 1.0)
@@ -88,6 +104,15 @@ class PolicyController:
             cmd = np.clip(y, -1.0, 1.0)
         self.applied = cmd
         return cmd
+
+
+def residual_guide(spec: pf.PolicySpec, n: int):
+    """The classical controller inside a residual policy's step function, for n environments."""
+    from sim.config import PlantConfig
+    from sim.guide import BrakingGuide
+    if spec.action_mode.guide != "braking":
+        raise ValueError(f"action_mode.guide: unknown residual guide {spec.action_mode.guide!r}")
+    return BrakingGuide(PlantConfig.from_dict(spec.plant_config) if spec.plant_config else PlantConfig(), n)
 
 
 def policy_factory(path: str, plant_config: dict | None = None):

@@ -98,6 +98,10 @@ def redraw_wind(core: RocketCore, idx: np.ndarray, cfg: TrainConfig, plant: Plan
     core.set_wind_speed(pick, rng.uniform(lo, w.speed_max_mps, pick.size))
 
 
+GUIDE_KEY = "guide_state."
+"""Prefix of the guide's own state in a fleet snapshot (a residual policy's inner guide takes it over)."""
+
+
 class GuideFleet:
     """Jump-start states without flying a guide prefix for every training episode.
 
@@ -108,7 +112,8 @@ class GuideFleet:
     initial state i is the same whether the guide flies it once or K times: each episode's handover state
     has exactly RAJS's distribution, K episodes share an initial state, and the guide's plant steps per
     training episode fall K-fold. Handover points a flight never reaches (it ended first) are the fully
-    guided episodes of Algorithm 1: dropped, counted, never in P.
+    guided episodes of Algorithm 1: dropped, counted, never in P. For a residual policy the snapshot also
+    holds the guide's own state (GUIDE_KEY...), so the guide inside the policy continues the guide's flight.
     """
 
     def __init__(self, cfg: TrainConfig, plant: PlantConfig, rng: np.random.Generator, beta: float,
@@ -125,6 +130,7 @@ class GuideFleet:
         self.taus = np.zeros((self.g, self.k))                        # handover time to go per point
         self.pending = np.zeros((self.g, self.k), dtype=bool)         # points not yet emitted
         self.guide = make_guide(cfg, plant, guide_file, self.g)
+        self.carry_guide_state = cfg.network.action_mode == "residual"
         self.queue: dict[str, np.ndarray] = {}
         self.guide_only = 0
         self.steps_flown = 0
@@ -178,7 +184,10 @@ class GuideFleet:
             due = self.pending & (self.targets == core.steps[:, None])
         rows, _ = np.nonzero(due)
         if rows.size:
-            self._push(core.snapshot(rows))
+            snap = core.snapshot(rows)
+            if self.carry_guide_state:        # a residual policy's inner guide continues from the fleet guide's state
+                snap.update({f"{GUIDE_KEY}{k}": v[rows] for k, v in self.guide.state().items()})
+            self._push(snap)
             self.pending &= ~due
         g = self.g
         if self.guide is not None:

@@ -23,8 +23,9 @@ import torch
 from torch import nn
 
 FORMAT = "rajs-policy"
-VERSION = 2          # written when the policy has input features (train/features.py); 1 otherwise
-VERSIONS = (1, 2)
+VERSION = 3          # written for a residual policy; 2 when the policy has input features (train/features.py); 1 otherwise
+VERSIONS = (1, 2, 3)
+RESIDUAL_GUIDES = ("braking",)   # the classical controllers a residual policy may add its correction to
 PLANT_OBS_DIM = 13
 ACT_DIM = 4
 ACTIVATIONS = ("tanh", "relu", "leaky_relu", "sigmoid")
@@ -43,16 +44,23 @@ class PolicyFileError(ValueError):
 
 @dataclass(frozen=True)
 class ActionMode:
-    """absolute: the network outputs the command. incremental: it outputs Δa, a' = clip(a + k·Δa, −1, 1)."""
+    """absolute: the network outputs the command. incremental: it outputs Δa, a' = clip(a + k·Δa, −1, 1).
+    residual: a classical controller (`guide`, sim/guide.py's braking-aware guide, wind unobserved) flies
+    inside the step function and the network adds a correction, a = clip(g + k·y, −1, 1), seeing g."""
 
     mode: str = "incremental"
     k: float = 0.4
     reset_action: tuple[float, ...] = (0.0, 0.0, 0.0, 0.5)   # applied action at reset
     handover: str = "guide_command"   # at a guide-to-policy handover: "guide_command" or "reset_action"
+    guide: str = ""                   # residual: the classical controller the correction is added to
 
     def __post_init__(self) -> None:
-        if self.mode not in ("absolute", "incremental"):
-            raise ValueError(f"action_mode.mode: must be 'absolute' or 'incremental', got {self.mode!r}")
+        if self.mode not in ("absolute", "incremental", "residual"):
+            raise ValueError(f"action_mode.mode: must be 'absolute', 'incremental' or 'residual', got {self.mode!r}")
+        if self.mode == "residual" and self.guide not in RESIDUAL_GUIDES:
+            raise ValueError(f"action_mode.guide: a residual policy needs one of {RESIDUAL_GUIDES}, got {self.guide!r}")
+        if self.mode != "residual" and self.guide:
+            raise ValueError(f"action_mode.guide: only a residual policy has a guide (mode is {self.mode!r})")
         if not (math.isfinite(self.k) and 0.0 < self.k <= 2.0):
             raise ValueError(f"action_mode.k: must lie in (0, 2], got {self.k!r}")
         if len(self.reset_action) != ACT_DIM or not all(
@@ -64,6 +72,15 @@ class ActionMode:
     @property
     def incremental(self) -> bool:
         return self.mode == "incremental"
+
+    @property
+    def residual(self) -> bool:
+        return self.mode == "residual"
+
+    @property
+    def command_input(self) -> bool:
+        """The network sees a command: the applied one (incremental) or the guide's (residual)."""
+        return self.mode in ("incremental", "residual")
 
 
 @dataclass(frozen=True)
@@ -111,9 +128,10 @@ class PolicySpec:
 
     @property
     def obs_dim(self) -> int:
-        """The network's input size: observation, applied command (incremental), feature values."""
+        """The network's input size: observation, applied command (incremental) or the guide's (residual),
+        feature values."""
         from .features import n_outputs
-        return PLANT_OBS_DIM + (ACT_DIM if self.action_mode.incremental else 0) + n_outputs(self.features)
+        return PLANT_OBS_DIM + (ACT_DIM if self.action_mode.command_input else 0) + n_outputs(self.features)
 
     @property
     def layer_sizes(self) -> tuple[int, ...]:
@@ -123,12 +141,14 @@ class PolicySpec:
         am = self.action_mode
         from .features import output_names
         return {
-            "format": FORMAT, "version": 2 if self.features else 1, "name": self.name, "seed": self.seed,
+            "format": FORMAT, "version": 3 if am.residual else 2 if self.features else 1, "name": self.name,
+            "seed": self.seed,
             "obs_dim": self.obs_dim, "act_dim": ACT_DIM, "hidden": list(self.hidden),
             "activation": self.activation, "obs_clip": self.obs_clip, "action_clip": self.action_clip,
             "action_mode": {"mode": am.mode, "k": am.k, "reset_action": list(am.reset_action),
-                            "handover": am.handover},
+                            "handover": am.handover, **({"guide": am.guide} if am.residual else {})},
             "obs_names": list(OBS_NAMES) + ([f"applied_{n}" for n in ACT_NAMES] if am.incremental else [])
+            + ([f"guide_{n}" for n in ACT_NAMES] if am.residual else [])
             + list(output_names(self.features)),
             **({"features": list(self.features)} if self.features else {}),
             "act_names": list(ACT_NAMES),
@@ -143,9 +163,9 @@ class PolicySpec:
                    obs_clip=float(d["obs_clip"]), action_clip=float(d["action_clip"]),
                    action_mode=ActionMode(mode=am["mode"], k=float(am["k"]),
                                           reset_action=tuple(float(v) for v in am["reset_action"]),
-                                          handover=am["handover"]),
+                                          handover=am["handover"], guide=am.get("guide", "")),
                    plant_config=d["plant_config"], name=d.get("name", ""), seed=d.get("seed"),
-                   features=tuple(d.get("features", ())) if d.get("version") == 2 else (),
+                   features=tuple(d.get("features", ())) if d.get("version") in (2, 3) else (),
                    provenance=d.get("provenance", {}))
         if d["obs_dim"] != spec.obs_dim or d["act_dim"] != ACT_DIM:
             raise ValueError(f"obs_dim/act_dim {d['obs_dim']}/{d['act_dim']} disagree with the action mode "
@@ -231,7 +251,7 @@ def _default_normalizer(spec: "PolicySpec") -> tuple[torch.Tensor, torch.Tensor]
     from .features import FEATURES
     mean = [50.0, 1000.0, 0.0, 10.0, -150.0, 0.0, 90.0, 0.0, 0.0, 0.0, 0.0, 0.0, 15.0]
     std = [300.0, 600.0, 300.0, 30.0, 100.0, 30.0, 1.5, 1.5, 1.5, 0.5, 0.5, 0.5, 10.0]
-    if spec.action_mode.incremental:
+    if spec.action_mode.command_input:
         mean += [0.0, 0.0, 0.0, 0.5]
         std += [0.5, 0.5, 0.5, 0.3]
     scale = {"position_integral": 2000.0, "disturbance_estimate": 1.0}      # m·s, m/s²
@@ -307,6 +327,10 @@ def load(path: str | os.PathLike[str], plant_config: dict[str, Any] | None = Non
             raise ValueError(f"unsupported version {meta.get('version')!r} (this reader knows {list(VERSIONS)})")
         if meta.get("version") == 2 and not isinstance(meta.get("features"), list):
             raise ValueError("a version-2 file needs its list of features")
+        mode = meta.get("action_mode", {}).get("mode") if isinstance(meta.get("action_mode"), dict) else None
+        if (mode == "residual") != (meta.get("version") == 3):
+            raise ValueError(f"action mode {mode!r} in a version-{meta.get('version')} file "
+                             "(a residual policy is version 3, and version 3 is a residual policy)")
         spec = PolicySpec.from_json(meta)
         t = blob["tensors"]
         n = len(spec.layer_sizes) - 1

@@ -36,6 +36,7 @@ import torch
 from torch import nn
 
 from sim.baseline import BaselineController
+from sim.guide import BrakingGuide
 from sim.config import PlantConfig
 from sim.core import RocketCore
 from sim.terminal import ACTION_DIM, OBS_DIM, Reason
@@ -43,7 +44,7 @@ from sim.terminal import ACTION_DIM, OBS_DIM, Reason
 from . import policy as pf
 from .config import TrainConfig
 from .features import FeatureState, n_outputs
-from .curriculum import (NOT_YET, GuideFleet, anneal_beta, handover_window_s, make_guide, redraw_wind,
+from .curriculum import (GUIDE_KEY, NOT_YET, GuideFleet, anneal_beta, handover_window_s, make_guide, redraw_wind,
                          sample_guide_steps, sample_handover_tau)
 
 # Training episodes draw their initial states from this plant seed offset + the run seed, so that the
@@ -320,7 +321,9 @@ class Trainer:
         torch.set_num_threads(cfg.runtime.torch_threads)
         torch.manual_seed(cfg.seed)
         self.incremental = cfg.network.action_mode == "incremental"
-        self.obs_dim = OBS_DIM + (ACTION_DIM if self.incremental else 0) + n_outputs(cfg.network.features)
+        self.residual = cfg.network.action_mode == "residual"
+        self.obs_dim = (OBS_DIM + (ACTION_DIM if self.incremental or self.residual else 0)
+                        + n_outputs(cfg.network.features))
         self.critic_extra = 2 if cfg.network.privileged_critic else 0
         self.agent = Agent(self.obs_dim, self.critic_extra, cfg.network.hidden, cfg.network.init_std).to(self.device)
         self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=cfg.ppo.learning_rate, eps=1e-5)
@@ -348,6 +351,8 @@ class Trainer:
         # The policy's input features (train/features.py), reset when the policy takes over an episode.
         self.features = FeatureState(cfg.network.features, n, self.plant.timing.control_period_s)
         self.features_started = np.zeros(n, dtype=bool)
+        # residual: the guide inside the policy, one per environment, with its own state (train/controller.py)
+        self.res_guide = BrakingGuide(self.plant, n) if self.residual else None
         self.guide_steps = np.zeros(n, dtype=np.int64)     # the step at which the policy takes over
         self.handover_tau = np.full(n, np.inf)
         self.fleet = (GuideFleet(cfg, self.plant, self.rng, self.beta, self.guide_file, self.plant_seed)
@@ -358,8 +363,12 @@ class Trainer:
             self.obs_rms = guide_flight_normalizer(cfg, self.plant, self.guide_file, self.plant_seed)
 
     # -------------------------------------------------------------------------- inputs
-    def _policy_input(self, obs: np.ndarray, commit: bool = True) -> np.ndarray:
-        """The training core's policy inputs (policy_input) for its observations obs."""
+    def _policy_input(self, obs: np.ndarray, commit: bool = True, guide_cmd: np.ndarray | None = None) -> np.ndarray:
+        """The training core's policy inputs (policy_input) for its observations obs. Residual: the command
+        columns hold the inner guide's command (guide_cmd; without it, the guide's look-ahead command)."""
+        if self.residual:
+            g = guide_cmd if guide_cmd is not None else self.res_guide.peek(obs)
+            return policy_input(obs, g, self.features, True, commit)
         return policy_input(obs, self.core.applied, self.features, self.incremental, commit)
 
     def _normalize(self, x: np.ndarray) -> np.ndarray:
@@ -402,7 +411,8 @@ class Trainer:
             if taking_over.any():
                 self.features.reset(np.flatnonzero(taking_over))
                 self.features_started |= taking_over
-            x_raw = self._policy_input(obs)
+            g_res = self.res_guide.act(obs) if self.residual else None
+            x_raw = self._policy_input(obs, guide_cmd=g_res)
             xn = self._normalize(x_raw)
             xc = self._critic_input(xn)
             with torch.inference_mode():
@@ -415,6 +425,8 @@ class Trainer:
             a = action.double().numpy()
             if self.incremental:
                 cmd = np.clip(core.applied + cfg.network.action_k * np.clip(a, -1.0, 1.0), -1.0, 1.0)
+            elif self.residual:                       # the guide's command plus the network's correction
+                cmd = np.clip(g_res + cfg.network.action_k * np.clip(a, -1.0, 1.0), -1.0, 1.0)
             else:
                 cmd = np.clip(a, -1.0, 1.0)
             use_baseline = np.zeros(n, dtype=bool)
@@ -497,7 +509,9 @@ class Trainer:
         cfg = self.cfg
         self.features_started[idx] = False
         if self.fleet is not None:                       # start from the guide fleet's handover states
-            self.core.restore(idx, self.fleet.pop(idx.size, self.beta))
+            snap = self.fleet.pop(idx.size, self.beta)
+            inner = {k[len(GUIDE_KEY):]: snap.pop(k) for k in list(snap) if k.startswith(GUIDE_KEY)}
+            self.core.restore(idx, snap)
             self.guide_steps[idx] = self.core.steps[idx]
         elif cfg.curriculum.handover == "time_to_go" and cfg.curriculum.guide != "none":
             self.handover_tau[idx] = sample_handover_tau(self.rng, idx.size, self.beta, cfg)
@@ -507,6 +521,13 @@ class Trainer:
                                                        self.plant.timing.control_period_s)
         if self.guide is not None:
             self.guide.reset(idx)
+        if self.res_guide is not None:
+            self.res_guide.reset(idx)
+            if self.fleet is not None:               # the inner guide continues the fleet guide's flight
+                state = self.res_guide.state()
+                for k, v in inner.items():
+                    state[k][idx] = v
+                self.res_guide.set_state(state)
 
     def f2_term(self, x_prev: torch.Tensor, x: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
         """The F2 loss of consecutive policy inputs (normalized, as in the batch): mean|μ(x̂_t) − μ(x_{t−1})|
@@ -563,7 +584,8 @@ class Trainer:
         out = {"policy": clipped_surrogate(ratio, normalize_advantages(b["adv"][i]), cfg.ppo.clip_coef),
                "value": value_loss(self.agent.value(b["xc"][i]), b["ret"][i]),
                "entropy": gaussian_entropy(logstd), "smoothness": zero, "temporal": zero, "kl": zero}
-        loss = out["policy"] - cfg.ppo.ent_coef * out["entropy"] + cfg.ppo.vf_coef * out["value"]
+        actor = self.global_step > cfg.ppo.critic_warmup_steps      # critic_warmup_steps: only the critic learns
+        loss = ((out["policy"] - cfg.ppo.ent_coef * out["entropy"]) if actor else 0.0) + cfg.ppo.vf_coef * out["value"]
         if cfg.smoothness.smooth_coef > 0:          # ε·‖Δa‖² on the mean increment (what the exported policy applies)
             out["smoothness"] = smoothness_loss(mean)
             loss = loss + cfg.smoothness.smooth_coef * out["smoothness"]
@@ -707,7 +729,7 @@ class Trainer:
         """The deterministic policy (mean action) as a policy file object, normalizer included."""
         cfg = self.cfg
         am = pf.ActionMode(mode=cfg.network.action_mode, k=cfg.network.action_k, reset_action=(0.0, 0.0, 0.0, -1.0),
-                           handover="guide_command")
+                           handover="guide_command", guide="braking" if self.residual else "")
         spec = pf.PolicySpec(hidden=tuple(cfg.network.hidden), activation="tanh", obs_clip=cfg.network.obs_clip, action_clip=1.0,
                              action_mode=am, plant_config=self.plant.replace(
                                  termination={"early_termination": False}).to_dict(),
