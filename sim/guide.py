@@ -17,7 +17,7 @@ way while the vehicle rotates to accelerate, which made a stiffer one-engine vel
 The vertical profile, the attitude cascade and the roll loop are the baseline's; the tilt limit is wider
 (the baseline's 15° starves the divert at peak dynamic pressure), narrows only over the last metres, and
 slews faster; the position time constant is a smaller share of the time to go and the one-engine
-velocity gain is twice the baseline's (gains tuned on validation seed 1; docs/experiments/15-braking-guide.md). `wind_feedforward=True` (`rajs-eval --policy guide-wind`) is the variant told the true wind: it
+velocity gain higher than the baseline's (the gains: a CMA-ES search on validation seed 1, GuideGains). `wind_feedforward=True` (`rajs-eval --policy guide-wind`) is the variant told the true wind: it
 feeds forward only the wind's part of the nominal aerodynamic force and moment (the difference between
 the prediction with the wind and without), not the nominal aerodynamics themselves, whose crossflow drag
 helps brake the lateral speed. A guide may be told the wind: its steps never enter the PPO batch, and the
@@ -40,14 +40,30 @@ _DEG = math.pi / 180.0
 
 @dataclass(frozen=True)
 class GuideGains(BaselineGains):
-    """The baseline's gains with the guide's defaults, and the braking-aware lateral law's own."""
+    """The baseline's gains with the guide's defaults, and the braking-aware lateral law's own.
 
-    tau_fraction: float = 0.35        # lateral position time constant as a fraction of the time to go
-    kv_lateral_stage2: float = 0.6    # 1/s, lateral velocity gain with the centre engine only
-    tilt_max_deg: float = 30.0
-    tilt_narrow_m: float = 20.0
-    tilt_rate_dps: float = 15.0
-    braking_share: float = 0.85       # share of the lateral acceleration at the tilt limit planned for braking
+    The defaults are a CMA-ES search over 17 of these gains (success on validation seed 1, checked on seed 3;
+    docs/experiments/22-residual-policy.md), rounded to three significant digits."""
+
+    # the baseline's loops, retuned for this guide
+    a1_ref_mps2: float = 28.1
+    a2_ref_mps2: float = 3.57
+    kv_vertical: float = 1.07
+    ki_vertical: float = 0.153
+    k_axial: float = 0.724
+    tau_min_s: float = 4.52
+    kv_lateral: float = 1.13
+    ki_lateral: float = 0.0218
+    att_kp: float = 1.06
+    att_krate: float = 9.8
+    authority_use: float = 1.0
+    # the guide's own lateral law and limits
+    tau_fraction: float = 0.389       # lateral position time constant as a fraction of the time to go
+    kv_lateral_stage2: float = 0.507  # 1/s, lateral velocity gain with the centre engine only
+    tilt_max_deg: float = 29.5
+    tilt_narrow_m: float = 25.5
+    tilt_rate_dps: float = 17.8
+    braking_share: float = 0.964      # share of the lateral acceleration at the tilt limit planned for braking
     braking_min_mps2: float = 0.3     # floor of the planned braking deceleration (m/s²)
     com_feedback: float = 1.0         # 1: the lateral loop closes on the centre of mass's state, 0: the base's
 

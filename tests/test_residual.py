@@ -27,8 +27,11 @@ from train.ppo import Trainer
 TINY = dict(num_envs=16, rollout_steps=8, hidden=(16, 16), minibatch_size=32, update_epochs=2, torch_threads=1)
 
 
-def tiny_residual(**kw):
-    return preset("ppo", **{**TINY, "action_mode": "residual", "action_k": 0.25,
+MODES = ("residual", "residual_incremental")
+
+
+def tiny_residual(mode: str = "residual", **kw):
+    return preset("ppo", **{**TINY, "action_mode": mode, "action_k": 0.25,
                             "features": ("position_integral",), **kw})
 
 
@@ -61,13 +64,17 @@ def _zero_correction(policy: pf.Policy) -> pf.Policy:
                      obs_std=policy.obs_std)
 
 
-def test_a_residual_policy_file_is_version_3_and_round_trips(tmp_path):
-    tr = Trainer(tiny_residual())
+@pytest.mark.parametrize("mode", MODES)
+def test_a_residual_policy_file_is_version_3_and_round_trips(tmp_path, mode):
+    tr = Trainer(tiny_residual(mode))
     p = tr.policy("res")
     assert p.spec.action_mode.residual and p.spec.action_mode.guide == "braking"
     meta = p.spec.to_json()
-    assert meta["version"] == 3 and meta["obs_dim"] == 13 + 4 + 2
+    extra = 4 if mode == "residual_incremental" else 0
+    assert meta["version"] == 3 and meta["obs_dim"] == 13 + 4 + extra + 2 == tr.obs_dim
     assert meta["obs_names"][13:17] == [f"guide_{n}" for n in pf.ACT_NAMES]
+    if extra:
+        assert meta["obs_names"][17:21] == [f"correction_{n}" for n in pf.ACT_NAMES]
     pf.save(p, tmp_path / "r.pt")
     back = pf.load(tmp_path / "r.pt")
     strip = lambda m: {k: v for k, v in m.items() if k != "plant_config"}
@@ -91,15 +98,16 @@ def test_mismatched_versions_and_unknown_guides_are_refused(tmp_path):
         pf.ActionMode(mode="incremental", guide="braking")
 
 
-def test_with_a_zero_correction_the_residual_controller_flies_the_guide_flight_for_flight():
-    p = _zero_correction(Trainer(tiny_residual()).policy("res"))
+@pytest.mark.parametrize("mode", MODES)
+def test_with_a_zero_correction_the_residual_controller_flies_the_guide_flight_for_flight(mode):
+    p = _zero_correction(Trainer(tiny_residual(mode)).policy("res"))
     n = 24
     got = _fly(PolicyController(p, n), n)
     want = _fly(BrakingGuide(PlantConfig(), n), n)
     assert got.shape == want.shape and got.shape[0] > 100
     np.testing.assert_array_equal(got, want)
     # ... and a non-zero correction changes the commands (the network is in the loop)
-    moved = _fly(PolicyController(Trainer(tiny_residual(seed=1)).policy("res"), n), n)
+    moved = _fly(PolicyController(Trainer(tiny_residual(mode, seed=1)).policy("res"), n), n)
     assert not np.array_equal(moved[:50], want[:50])
 
 
@@ -139,9 +147,10 @@ def test_the_trainer_feeds_the_guide_command_and_the_critic_warms_up_alone():
     assert not all(torch.equal(a, b) for a, b in zip(actor0, tr.agent.actor_mean.parameters()))
 
 
-def test_a_residual_run_resumes_bit_for_bit(tmp_path):
+@pytest.mark.parametrize("mode", MODES)
+def test_a_residual_run_resumes_bit_for_bit(tmp_path, mode):
     common = ["--preset", "ppo", "--seed", "4", "--no-progress",
-              *[x for k, v in {**TINY, "action_mode": "residual", "action_k": 0.25,
+              *[x for k, v in {**TINY, "action_mode": mode, "action_k": 0.25,
                                "features": ["position_integral", "disturbance_estimate"]}.items()
                 for x in ("--set", f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}")]]
     assert train_main([*common, "--steps", "1024", "--out", str(tmp_path / "a")]) == 0
@@ -153,6 +162,9 @@ def test_a_residual_run_resumes_bit_for_bit(tmp_path):
     assert all(torch.equal(x, y) for x, y in zip(pa.weights, pb.weights))
     state = ckpt.load(tmp_path / "b" / "checkpoint.pt")
     assert state.res_guide is not None and state.res_guide.mass_kg.shape == (TINY["num_envs"],)
+    if mode == "residual_incremental":
+        assert state.res_corr.correction.shape == (TINY["num_envs"], 4)
+        assert np.abs(state.res_corr.correction).max() > 0
 
 
 def test_residual_takes_only_the_braking_guide_and_export_c_refuses_it(tmp_path, capsys):
@@ -186,3 +198,29 @@ def test_at_a_jump_start_handover_the_inner_guide_takes_over_the_fleet_guide_sta
             np.testing.assert_array_equal(got[k][j], want[k][0], err_msg=k)
     with pytest.raises(TrainConfigError, match="guide_fleet"):
         preset("ppo-rajs", **{**TINY, "guide": "braking", "action_mode": "residual", "guide_fleet": False})
+
+
+def test_the_incremental_correction_integrates_the_network_output():
+    """residual_incremental by hand: c' = clip(c + k·y, −1, 1) and a = clip(g + c', −1, 1), c reset to 0."""
+    p = Trainer(tiny_residual("residual_incremental", seed=2)).policy("res")
+    n = 8
+    plant = PlantConfig()
+    core = RocketCore(plant, n)
+    core.reset(3, np.arange(n))
+    ctl = PolicyController(p, n)
+    guide = BrakingGuide(plant, n)
+    c = np.zeros((n, 4))
+    from train.features import FeatureState
+    feats = FeatureState(p.spec.features, n, plant.timing.control_period_s)
+    for _ in range(20):
+        obs = core.observation()
+        g = guide.act(obs)
+        y = ctl.network(obs, np.concatenate([g, c], axis=1), feats.step(obs))
+        c = np.clip(c + 0.25 * y, -1.0, 1.0)
+        cmd = ctl.act(obs)
+        np.testing.assert_array_equal(cmd, np.clip(g + c, -1.0, 1.0))
+        np.testing.assert_array_equal(ctl.correction, c)
+        core.step(cmd)
+    assert np.abs(c).max() > 1e-4
+    ctl.reset(np.array([1, 5]))
+    assert not ctl.correction[[1, 5]].any() and ctl.correction[0].any()

@@ -35,6 +35,8 @@ def _array_holders(tr: Trainer) -> dict[str, object]:
         holders["guide"] = tr.guide
     if tr.res_guide is not None:                 # a residual policy's inner guide
         holders["res_guide"] = tr.res_guide
+    if tr.res_corr is not None:                  # its correction state (residual_incremental)
+        holders["res_corr"] = tr.res_corr
     if tr.fleet is not None:
         holders.update({"fleet": tr.fleet, "fleet.core": tr.fleet.core, "fleet.core.p": tr.fleet.core.p,
                         "fleet.core.baseline": tr.fleet.core.baseline})

@@ -142,9 +142,12 @@ class NetworkConfig:
     command) or "residual" (the braking-aware guide, wind unobserved, flies inside the policy and the
     network adds a correction k·y to its command g, seeing g; with curriculum.guide = "none" every episode
     is a whole flight, with "braking" the jump start hands the guide's flight, its state included, to the
-    guide inside the policy)."""
+    guide inside the policy), or "residual_incremental" (the same with the correction a state c the network
+    increments, c' = clip(c + k·Δc, −1, 1), command clip(g + c', −1, 1), seeing g and c: the exploration noise
+    then drifts slowly, which a feedback guide does not simply reject like white noise)."""
     action_k: float = _f(0.4, "network", "state")
-    """k of the incremental update a' = clip(a + k·Δa, −1, 1), or of the residual command clip(g + k·y, −1, 1)."""
+    """k of the incremental update a' = clip(a + k·Δa, −1, 1), of the residual command clip(g + k·y, −1, 1),
+    or of the residual correction's increment."""
     features: tuple[str, ...] = _f((), "network", "network")
     """Input features the policy's step function computes and appends to the network input
     (train/features.py: "position_integral", "disturbance_estimate"); () for none."""
@@ -342,13 +345,13 @@ class TrainConfig:
                                       for h in f.hidden):
             bad("hidden", f"need one or more layer sizes in [1, 4096], got {f.hidden!r}")
         for name, allowed in (("guide", GUIDES), ("anneal", ANNEALS), ("kl_mode", KL_MODES), ("handover", HANDOVERS),
-                              ("kind", REWARDS), ("action_mode", ("absolute", "incremental", "residual")),
+                              ("kind", REWARDS), ("action_mode", ("absolute", "incremental", "residual", "residual_incremental")),
                               ("normalizer", NORMALIZERS)):
             if f[name] not in allowed:
                 bad(name, f"must be one of {allowed}, got {f[name]!r}")
-        if f.action_mode == "residual" and (f.guide not in ("none", "braking")
+        if f.action_mode.startswith("residual") and (f.guide not in ("none", "braking")
                                             or (f.guide == "braking" and not f.guide_fleet)):
-            bad("action_mode", "'residual' flies the braking guide inside the policy: needs curriculum.guide = "
+            bad("action_mode", f"{f.action_mode!r} flies the braking guide inside the policy: needs curriculum.guide = "
                 f"'none', or 'braking' with guide_fleet (the inner guide takes over the fleet guide's state), "
                 f"got {f.guide!r}{'' if f.guide_fleet else ' without guide_fleet'}")
         if isinstance(f.critic_warmup_steps, bool) or not isinstance(f.critic_warmup_steps, int) or f.critic_warmup_steps < 0:

@@ -50,6 +50,7 @@ class PolicyController:
         self.applied = np.tile(self.reset_action, (num_envs, 1))
         self.features = FeatureState(policy.spec.features, num_envs, _control_period_s(policy.spec))
         self.guide = residual_guide(policy.spec, num_envs) if am.residual else None
+        self.correction = np.zeros((num_envs, 4)) if am.correction_state else None   # residual_incremental
 
     def reset(self, env_indices: np.ndarray | None = None) -> None:
         idx = slice(None) if env_indices is None else env_indices
@@ -57,6 +58,8 @@ class PolicyController:
         self.features.reset(env_indices)
         if self.guide is not None:
             self.guide.reset(env_indices)
+        if self.correction is not None:
+            self.correction[idx] = 0.0
 
     def handover(self, env_indices: np.ndarray | None, command: np.ndarray) -> None:
         """A guide-to-policy handover in env_indices: the command state becomes the guide's last command
@@ -66,6 +69,8 @@ class PolicyController:
         if self.guide is not None:           # the inner guide starts afresh from the command it is given
             self.guide.reset(env_indices)
             self.guide.handover(env_indices, command)
+        if self.correction is not None:
+            self.correction[idx] = 0.0
         if self.policy.spec.action_mode.handover == "guide_command":
             self.applied[idx] = np.clip(np.asarray(command, dtype=np.float64), -1.0, 1.0)
         else:
@@ -77,6 +82,8 @@ class PolicyController:
         self.features.compact(keep)
         if self.guide is not None:
             self.guide.compact(keep)
+        if self.correction is not None:
+            self.correction = self.correction[keep]
 
     def network(self, obs: np.ndarray, applied: np.ndarray, features: np.ndarray | None = None) -> np.ndarray:
         """The network's clipped output for (N, 13) observations, (N, 4) applied (residual: guide) commands and the (N, F)
@@ -94,7 +101,12 @@ class PolicyController:
         """Commands (N, 4) from observations (N, 13) and the controller's own command and feature state."""
         if self.guide is not None:
             g = self.guide.act(obs)
-            cmd = np.clip(g + self.k * self.network(obs, g, self.features.step(obs)), -1.0, 1.0)
+            if self.correction is not None:          # c' = clip(c + k·Δc), a = clip(g + c')
+                y = self.network(obs, np.concatenate([g, self.correction], axis=1), self.features.step(obs))
+                self.correction = np.clip(self.correction + self.k * y, -1.0, 1.0)
+                cmd = np.clip(g + self.correction, -1.0, 1.0)
+            else:
+                cmd = np.clip(g + self.k * self.network(obs, g, self.features.step(obs)), -1.0, 1.0)
             self.applied = cmd
             return cmd
         y = self.network(obs, self.applied, self.features.step(obs))

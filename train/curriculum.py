@@ -130,7 +130,7 @@ class GuideFleet:
         self.taus = np.zeros((self.g, self.k))                        # handover time to go per point
         self.pending = np.zeros((self.g, self.k), dtype=bool)         # points not yet emitted
         self.guide = make_guide(cfg, plant, guide_file, self.g)
-        self.carry_guide_state = cfg.network.action_mode == "residual"
+        self.carry_guide_state = cfg.network.action_mode.startswith("residual")
         self.queue: dict[str, np.ndarray] = {}
         self.guide_only = 0
         self.steps_flown = 0

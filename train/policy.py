@@ -25,7 +25,8 @@ from torch import nn
 FORMAT = "rajs-policy"
 VERSION = 3          # written for a residual policy; 2 when the policy has input features (train/features.py); 1 otherwise
 VERSIONS = (1, 2, 3)
-RESIDUAL_GUIDES = ("braking",)   # the classical controllers a residual policy may add its correction to
+RESIDUAL_GUIDES = ("braking",)
+MODES = ("absolute", "incremental", "residual", "residual_incremental")   # the classical controllers a residual policy may add its correction to
 PLANT_OBS_DIM = 13
 ACT_DIM = 4
 ACTIVATIONS = ("tanh", "relu", "leaky_relu", "sigmoid")
@@ -46,7 +47,9 @@ class PolicyFileError(ValueError):
 class ActionMode:
     """absolute: the network outputs the command. incremental: it outputs Δa, a' = clip(a + k·Δa, −1, 1).
     residual: a classical controller (`guide`, sim/guide.py's braking-aware guide, wind unobserved) flies
-    inside the step function and the network adds a correction, a = clip(g + k·y, −1, 1), seeing g."""
+    inside the step function and the network adds a correction, a = clip(g + k·y, −1, 1), seeing g.
+    residual_incremental: the correction is a state the network increments, c' = clip(c + k·Δc, −1, 1),
+    a = clip(g + c', −1, 1), seeing g and c (its exploration is then a slow drift, not white noise)."""
 
     mode: str = "incremental"
     k: float = 0.4
@@ -55,11 +58,11 @@ class ActionMode:
     guide: str = ""                   # residual: the classical controller the correction is added to
 
     def __post_init__(self) -> None:
-        if self.mode not in ("absolute", "incremental", "residual"):
-            raise ValueError(f"action_mode.mode: must be 'absolute', 'incremental' or 'residual', got {self.mode!r}")
-        if self.mode == "residual" and self.guide not in RESIDUAL_GUIDES:
+        if self.mode not in MODES:
+            raise ValueError(f"action_mode.mode: must be one of {MODES}, got {self.mode!r}")
+        if self.residual and self.guide not in RESIDUAL_GUIDES:
             raise ValueError(f"action_mode.guide: a residual policy needs one of {RESIDUAL_GUIDES}, got {self.guide!r}")
-        if self.mode != "residual" and self.guide:
+        if not self.residual and self.guide:
             raise ValueError(f"action_mode.guide: only a residual policy has a guide (mode is {self.mode!r})")
         if not (math.isfinite(self.k) and 0.0 < self.k <= 2.0):
             raise ValueError(f"action_mode.k: must lie in (0, 2], got {self.k!r}")
@@ -75,12 +78,17 @@ class ActionMode:
 
     @property
     def residual(self) -> bool:
-        return self.mode == "residual"
+        return self.mode in ("residual", "residual_incremental")
+
+    @property
+    def correction_state(self) -> bool:
+        """The correction is a state the network increments (residual_incremental)."""
+        return self.mode == "residual_incremental"
 
     @property
     def command_input(self) -> bool:
         """The network sees a command: the applied one (incremental) or the guide's (residual)."""
-        return self.mode in ("incremental", "residual")
+        return self.mode != "absolute"
 
 
 @dataclass(frozen=True)
@@ -131,7 +139,9 @@ class PolicySpec:
         """The network's input size: observation, applied command (incremental) or the guide's (residual),
         feature values."""
         from .features import n_outputs
-        return PLANT_OBS_DIM + (ACT_DIM if self.action_mode.command_input else 0) + n_outputs(self.features)
+        am = self.action_mode
+        return (PLANT_OBS_DIM + (ACT_DIM if am.command_input else 0) + (ACT_DIM if am.correction_state else 0)
+                + n_outputs(self.features))
 
     @property
     def layer_sizes(self) -> tuple[int, ...]:
@@ -149,6 +159,7 @@ class PolicySpec:
                             "handover": am.handover, **({"guide": am.guide} if am.residual else {})},
             "obs_names": list(OBS_NAMES) + ([f"applied_{n}" for n in ACT_NAMES] if am.incremental else [])
             + ([f"guide_{n}" for n in ACT_NAMES] if am.residual else [])
+            + ([f"correction_{n}" for n in ACT_NAMES] if am.correction_state else [])
             + list(output_names(self.features)),
             **({"features": list(self.features)} if self.features else {}),
             "act_names": list(ACT_NAMES),
@@ -254,6 +265,9 @@ def _default_normalizer(spec: "PolicySpec") -> tuple[torch.Tensor, torch.Tensor]
     if spec.action_mode.command_input:
         mean += [0.0, 0.0, 0.0, 0.5]
         std += [0.5, 0.5, 0.5, 0.3]
+    if spec.action_mode.correction_state:
+        mean += [0.0] * ACT_DIM
+        std += [0.1] * ACT_DIM
     scale = {"position_integral": 2000.0, "disturbance_estimate": 1.0}      # m·s, m/s²
     for f in spec.features:
         mean += [0.0] * len(FEATURES[f].outputs)
@@ -328,7 +342,7 @@ def load(path: str | os.PathLike[str], plant_config: dict[str, Any] | None = Non
         if meta.get("version") == 2 and not isinstance(meta.get("features"), list):
             raise ValueError("a version-2 file needs its list of features")
         mode = meta.get("action_mode", {}).get("mode") if isinstance(meta.get("action_mode"), dict) else None
-        if (mode == "residual") != (meta.get("version") == 3):
+        if (mode in ("residual", "residual_incremental")) != (meta.get("version") == 3):
             raise ValueError(f"action mode {mode!r} in a version-{meta.get('version')} file "
                              "(a residual policy is version 3, and version 3 is a residual policy)")
         spec = PolicySpec.from_json(meta)

@@ -290,6 +290,13 @@ def guide_flight_normalizer(cfg: TrainConfig, plant: PlantConfig, guide_file: Pa
 
 # ---------------------------------------------------------------------------------- trainer
 @dataclass
+class CorrectionState:
+    """A residual_incremental policy's correction c per environment (N, 4), reset to 0 at an episode's start."""
+
+    correction: np.ndarray
+
+
+@dataclass
 class EpisodeLog:
     """Finished episodes of the current iteration (policy-flown ones only, for P)."""
 
@@ -321,9 +328,10 @@ class Trainer:
         torch.set_num_threads(cfg.runtime.torch_threads)
         torch.manual_seed(cfg.seed)
         self.incremental = cfg.network.action_mode == "incremental"
-        self.residual = cfg.network.action_mode == "residual"
+        self.residual = cfg.network.action_mode.startswith("residual")
+        self.res_incremental = cfg.network.action_mode == "residual_incremental"
         self.obs_dim = (OBS_DIM + (ACTION_DIM if self.incremental or self.residual else 0)
-                        + n_outputs(cfg.network.features))
+                        + (ACTION_DIM if self.res_incremental else 0) + n_outputs(cfg.network.features))
         self.critic_extra = 2 if cfg.network.privileged_critic else 0
         self.agent = Agent(self.obs_dim, self.critic_extra, cfg.network.hidden, cfg.network.init_std).to(self.device)
         self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=cfg.ppo.learning_rate, eps=1e-5)
@@ -353,6 +361,7 @@ class Trainer:
         self.features_started = np.zeros(n, dtype=bool)
         # residual: the guide inside the policy, one per environment, with its own state (train/controller.py)
         self.res_guide = BrakingGuide(self.plant, n) if self.residual else None
+        self.res_corr = CorrectionState(np.zeros((n, ACTION_DIM))) if self.res_incremental else None
         self.guide_steps = np.zeros(n, dtype=np.int64)     # the step at which the policy takes over
         self.handover_tau = np.full(n, np.inf)
         self.fleet = (GuideFleet(cfg, self.plant, self.rng, self.beta, self.guide_file, self.plant_seed)
@@ -368,6 +377,8 @@ class Trainer:
         columns hold the inner guide's command (guide_cmd; without it, the guide's look-ahead command)."""
         if self.residual:
             g = guide_cmd if guide_cmd is not None else self.res_guide.peek(obs)
+            if self.res_corr is not None:
+                g = np.concatenate([g, self.res_corr.correction], axis=1)
             return policy_input(obs, g, self.features, True, commit)
         return policy_input(obs, self.core.applied, self.features, self.incremental, commit)
 
@@ -425,6 +436,10 @@ class Trainer:
             a = action.double().numpy()
             if self.incremental:
                 cmd = np.clip(core.applied + cfg.network.action_k * np.clip(a, -1.0, 1.0), -1.0, 1.0)
+            elif self.res_incremental:                # the guide's command plus the incremented correction
+                corr = np.clip(self.res_corr.correction + cfg.network.action_k * np.clip(a, -1.0, 1.0), -1.0, 1.0)
+                self.res_corr.correction = corr
+                cmd = np.clip(g_res + corr, -1.0, 1.0)
             elif self.residual:                       # the guide's command plus the network's correction
                 cmd = np.clip(g_res + cfg.network.action_k * np.clip(a, -1.0, 1.0), -1.0, 1.0)
             else:
@@ -521,6 +536,8 @@ class Trainer:
                                                        self.plant.timing.control_period_s)
         if self.guide is not None:
             self.guide.reset(idx)
+        if self.res_corr is not None:
+            self.res_corr.correction[idx] = 0.0
         if self.res_guide is not None:
             self.res_guide.reset(idx)
             if self.fleet is not None:               # the inner guide continues the fleet guide's flight
