@@ -42,8 +42,8 @@ _DEG = math.pi / 180.0
 class GuideGains(BaselineGains):
     """The baseline's gains with the guide's defaults, and the braking-aware lateral law's own.
 
-    The defaults are a CMA-ES search over 17 of these gains (success on validation seed 1, checked on seed 3;
-    docs/experiments/22-residual-policy.md), rounded to three significant digits."""
+    The defaults are the best of a CMA-ES search over 17 of these gains (the success rate on validation seed
+    1, checked on seed 3; docs/experiments/data/guide_search/cmaes.py), rounded to three significant digits."""
 
     # the baseline's loops, retuned for this guide
     a1_ref_mps2: float = 28.1
