@@ -98,6 +98,37 @@ def test_mismatched_versions_and_unknown_guides_are_refused(tmp_path):
         pf.ActionMode(mode="incremental", guide="braking")
 
 
+def test_a_residual_file_records_its_guide_gains_and_flies_them(tmp_path):
+    """The file records every gain of its guide, so it flies the guide it was trained with even where
+    GuideGains' defaults change; a recorded gain the reader does not know, or an invalid value, is refused."""
+    from dataclasses import asdict, fields, replace
+
+    from sim.guide import GuideGains
+    p = _zero_correction(Trainer(tiny_residual()).policy("res"))
+    recorded = p.spec.to_json()["action_mode"]["guide_gains"]
+    assert recorded == asdict(GuideGains()) and len(recorded) == len(fields(GuideGains))
+    # a file with other gains (as if the defaults had moved since it was written) flies those gains
+    other = {**recorded, "tilt_max_deg": 20.0, "kv_lateral": 0.8}
+    spec = replace(p.spec, action_mode=replace(p.spec.action_mode, guide_gains=tuple(other.items())))
+    q = pf.Policy(spec=spec, weights=p.weights, biases=p.biases, obs_mean=p.obs_mean, obs_std=p.obs_std)
+    pf.save(q, tmp_path / "g.pt")
+    back = pf.load(tmp_path / "g.pt")
+    assert back.spec.action_mode.gains() == GuideGains(tilt_max_deg=20.0, kv_lateral=0.8)
+    n = 16
+    got = _fly(PolicyController(back, n), n)
+    np.testing.assert_array_equal(got, _fly(BrakingGuide(PlantConfig(), n, gains=back.spec.action_mode.gains()), n))
+    assert not np.array_equal(got, _fly(BrakingGuide(PlantConfig(), n), n))
+    blob = torch.load(tmp_path / "g.pt", weights_only=True)
+    meta = json.loads(blob["metadata"])
+    for gains, match in (({"tilt_max_dg": 20.0}, "unknown gain 'tilt_max_dg'"),
+                         ({"braking_share": 2.0}, "braking_share"),
+                         ({"kv_lateral": "fast"}, "guide_gains.kv_lateral: must be a finite number")):
+        bad = dict(blob, metadata=json.dumps({**meta, "action_mode": {**meta["action_mode"], "guide_gains": gains}}))
+        torch.save(bad, tmp_path / "bad.pt")
+        with pytest.raises(pf.PolicyFileError, match=match):
+            pf.load(tmp_path / "bad.pt")
+
+
 @pytest.mark.parametrize("mode", MODES)
 def test_with_a_zero_correction_the_residual_controller_flies_the_guide_flight_for_flight(mode):
     p = _zero_correction(Trainer(tiny_residual(mode)).policy("res"))

@@ -56,6 +56,9 @@ class ActionMode:
     reset_action: tuple[float, ...] = (0.0, 0.0, 0.0, 0.5)   # applied action at reset
     handover: str = "guide_command"   # at a guide-to-policy handover: "guide_command" or "reset_action"
     guide: str = ""                   # residual: the classical controller the correction is added to
+    guide_gains: tuple[tuple[str, float], ...] = ()
+    """residual: the guide's gains as (name, value) pairs (`sim.guide.GuideGains` fields); a field left out
+    keeps GuideGains' default, so a file written with every field flies the same guide whatever the defaults."""
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -64,6 +67,10 @@ class ActionMode:
             raise ValueError(f"action_mode.guide: a residual policy needs one of {RESIDUAL_GUIDES}, got {self.guide!r}")
         if not self.residual and self.guide:
             raise ValueError(f"action_mode.guide: only a residual policy has a guide (mode is {self.mode!r})")
+        if self.guide_gains:
+            if not self.residual:
+                raise ValueError(f"action_mode.guide_gains: only a residual policy has a guide (mode is {self.mode!r})")
+            self.gains()      # unknown names and invalid values are refused here, naming the gain
         if not (math.isfinite(self.k) and 0.0 < self.k <= 2.0):
             raise ValueError(f"action_mode.k: must lie in (0, 2], got {self.k!r}")
         if len(self.reset_action) != ACT_DIM or not all(
@@ -71,6 +78,22 @@ class ActionMode:
             raise ValueError(f"action_mode.reset_action: need {ACT_DIM} values in [-1, 1], got {self.reset_action!r}")
         if self.handover not in ("guide_command", "reset_action"):
             raise ValueError(f"action_mode.handover: must be 'guide_command' or 'reset_action', got {self.handover!r}")
+
+    def gains(self):
+        """The residual guide's `sim.guide.GuideGains`: the recorded values over the defaults."""
+        from dataclasses import fields
+        from sim.config import ConfigError
+        from sim.guide import GuideGains
+        known = {f.name for f in fields(GuideGains)}
+        for name, value in self.guide_gains:
+            if name not in known:
+                raise ValueError(f"action_mode.guide_gains: unknown gain {name!r} for guide {self.guide!r}")
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"action_mode.guide_gains.{name}: must be a finite number, got {value!r}")
+        try:
+            return GuideGains(**{n: float(v) for n, v in self.guide_gains})
+        except ConfigError as e:
+            raise ValueError(f"action_mode.guide_gains: {e}") from None
 
     @property
     def incremental(self) -> bool:
@@ -156,7 +179,8 @@ class PolicySpec:
             "obs_dim": self.obs_dim, "act_dim": ACT_DIM, "hidden": list(self.hidden),
             "activation": self.activation, "obs_clip": self.obs_clip, "action_clip": self.action_clip,
             "action_mode": {"mode": am.mode, "k": am.k, "reset_action": list(am.reset_action),
-                            "handover": am.handover, **({"guide": am.guide} if am.residual else {})},
+                            "handover": am.handover,
+                            **({"guide": am.guide, "guide_gains": dict(am.guide_gains)} if am.residual else {})},
             "obs_names": list(OBS_NAMES) + ([f"applied_{n}" for n in ACT_NAMES] if am.incremental else [])
             + ([f"guide_{n}" for n in ACT_NAMES] if am.residual else [])
             + ([f"correction_{n}" for n in ACT_NAMES] if am.correction_state else [])
@@ -174,7 +198,8 @@ class PolicySpec:
                    obs_clip=float(d["obs_clip"]), action_clip=float(d["action_clip"]),
                    action_mode=ActionMode(mode=am["mode"], k=float(am["k"]),
                                           reset_action=tuple(float(v) for v in am["reset_action"]),
-                                          handover=am["handover"], guide=am.get("guide", "")),
+                                          handover=am["handover"], guide=am.get("guide", ""),
+                                          guide_gains=tuple(am.get("guide_gains", {}).items())),
                    plant_config=d["plant_config"], name=d.get("name", ""), seed=d.get("seed"),
                    features=tuple(d.get("features", ())) if d.get("version") in (2, 3) else (),
                    provenance=d.get("provenance", {}))

@@ -29,21 +29,22 @@ import math
 import time
 from pathlib import Path
 from typing import Iterator
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import torch
 from torch import nn
 
 from sim.baseline import BaselineController
-from sim.guide import BrakingGuide
+from sim.guide import GuideGains
 from sim.config import PlantConfig
 from sim.core import RocketCore
 from sim.terminal import ACTION_DIM, OBS_DIM, Reason
 
 from . import policy as pf
 from .config import TrainConfig
-from .features import FeatureState, n_outputs
+from .controller import residual_guide
+from .features import FeatureState
 from .curriculum import (GUIDE_KEY, NOT_YET, GuideFleet, anneal_beta, handover_window_s, make_guide, redraw_wind,
                          sample_guide_steps, sample_handover_tau)
 
@@ -330,8 +331,8 @@ class Trainer:
         self.incremental = cfg.network.action_mode == "incremental"
         self.residual = cfg.network.action_mode.startswith("residual")
         self.res_incremental = cfg.network.action_mode == "residual_incremental"
-        self.obs_dim = (OBS_DIM + (ACTION_DIM if self.incremental or self.residual else 0)
-                        + (ACTION_DIM if self.res_incremental else 0) + n_outputs(cfg.network.features))
+        self.global_step = 0
+        self.obs_dim = self.policy_spec().obs_dim
         self.critic_extra = 2 if cfg.network.privileged_critic else 0
         self.agent = Agent(self.obs_dim, self.critic_extra, cfg.network.hidden, cfg.network.init_std).to(self.device)
         self.optimizer = torch.optim.Adam(self.agent.parameters(), lr=cfg.ppo.learning_rate, eps=1e-5)
@@ -340,7 +341,6 @@ class Trainer:
         self.rng = np.random.default_rng(cfg.seed)                 # guide horizons
         self.beta = 1.0 if cfg.curriculum.guide != "none" else 0.0
         self.kl_coef = cfg.ppo.kl_coef_init
-        self.global_step = 0
         self.iteration = 0
         self.window: list[float] = []                              # moving success of policy-flown episodes
         # Moments of the last rollout's policy inputs, merged into obs_rms at the next iteration's start.
@@ -360,7 +360,7 @@ class Trainer:
         self.features = FeatureState(cfg.network.features, n, self.plant.timing.control_period_s)
         self.features_started = np.zeros(n, dtype=bool)
         # residual: the guide inside the policy, one per environment, with its own state (train/controller.py)
-        self.res_guide = BrakingGuide(self.plant, n) if self.residual else None
+        self.res_guide = residual_guide(self.policy_spec(), n, self.plant) if self.residual else None
         self.res_corr = CorrectionState(np.zeros((n, ACTION_DIM))) if self.res_incremental else None
         self.guide_steps = np.zeros(n, dtype=np.int64)     # the step at which the policy takes over
         self.handover_tau = np.full(n, np.inf)
@@ -742,16 +742,23 @@ class Trainer:
         return m
 
     # ------------------------------------------------------------------------- export
-    def policy(self, name: str | None = None) -> pf.Policy:
-        """The deterministic policy (mean action) as a policy file object, normalizer included."""
+    def policy_spec(self, name: str | None = None) -> pf.PolicySpec:
+        """The policy file's description of the network this run trains (its input size, action mode, the
+        residual guide's gains: every GuideGains field, so the file flies this guide whatever the defaults)."""
         cfg = self.cfg
+        residual = cfg.network.action_mode.startswith("residual")
         am = pf.ActionMode(mode=cfg.network.action_mode, k=cfg.network.action_k, reset_action=(0.0, 0.0, 0.0, -1.0),
-                           handover="guide_command", guide="braking" if self.residual else "")
-        spec = pf.PolicySpec(hidden=tuple(cfg.network.hidden), activation="tanh", obs_clip=cfg.network.obs_clip, action_clip=1.0,
-                             action_mode=am, plant_config=self.plant.replace(
+                           handover="guide_command", guide="braking" if residual else "",
+                           guide_gains=tuple(asdict(GuideGains()).items()) if residual else ())
+        return pf.PolicySpec(hidden=tuple(cfg.network.hidden), activation="tanh", obs_clip=cfg.network.obs_clip,
+                             action_clip=1.0, action_mode=am, plant_config=self.plant.replace(
                                  termination={"early_termination": False}).to_dict(),
                              name=name or cfg.preset, seed=None, features=cfg.network.features,
                              provenance={**self.provenance, "plant_steps": self.global_step})
+
+    def policy(self, name: str | None = None) -> pf.Policy:
+        """The deterministic policy (mean action) as a policy file object, normalizer included."""
+        spec = self.policy_spec(name)
         lins = [m for m in self.agent.actor_mean if isinstance(m, nn.Linear)]
         return pf.Policy(spec=spec,
                          weights=tuple(l.weight.detach().cpu().float().clone() for l in lins),
