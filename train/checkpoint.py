@@ -22,6 +22,7 @@ from .policy import read_blob
 from .ppo import RunningMeanStd, Trainer
 
 FORMAT = "rajs-train-checkpoint"
+IMITATION_KEYS = ("fleet.imitation.", "imitation.features.")   # the imitation buffer's arrays
 VERSION = 1
 
 
@@ -42,6 +43,8 @@ def _array_holders(tr: Trainer) -> dict[str, object]:
                         "fleet.core.baseline": tr.fleet.core.baseline})
         if tr.fleet.guide is not None:
             holders["fleet.guide"] = tr.fleet.guide
+        if tr.fleet.imitation is not None:       # the imitation loss's buffer of guide steps
+            holders["fleet.imitation"] = tr.fleet.imitation
     return holders
 
 
@@ -56,6 +59,9 @@ def _arrays(tr: Trainer) -> dict[str, torch.Tensor]:
         out[f"features.{name}"] = torch.from_numpy(arr.copy())
     if tr.features.features:
         out["trainer.features_started"] = torch.from_numpy(tr.features_started.copy())
+    if tr.fleet is not None and tr.fleet.imitation is not None:
+        for name, arr in tr.fleet.imitation.features.arrays().items():
+            out[f"imitation.features.{name}"] = torch.from_numpy(arr.copy())
     out["trainer.handover_tau"] = torch.from_numpy(tr.handover_tau.copy())
     out["trainer.pending.mean"] = torch.from_numpy(np.asarray(tr.pending[0], dtype=np.float64).copy())
     out["trainer.pending.var"] = torch.from_numpy(np.asarray(tr.pending[1], dtype=np.float64).copy())
@@ -188,6 +194,10 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
         fresh_queue = {k for k in fresh if k.startswith("queue.")}
         if tr.fleet is not None and stored_queue and fresh_queue and stored_queue != fresh_queue:
             raise ValueError("snapshot queue arrays do not match this plant's state")
+        # a fork may switch the imitation loss on (its buffer starts empty) or off (the buffer is dropped)
+        for k in [k for k in arrays if k.startswith(IMITATION_KEYS) and k not in fresh]:
+            del arrays[k]
+        arrays.update({k: torch.zeros_like(v) for k, v in fresh.items() if k.startswith(IMITATION_KEYS) and k not in arrays})
         fresh.update({k: arrays[k] for k in stored_queue})      # the queue's length varies
         for k in fresh_queue - stored_queue:
             del fresh[k]
@@ -213,6 +223,9 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
             tr.features.state[name] = arrays[f"features.{name}"].numpy().copy()
         if tr.features.features:
             tr.features_started = arrays["trainer.features_started"].numpy().copy()
+        if tr.fleet is not None and tr.fleet.imitation is not None:
+            for name in tr.features.features:
+                tr.fleet.imitation.features.state[name] = arrays[f"imitation.features.{name}"].numpy().copy()
         tr.handover_tau = arrays["trainer.handover_tau"].numpy().copy()
         tr.pending = (arrays["trainer.pending.mean"].numpy().copy(), arrays["trainer.pending.var"].numpy().copy(),
                       int(meta["pending_count"]))

@@ -210,6 +210,14 @@ class CurriculumConfig:
     """Episodes in the moving success rate P (only episodes the exploration policy flew a part of)."""
     anneal_ramp_steps: int = _f(40_000_000, "curriculum", "fork")
     """Plant steps over which the ramp takes β from 1 to 0."""
+    imitation_coef: float = _f(0.0, "curriculum", "fork")
+    """c of an imitation loss c·β·mean‖μ(x) − y*‖² on the guide fleet's own steps: the policy's mean output
+    on the input x it would see flying the guide's state from the start of the flight, y* the output that
+    reproduces the guide's command (incremental: clip((g − a)/k, −1, 1), a the applied command; absolute:
+    g). The policy then flies the early flight the way the guide does before it takes it over, while PPO
+    trains the part it flies; β (the guide's share) fades the loss out. 0: off."""
+    imitation_buffer_steps: int = _f(200_000, "curriculum", "state")
+    """Guide-fleet steps kept for the imitation loss (the newest; a ring buffer, in the checkpoint)."""
 
 
 @dataclass(frozen=True)
@@ -306,7 +314,7 @@ class TrainConfig:
             bad("preset", f"must be one of {PRESETS}, got {f.preset!r}")
         for name in ("num_envs", "rollout_steps", "update_epochs", "minibatch_size", "success_window",
                      "fleet_envs", "snapshots_per_flight", "normalizer_flights", "normalizer_window_steps",
-                     "anneal_ramp_steps", "torch_threads", "checkpoint_steps"):
+                     "anneal_ramp_steps", "torch_threads", "checkpoint_steps", "imitation_buffer_steps"):
             v = f[name]
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 bad(name, f"must be a positive integer, got {v!r}")
@@ -326,7 +334,7 @@ class TrainConfig:
         for name in ("ent_coef", "vf_coef", "kl_coef_init", "smooth_coef", "f2_coef", "f2_min_altitude_m",
                      "f2_max_offset_m", "track_coef", "guide_horizon_max_s",
                      "success_bonus", "constraint_reward",
-                     "anneal_step", "checkpoint_minutes", "handover_min_s"):
+                     "anneal_step", "checkpoint_minutes", "handover_min_s", "imitation_coef"):
             if f[name] < 0:
                 bad(name, f"must be >= 0, got {f[name]}")
         if not 0 <= f.full_flight_beta <= 1:
@@ -354,6 +362,11 @@ class TrainConfig:
             bad("action_mode", f"{f.action_mode!r} flies the braking guide inside the policy: needs curriculum.guide = "
                 f"'none', or 'braking' with guide_fleet (the inner guide takes over the fleet guide's state), "
                 f"got {f.guide!r}{'' if f.guide_fleet else ' without guide_fleet'}")
+        if f.imitation_coef > 0 and (f.guide not in ("braking", "policy") or not f.guide_fleet
+                                     or f.action_mode not in ("absolute", "incremental")):
+            bad("imitation_coef", "the imitation loss copies a guide flown in the fleet: needs curriculum.guide "
+                f"'braking' or 'policy' with guide_fleet and action_mode 'absolute' or 'incremental' (guide is "
+                f"{f.guide!r}, guide_fleet {f.guide_fleet}, action_mode {f.action_mode!r})")
         if isinstance(f.critic_warmup_steps, bool) or not isinstance(f.critic_warmup_steps, int) or f.critic_warmup_steps < 0:
             bad("critic_warmup_steps", f"must be a non-negative integer, got {f.critic_warmup_steps!r}")
         if f.normalizer == "guide_flights" and f.guide == "none":

@@ -27,6 +27,7 @@ from sim.terminal import ACTION_DIM
 from . import policy as pf
 from .config import TrainConfig
 from .controller import PolicyController
+from .features import FeatureState, policy_input
 
 
 def anneal_beta(beta: float, cfg: TrainConfig, success_rate: float | None, global_step: int) -> float:
@@ -98,6 +99,38 @@ def redraw_wind(core: RocketCore, idx: np.ndarray, cfg: TrainConfig, plant: Plan
     core.set_wind_speed(pick, rng.uniform(lo, w.speed_max_mps, pick.size))
 
 
+class ImitationBuffer:
+    """The guide fleet's own steps as (input, target) pairs for the imitation loss (curriculum.imitation_coef).
+
+    x is what the policy would see flying the guide's state from the start of the flight: the observation,
+    the applied command (incremental) and the input features, their state stepped along the guide's flight
+    from its start (as in a whole flight of the policy's own); y is the network output that reproduces the
+    guide's command g: clip((g − a)/k, −1, 1) for an incremental policy (a the applied command), g for an
+    absolute one. A ring buffer of the newest `capacity` steps; every array is checkpointed."""
+
+    def __init__(self, cfg: TrainConfig, plant: PlantConfig, n: int, obs_dim: int) -> None:
+        cap = cfg.curriculum.imitation_buffer_steps
+        self.incremental = cfg.network.action_mode == "incremental"
+        self.k = cfg.network.action_k
+        self.x = np.zeros((cap, obs_dim), dtype=np.float32)
+        self.y = np.zeros((cap, ACTION_DIM), dtype=np.float32)
+        self.cursor = np.zeros(2, dtype=np.int64)          # [next row to write, rows filled]
+        self.features = FeatureState(cfg.network.features, n, plant.timing.control_period_s)
+
+    def __len__(self) -> int:
+        return int(self.cursor[1])
+
+    def record(self, obs: np.ndarray, applied: np.ndarray, command: np.ndarray) -> None:
+        """One control period of the fleet: its inputs and the outputs that give the guide's commands."""
+        x = policy_input(obs, applied, self.features, self.incremental)
+        y = np.clip((command - applied) / self.k, -1.0, 1.0) if self.incremental else np.clip(command, -1.0, 1.0)
+        cap = self.x.shape[0]
+        rows = (self.cursor[0] + np.arange(x.shape[0])) % cap
+        self.x[rows], self.y[rows] = x, y
+        self.cursor[0] = (self.cursor[0] + x.shape[0]) % cap
+        self.cursor[1] = min(self.cursor[1] + x.shape[0], cap)
+
+
 GUIDE_KEY = "guide_state."
 """Prefix of the guide's own state in a fleet snapshot (a residual policy's inner guide takes it over)."""
 
@@ -117,9 +150,10 @@ class GuideFleet:
     """
 
     def __init__(self, cfg: TrainConfig, plant: PlantConfig, rng: np.random.Generator, beta: float,
-                 guide_file: Path | None, plant_seed: int) -> None:
+                 guide_file: Path | None, plant_seed: int, imitation_dim: int = 0) -> None:
         """rng: the run's generator (handover draws and the high-wind mix come from its stream); beta: β for
-        the first flights; guide_file: the guide policy (None: the plant's built-in baseline)."""
+        the first flights; guide_file: the guide policy (None: the plant's built-in baseline); imitation_dim:
+        the policy's input size, for the imitation buffer (curriculum.imitation_coef > 0)."""
         self.cfg, self.plant, self.rng = cfg, plant, rng
         self.g = max(1, cfg.curriculum.fleet_envs)
         self.k = cfg.curriculum.snapshots_per_flight
@@ -134,6 +168,8 @@ class GuideFleet:
         self.queue: dict[str, np.ndarray] = {}
         self.guide_only = 0
         self.steps_flown = 0
+        self.imitation = (ImitationBuffer(cfg, plant, self.g, imitation_dim) if cfg.curriculum.imitation_coef > 0
+                          else None)
         self.start(np.arange(self.g), beta)
 
     def start(self, idx: np.ndarray, beta: float) -> None:
@@ -152,6 +188,8 @@ class GuideFleet:
         self.pending[idx] = True
         if self.guide is not None:
             self.guide.reset(idx)
+        if self.imitation is not None:
+            self.imitation.features.reset(idx)
 
     def __len__(self) -> int:
         return 0 if not self.queue else next(iter(self.queue.values())).shape[0]
@@ -191,7 +229,10 @@ class GuideFleet:
             self.pending &= ~due
         g = self.g
         if self.guide is not None:
-            _, _, term, trunc, _ = core.step(self.guide.act(obs))
+            cmd = self.guide.act(obs)
+            if self.imitation is not None:
+                self.imitation.record(obs, core.applied, cmd)
+            _, _, term, trunc, _ = core.step(cmd)
         else:
             _, _, term, trunc, _ = core.step(np.zeros((g, ACTION_DIM)), use_baseline=np.ones(g, dtype=bool))
         self.steps_flown += g

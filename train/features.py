@@ -115,3 +115,13 @@ class FeatureState:
         if not out:
             return np.zeros((o.shape[0], 0), dtype=F32)
         return np.concatenate(out, axis=1)
+
+
+def policy_input(obs: np.ndarray, applied: np.ndarray, features: FeatureState, incremental: bool,
+                 commit: bool = True) -> np.ndarray:
+    """[observation, applied command (incremental), feature values]; commit=False leaves the feature state
+    as it is (the value bootstraps look ahead without stepping it)."""
+    x = np.concatenate([obs, applied], axis=1) if incremental else obs
+    if features.features:
+        x = np.concatenate([x, features.step(obs, commit).astype(np.float64)], axis=1)
+    return x

@@ -44,7 +44,7 @@ from sim.terminal import ACTION_DIM, OBS_DIM, Reason
 from . import policy as pf
 from .config import TrainConfig
 from .controller import residual_guide
-from .features import FeatureState
+from .features import FeatureState, policy_input
 from .curriculum import (GUIDE_KEY, NOT_YET, GuideFleet, anneal_beta, handover_window_s, make_guide, redraw_wind,
                          sample_guide_steps, sample_handover_tau)
 
@@ -206,6 +206,11 @@ def smoothness_loss(mean: torch.Tensor) -> torch.Tensor:
     return (mean.clamp(-1, 1) ** 2).sum(-1).mean()
 
 
+def imitation_loss(mean: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Behaviour cloning of the guide: mean‖μ(x) − y*‖² over the sampled guide-fleet steps."""
+    return (mean - target).pow(2).sum(-1).mean()
+
+
 def normalize_advantages(a: torch.Tensor) -> torch.Tensor:
     """Per-minibatch advantage normalization (CleanRL's norm_adv)."""
     return (a - a.mean()) / (a.std() + 1e-8)
@@ -236,16 +241,6 @@ def adapt_kl_coef(kl_coef: float, kl: float, target_kl: float) -> float:
     if kl < 0.5 * target_kl:
         return kl_coef * 0.5
     return kl_coef
-
-
-def policy_input(obs: np.ndarray, applied: np.ndarray, features: FeatureState, incremental: bool,
-                 commit: bool = True) -> np.ndarray:
-    """[observation, applied command (incremental), feature values]; commit=False leaves the feature state
-    as it is (the value bootstraps look ahead without stepping it)."""
-    x = np.concatenate([obs, applied], axis=1) if incremental else obs
-    if features.features:
-        x = np.concatenate([x, features.step(obs, commit).astype(np.float64)], axis=1)
-    return x
 
 
 def guide_flight_inputs(cfg: TrainConfig, plant: PlantConfig, guide_file: Path | None,
@@ -364,8 +359,8 @@ class Trainer:
         self.res_corr = CorrectionState(np.zeros((n, ACTION_DIM))) if self.res_incremental else None
         self.guide_steps = np.zeros(n, dtype=np.int64)     # the step at which the policy takes over
         self.handover_tau = np.full(n, np.inf)
-        self.fleet = (GuideFleet(cfg, self.plant, self.rng, self.beta, self.guide_file, self.plant_seed)
-                      if self.use_fleet else None)
+        self.fleet = (GuideFleet(cfg, self.plant, self.rng, self.beta, self.guide_file, self.plant_seed,
+                                 imitation_dim=self.obs_dim) if self.use_fleet else None)
         self._start_episodes(np.arange(n))
         self.track_ref = BaselineController(self.plant, 1) if cfg.reward.kind == "track" else None
         if cfg.network.normalizer == "guide_flights" and fit_normalizer:
@@ -616,6 +611,11 @@ class Trainer:
         if cfg.ppo.kl_mode == "adaptive_penalty":
             out["kl"] = gaussian_kl(old_mean[i], old_logstd[i], mean, logstd).mean()
             loss = loss + self.kl_coef * out["kl"]
+        out["imitation"] = zero
+        if "imitation_x" in b and actor:            # c·β·‖μ(x) − y*‖² on a minibatch of the guide's own steps
+            j = torch.randint(b["imitation_x"].shape[0], (i.shape[0],), generator=self.gen).to(self.device)
+            out["imitation"] = imitation_loss(self.agent.actor_mean(b["imitation_x"][j]), b["imitation_y"][j])
+            loss = loss + cfg.curriculum.imitation_coef * self.beta * out["imitation"]
         out["loss"] = loss
         return out
 
@@ -625,6 +625,11 @@ class Trainer:
         adv, ret = gae(buf["reward"], buf["value"], buf["done"], buf["boot"], buf["next_value"],
                        cfg.ppo.gamma, cfg.ppo.gae_lambda)
         b = self.policy_batch(buf, adv, ret)
+        imit = self.fleet.imitation if self.fleet is not None else None
+        if imit is not None and len(imit) > 0 and self.beta > 0 and cfg.curriculum.imitation_coef > 0:
+            b["imitation_x"] = torch.as_tensor(self._normalize(imit.x[:len(imit)]), dtype=torch.float32,
+                                               device=self.device)
+            b["imitation_y"] = torch.as_tensor(imit.y[:len(imit)], device=self.device)
         nb = b["x"].shape[0]
         stats = {"samples": nb}
         if nb < 2:
@@ -639,7 +644,8 @@ class Trainer:
         n_mb = max(1, round(nb / cfg.ppo.minibatch_size))               # minibatches of about minibatch_size
         clipfracs, approx_kl, n_grad = [], 0.0, 0
         zero = torch.zeros(())
-        losses = {"policy": zero, "value": zero, "entropy": zero, "smoothness": zero, "temporal": zero, "kl": zero}
+        losses = {"policy": zero, "value": zero, "entropy": zero, "smoothness": zero, "temporal": zero, "kl": zero,
+                  "imitation": zero}
         stopped = False
         for epoch in range(cfg.ppo.update_epochs):
             perm = torch.randperm(nb, generator=self.gen).to(self.device)
@@ -680,7 +686,8 @@ class Trainer:
         stats.update({
             "losses/policy_loss": v["policy"], "losses/value_loss": v["value"],
             "losses/entropy": v["entropy"], "losses/smoothness": v["smoothness"],
-            "losses/temporal_smoothness": v["temporal"], "losses/approx_kl": approx_kl, "losses/kl": kl_full,
+            "losses/temporal_smoothness": v["temporal"], "losses/imitation": v["imitation"],
+            "losses/approx_kl": approx_kl, "losses/kl": kl_full,
             "losses/kl_coef": self.kl_coef, "losses/clipfrac": float(np.mean(clipfracs)) if clipfracs else 0.0,
             "losses/explained_variance": (float(1 - np.var(ret[valid] - buf["value"][valid]) / var_y)
                                           if var_y > 0 else float("nan")),
