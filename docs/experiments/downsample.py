@@ -19,7 +19,7 @@ from pathlib import Path
 
 COLUMNS = ("iteration", "global_step", "charts/success_rate", "charts/beta", "charts/guide_horizon_s",
            "charts/episode_success", "charts/episodic_return", "charts/landed", "charts/early_termination",
-           "charts/f2", "charts/action_std", "charts/learning_rate", "losses/approx_kl")
+           "charts/f2", "charts/action_std", "charts/learning_rate", "losses/approx_kl", "losses/imitation")
 
 
 def downsample(src: Path, dst: Path, rows: int = 300) -> int:
