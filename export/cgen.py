@@ -149,13 +149,14 @@ def _feature_context(step: StepInfo) -> dict[str, Any]:
     dt = np.float32(step.dt_s)
     for name in step.features:
         f = F.FEATURES[name]
-        feats.append({"name": name, "doc": f.doc, "s": s_off, "in": in_off, "state": ", ".join(f.state)})
+        feats.append({"name": name, "doc": f.doc, "s": s_off, "in": in_off, "state": ", ".join(f.state) or "none"})
         s_off += len(f.state)
         in_off += len(f.outputs)
     return {"features": feats, "feat_state_dim": s_off,
             "f_dt": ta.c_literal(float(dt)), "f_inv_dt": ta.c_literal(float(np.float32(1.0) / dt)),
             "f_imax": ta.c_literal(float(F.POSITION_INTEGRAL_MAX)), "f_alpha": ta.c_literal(float(F.DISTURBANCE_ALPHA)),
-            "f_deg": ta.c_literal(float(F.DEG_TO_RAD))}
+            "f_deg": ta.c_literal(float(F.DEG_TO_RAD)),
+            "f_near": [(col, ta.c_literal(float(g))) for col, g in F.NEAR_FIELD_GAIN]}
 
 
 def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = None,

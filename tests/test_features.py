@@ -25,6 +25,7 @@ from train.ppo import Trainer
 from tests.export_helpers import host_lib
 
 BOTH = ("position_integral", "disturbance_estimate")
+ALL = (*BOTH, "near_field")
 f32 = np.float32
 
 
@@ -62,6 +63,22 @@ def test_the_features_by_hand():
     assert all((s == 0).all() for s in fs.state.values())
     with pytest.raises(F.FeatureError, match="wind_oracle"):
         F.check(("wind_oracle",))
+
+
+def test_near_field_by_hand():
+    """clip(o·(1/s), −1, 1) in float32 for x, y, z, vx, vy, vz; no state (the same values whatever came before)."""
+    fs = F.FeatureState(("near_field",), 2, 0.1)
+    o = np.concatenate([_obs(x=10.0, y=50.0, z=-30.0, vx=-2.0, vy=-25.0, vz=1.0),
+                        _obs(x=0.5, y=2000.0, z=3.0, vx=0.1, vy=-8.0, vz=-7.0)])
+    v = fs.step(o)
+    assert v.dtype == np.float32 and v.shape == (2, 6) and fs.state["near_field"].shape == (2, 0)
+    want = [[f32(10.0) * f32(1 / 25.0), f32(50.0) * f32(1 / 100.0), -1.0, f32(-2.0) * f32(1 / 5.0), -1.0,
+             f32(1.0) * f32(1 / 5.0)],
+            [f32(0.5) * f32(1 / 25.0), 1.0, f32(3.0) * f32(1 / 25.0), f32(0.1) * f32(1 / 5.0),
+             f32(-8.0) * f32(1 / 20.0), -1.0]]
+    assert np.array_equal(v, np.array(want, dtype=np.float32))
+    np.testing.assert_array_equal(fs.step(o[::-1])[::-1], v)
+    assert F.n_outputs(("position_integral", "near_field")) == 8
 
 
 def test_the_policy_file_version_2_names_its_features_and_version_1_still_reads(tmp_path):
@@ -112,26 +129,27 @@ def test_the_trainer_starts_the_features_when_the_policy_takes_over():
     assert tr.policy().spec.features == BOTH and tr.obs_dim == 21
 
 
-def _v2_policy(path: Path) -> P.Policy:
-    """An untrained (32, 32) incremental policy with both features, normalizer fitted to flight scales."""
+def _v2_policy(path: Path, features: tuple[str, ...] = BOTH) -> P.Policy:
+    """An untrained (32, 32) incremental policy with the features, normalizer fitted to flight scales."""
     spec = P.PolicySpec(hidden=(32, 32), action_mode=P.ActionMode("incremental", 0.4, (0, 0, 0, -1.0)),
-                        features=BOTH, plant_config=PlantConfig().replace(
+                        features=features, plant_config=PlantConfig().replace(
                             termination={"early_termination": False}).to_dict(), name="v2 test")
     pol = P.untrained(spec, 5)
     P.save(pol, path)
     return pol
 
 
-def test_c_step_function_equals_the_golden_bit_for_bit_with_features(tmp_path):
-    pol = _v2_policy(tmp_path / "v2.pt")
+@pytest.mark.parametrize("feats", [ALL, ("near_field",)], ids=["all", "stateless-only"])
+def test_c_step_function_equals_the_golden_bit_for_bit_with_features(tmp_path, feats):
+    pol = _v2_policy(tmp_path / "v2.pt", feats)
     g = G.read_model(onnx_export.to_onnx(pol, dynamo=False))
     am = pol.spec.action_mode
-    step = cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover, features=BOTH, dt_s=0.1)
+    step = cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover, features=feats, dt_s=0.1)
     lib = host_lib(g, tmp_path, step=step)
     n = 24
     states = lib.new_states(n)
     lib.reset(states, np.ones(n, bool))
-    ref = golden.Controller(g, am.incremental, am.k, np.array(am.reset_action), n, features=BOTH, dt_s=0.1)
+    ref = golden.Controller(g, am.incremental, am.k, np.array(am.reset_action), n, features=feats, dt_s=0.1)
     core = RocketCore(PlantConfig(), n)
     obs = core.reset(4, np.arange(n))
     steps = 0
@@ -141,27 +159,32 @@ def test_c_step_function_equals_the_golden_bit_for_bit_with_features(tmp_path):
         cmd_g, rc_g = ref.step(o32)
         assert np.array_equal(rc_c, rc_g)
         assert np.array_equal(cmd_c.view(np.uint32), cmd_g.view(np.uint32)), f"commands differ at step {steps}"
-        feat_c = np.array([list(states[i].feat) for i in range(n)], np.float32)
-        feat_g = np.concatenate([ref.features.state[f] for f in BOTH], axis=1)
-        assert np.array_equal(feat_c.view(np.uint32), feat_g.view(np.uint32)), f"feature state differs at step {steps}"
+        feat_g = np.concatenate([ref.features.state[f] for f in feats], axis=1)
+        if feat_g.shape[1]:
+            feat_c = np.array([list(states[i].feat) for i in range(n)], np.float32)
+            assert np.array_equal(feat_c.view(np.uint32), feat_g.view(np.uint32)), f"feature state differs at step {steps}"
+        else:                                   # no feature state: the C state has no feat member at all
+            assert not hasattr(states[0], "feat")
         obs, *_ = core.step(cmd_g.astype(np.float64))
         steps += 1
-    assert steps > 50 and np.abs(feat_g[:, :2]).max() > 1.0      # the integrals really moved
-    # a handover resets the features in both
-    lib.handover(states, np.zeros((n, 4), np.float32))
-    ref.handover(np.zeros((n, 4), np.float32))
-    assert (np.array([list(states[i].feat) for i in range(n)]) == 0).all()
-    assert all((s == 0).all() for s in ref.features.state.values())
+    assert steps > 50
+    if "position_integral" in feats:
+        assert np.abs(feat_g[:, :2]).max() > 1.0      # the integrals really moved
+        # a handover resets the features in both
+        lib.handover(states, np.zeros((n, 4), np.float32))
+        ref.handover(np.zeros((n, 4), np.float32))
+        assert (np.array([list(states[i].feat) for i in range(n)]) == 0).all()
+        assert all((s == 0).all() for s in ref.features.state.values())
 
 
 def test_a_version_2_policy_exports_and_flies_with_c_pil_golden_and_torch_alike(tmp_path):
     from export.cli import main as export_main
-    _v2_policy(tmp_path / "v2.pt")
+    _v2_policy(tmp_path / "v2.pt", ALL)
     assert export_main(["c", "--policy", str(tmp_path / "v2.pt"), "-o", str(tmp_path / "c"), "--vectors", "10"]) == 0
     header = (tmp_path / "c" / "rajs_policy.h").read_text()
     assert "RAJS_POLICY_FEAT_STATE_DIM 7" in header and "float feat[RAJS_POLICY_FEAT_STATE_DIM]" in header
     manifest = json.loads((tmp_path / "c" / "rajs_policy_manifest.json").read_text())
-    assert manifest["features"] == list(BOTH)
+    assert manifest["features"] == list(ALL)
     if shutil.which("qemu-aarch64") and shutil.which("aarch64-linux-gnu-gcc"):
         # the step function's A53 cost is counted beside the forward's: the features cost something, not much
         e = manifest["estimate_a53"]

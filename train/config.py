@@ -150,7 +150,7 @@ class NetworkConfig:
     or of the residual correction's increment."""
     features: tuple[str, ...] = _f((), "network", "network")
     """Input features the policy's step function computes and appends to the network input
-    (train/features.py: "position_integral", "disturbance_estimate"); () for none."""
+    (train/features.py: "position_integral", "disturbance_estimate", "near_field"); () for none."""
 
 
 @dataclass(frozen=True)

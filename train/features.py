@@ -14,6 +14,10 @@ bit against it. State is reset at the start of an episode and at a guide-to-poli
   that the thrust does not explain, d ← d + α·((v − v_prev)/dt − n·b − d) with n the measured axial load
   and b the small-angle lateral components of the body axis, ((90° − pitch)·π/180, −yaw·π/180) (m/s²); held
   at 0 until a previous velocity exists. The wind's push (and any other unmodelled force) shows here.
+- `near_field` (6 values, no state): the position and velocity at the scale of the last seconds of the
+  flight, clip(o·(1/s), −1, 1) for x, y, z (s = 25, 100, 25 m) and vx, vy, vz (s = 5, 20, 5 m/s). An input
+  normalizer fitted on whole flights (altitude std about 500 m) squeezes the last metres into a few
+  hundredths of a unit; these channels resolve them while the observation keeps the whole flight in range.
 """
 
 from __future__ import annotations
@@ -26,6 +30,9 @@ F32 = np.float32
 DEG_TO_RAD = F32(np.pi / 180.0)
 POSITION_INTEGRAL_MAX = F32(5000.0)      # m·s: a bound on the integral state (no windup beyond it)
 DISTURBANCE_ALPHA = F32(0.1)             # per control period: a 1 s time constant at 0.1 s
+NEAR_FIELD_SCALE = ((0, 25.0), (1, 100.0), (2, 25.0), (3, 5.0), (4, 20.0), (5, 5.0))
+"""near_field: (observation column, scale in m or m/s); the value is clip(o·F32(1/scale), −1, 1)."""
+NEAR_FIELD_GAIN = tuple((col, F32(1.0 / scale)) for col, scale in NEAR_FIELD_SCALE)
 
 
 @dataclass(frozen=True)
@@ -34,14 +41,17 @@ class Feature:
     outputs: tuple[str, ...]      # names of the values appended to the input
     state: tuple[str, ...]        # names of the floats of state
     doc: str
+    scale: float                  # a typical magnitude of its values (an untrained policy's normalizer)
 
 
 FEATURES: dict[str, Feature] = {
     "position_integral": Feature("position_integral", ("int_x_ms", "int_z_ms"), ("int_x", "int_z"),
-                                 "integrals of the horizontal position (m·s)"),
+                                 "integrals of the horizontal position (m·s)", 2000.0),
     "disturbance_estimate": Feature("disturbance_estimate", ("dist_x_mps2", "dist_z_mps2"),
                                     ("prev_vx", "prev_vz", "have_prev", "dist_x", "dist_z"),
-                                    "low-pass horizontal specific force the thrust does not explain (m/s²)"),
+                                    "low-pass horizontal specific force the thrust does not explain (m/s²)", 1.0),
+    "near_field": Feature("near_field", ("near_x", "near_y", "near_z", "near_vx", "near_vy", "near_vz"), (),
+                          "position and velocity at the last seconds' scale, clip(o/s, -1, 1)", 0.5),
 }
 
 
@@ -100,6 +110,9 @@ class FeatureState:
                     v = s[:, k] + self.dt * o[:, col]
                     s[:, k] = np.minimum(np.maximum(v, -POSITION_INTEGRAL_MAX), POSITION_INTEGRAL_MAX)
                 out.append(s[:, 0:2].copy())
+            elif f == "near_field":
+                v = np.stack([o[:, col] * gain for col, gain in NEAR_FIELD_GAIN], axis=1)
+                out.append(np.minimum(np.maximum(v, F32(-1.0)), F32(1.0)))
             else:  # disturbance_estimate
                 have = s[:, 2] > F32(0.5)
                 n_ax = o[:, 12]

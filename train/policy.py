@@ -293,10 +293,9 @@ def _default_normalizer(spec: "PolicySpec") -> tuple[torch.Tensor, torch.Tensor]
     if spec.action_mode.correction_state:
         mean += [0.0] * ACT_DIM
         std += [0.1] * ACT_DIM
-    scale = {"position_integral": 2000.0, "disturbance_estimate": 1.0}      # m·s, m/s²
     for f in spec.features:
         mean += [0.0] * len(FEATURES[f].outputs)
-        std += [scale[f]] * len(FEATURES[f].outputs)
+        std += [FEATURES[f].scale] * len(FEATURES[f].outputs)
     return torch.tensor(mean, dtype=torch.float32), torch.tensor(std, dtype=torch.float32)
 
 
