@@ -60,10 +60,17 @@ def test_targets_reproduce_the_guide_commands_and_inputs_follow_its_flight_from_
     fits = np.abs(np.array(want_cmd) - np.array(applied)) < k - 1e-6
     assert fits.mean() > 0.9
     np.testing.assert_allclose(got[fits], np.array(want_cmd)[fits], atol=1e-6)
-    # the ring keeps the newest steps
+    # the ring keeps the newest steps: the last period's rows are where the cursor left them
     for _ in range(60):
         fleet.fly(1.0)
     assert len(buf) == 500 and int(buf.cursor[0]) == (90 * fleet.g) % 500
+    import copy
+    feats = copy.deepcopy(buf.features)
+    want = policy_input(fleet.core.observation(), fleet.core.applied.copy(), feats, True).astype(np.float32)
+    fleet.fly(1.0)
+    rows = (int(buf.cursor[0]) - fleet.g + np.arange(fleet.g)) % 500
+    assert not fleet.core.done.any()
+    np.testing.assert_array_equal(buf.x[rows], want)
 
 
 def test_the_loss_pulls_the_mean_towards_the_guide_and_fades_with_beta():
@@ -95,11 +102,36 @@ def test_the_loss_pulls_the_mean_towards_the_guide_and_fades_with_beta():
     assert Trainer(tiny(imitation_coef=0.0)).fleet.imitation is None       # no option, no buffer
 
 
+def test_the_imitation_term_is_c_times_beta_times_the_loss():
+    tr = Trainer(tiny(imitation_coef=3.0))
+    buf, _ = tr.rollout()
+    from train.ppo import gae
+    adv, ret = gae(buf["reward"], buf["value"], buf["done"], buf["boot"], buf["next_value"], 0.99, 0.95)
+    b = tr.policy_batch(buf, adv, ret)
+    imit = tr.fleet.imitation
+    b["imitation_x"] = torch.as_tensor(tr._normalize(imit.x[:len(imit)]), dtype=torch.float32)
+    b["imitation_y"] = torch.as_tensor(imit.y[:len(imit)])
+    i = torch.arange(b["x"].shape[0])
+    mean, logstd = tr.agent.dist(b["x"])
+    ratio = torch.ones(i.shape[0])
+    out = {}
+    for beta in (1.0, 0.25, 0.0):
+        tr.beta = beta
+        tr.gen.manual_seed(7)               # the same sampled guide steps each time
+        with torch.no_grad():
+            out[beta] = tr.minibatch_losses(b, i, mean, logstd, ratio, mean, logstd)
+    assert float(out[1.0]["imitation"]) > 0 and float(out[1.0]["imitation"]) == float(out[0.25]["imitation"])
+    for beta in (1.0, 0.25):
+        np.testing.assert_allclose(float(out[beta]["loss"] - out[0.0]["loss"]),
+                                   3.0 * beta * float(out[beta]["imitation"]), rtol=1e-5)
+
+
 def test_imitation_needs_a_fleet_guide_and_a_plain_action_mode():
     for kw, match in (({"guide": "baseline"}, "guide is 'baseline'"),
                       ({"guide_fleet": False}, "guide_fleet False"),
                       ({"imitation_coef": -1.0}, "imitation_coef: must be >= 0"),
-                      ({"imitation_buffer_steps": 0}, "imitation_buffer_steps: must be a positive integer")):
+                      ({"imitation_buffer_steps": 0}, "imitation_buffer_steps: must be a positive integer"),
+                      ({"imitation_buffer_steps": 7}, "at least one control period of the guide fleet")):
         with pytest.raises(TrainConfigError, match=match):
             tiny(**kw)
 

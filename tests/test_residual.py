@@ -118,9 +118,16 @@ def test_a_residual_file_records_its_guide_gains_and_flies_them(tmp_path):
     got = _fly(PolicyController(back, n), n)
     np.testing.assert_array_equal(got, _fly(BrakingGuide(PlantConfig(), n, gains=back.spec.action_mode.gains()), n))
     assert not np.array_equal(got, _fly(BrakingGuide(PlantConfig(), n), n))
+    # gains compare by value: partial or reordered, the same guide is the same action mode
+    am = p.spec.action_mode
+    assert pf.ActionMode(mode=am.mode, k=am.k, reset_action=am.reset_action, guide="braking",
+                         guide_gains=tuple(reversed(am.guide_gains))) == am
+    assert pf.ActionMode(mode=am.mode, k=am.k, reset_action=am.reset_action, guide="braking",
+                         guide_gains=(("kv_lateral", GuideGains().kv_lateral),)) == am
     blob = torch.load(tmp_path / "g.pt", weights_only=True)
     meta = json.loads(blob["metadata"])
     for gains, match in (({"tilt_max_dg": 20.0}, "unknown gain 'tilt_max_dg'"),
+                         ([["kv_lateral", 1.0]], "guide_gains: must be a mapping"),
                          ({"braking_share": 2.0}, "braking_share"),
                          ({"kv_lateral": "fast"}, "guide_gains.kv_lateral: must be a finite number")):
         bad = dict(blob, metadata=json.dumps({**meta, "action_mode": {**meta["action_mode"], "guide_gains": gains}}))

@@ -3,7 +3,8 @@
 A checkpoint is `torch.save` of a dict of tensors, numbers and one JSON string (loaded back with
 `weights_only=True`): the agent and optimizer state, the observation normalizer, β, the KL coefficient, the
 moving success window, the random generators (torch and numpy), the step counters, and the mid-episode state
-of every environment of the batched plant (plant, built-in baseline, guide). A resumed run on CPU therefore
+of every environment of the batched plant (plant, built-in baseline, guide), and the imitation loss's buffer
+of guide steps. A resumed run on CPU therefore
 reproduces the uninterrupted run's metrics for the same seed (tests/test_train.py).
 """
 

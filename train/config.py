@@ -367,6 +367,9 @@ class TrainConfig:
             bad("imitation_coef", "the imitation loss copies a guide flown in the fleet: needs curriculum.guide "
                 f"'braking' or 'policy' with guide_fleet and action_mode 'absolute' or 'incremental' (guide is "
                 f"{f.guide!r}, guide_fleet {f.guide_fleet}, action_mode {f.action_mode!r})")
+        if f.imitation_coef > 0 and f.imitation_buffer_steps < f.fleet_envs:
+            bad("imitation_buffer_steps", f"must hold at least one control period of the guide fleet "
+                f"(fleet_envs = {f.fleet_envs}), got {f.imitation_buffer_steps}")
         if isinstance(f.critic_warmup_steps, bool) or not isinstance(f.critic_warmup_steps, int) or f.critic_warmup_steps < 0:
             bad("critic_warmup_steps", f"must be a non-negative integer, got {f.critic_warmup_steps!r}")
         if f.normalizer == "guide_flights" and f.guide == "none":

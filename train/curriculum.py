@@ -106,7 +106,8 @@ class ImitationBuffer:
     the applied command (incremental) and the input features, their state stepped along the guide's flight
     from its start (as in a whole flight of the policy's own); y is the network output that reproduces the
     guide's command g: clip((g − a)/k, −1, 1) for an incremental policy (a the applied command), g for an
-    absolute one. A ring buffer of the newest `capacity` steps; every array is checkpointed."""
+    absolute one. A ring buffer of the newest `capacity` steps; every array is checkpointed. (A fork that
+    switches the loss on starts the feature state at 0 in the fleet's flights already under way.)"""
 
     def __init__(self, cfg: TrainConfig, plant: PlantConfig, n: int, obs_dim: int) -> None:
         cap = cfg.curriculum.imitation_buffer_steps

@@ -58,7 +58,8 @@ class ActionMode:
     guide: str = ""                   # residual: the classical controller the correction is added to
     guide_gains: tuple[tuple[str, float], ...] = ()
     """residual: the guide's gains as (name, value) pairs (`sim.guide.GuideGains` fields); a field left out
-    keeps GuideGains' default, so a file written with every field flies the same guide whatever the defaults."""
+    keeps GuideGains' default. Stored complete and sorted by name (a file records every gain, so it flies the
+    same guide whatever the defaults)."""
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -67,10 +68,11 @@ class ActionMode:
             raise ValueError(f"action_mode.guide: a residual policy needs one of {RESIDUAL_GUIDES}, got {self.guide!r}")
         if not self.residual and self.guide:
             raise ValueError(f"action_mode.guide: only a residual policy has a guide (mode is {self.mode!r})")
-        if self.guide_gains:
-            if not self.residual:
-                raise ValueError(f"action_mode.guide_gains: only a residual policy has a guide (mode is {self.mode!r})")
-            self.gains()      # unknown names and invalid values are refused here, naming the gain
+        if self.guide_gains and not self.residual:
+            raise ValueError(f"action_mode.guide_gains: only a residual policy has a guide (mode is {self.mode!r})")
+        if self.residual:     # unknown names and invalid values are refused here, naming the gain; then every
+            from dataclasses import asdict   # gain, by name: equal gains compare equal however they were written
+            object.__setattr__(self, "guide_gains", tuple(sorted(asdict(self.gains()).items())))
         if not (math.isfinite(self.k) and 0.0 < self.k <= 2.0):
             raise ValueError(f"action_mode.k: must lie in (0, 2], got {self.k!r}")
         if len(self.reset_action) != ACT_DIM or not all(
@@ -199,7 +201,7 @@ class PolicySpec:
                    action_mode=ActionMode(mode=am["mode"], k=float(am["k"]),
                                           reset_action=tuple(float(v) for v in am["reset_action"]),
                                           handover=am["handover"], guide=am.get("guide", ""),
-                                          guide_gains=tuple(am.get("guide_gains", {}).items())),
+                                          guide_gains=_gain_pairs(am.get("guide_gains", {}))),
                    plant_config=d["plant_config"], name=d.get("name", ""), seed=d.get("seed"),
                    features=tuple(d.get("features", ())) if d.get("version") in (2, 3) else (),
                    provenance=d.get("provenance", {}))
@@ -207,6 +209,12 @@ class PolicySpec:
             raise ValueError(f"obs_dim/act_dim {d['obs_dim']}/{d['act_dim']} disagree with the action mode "
                              f"(expected {spec.obs_dim}/{ACT_DIM})")
         return spec
+
+
+def _gain_pairs(d: Any) -> tuple[tuple[str, float], ...]:
+    if not isinstance(d, dict):
+        raise ValueError(f"action_mode.guide_gains: must be a mapping of gain names to numbers, got {d!r}")
+    return tuple(d.items())
 
 
 @dataclass(frozen=True)

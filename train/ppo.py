@@ -14,7 +14,9 @@ One iteration:
      entropy bonus, optional smoothness ε_s·‖Δa‖² on the mean increment and λ·|μ(x̂_t) − μ(x_{t−1})| on
      consecutive ones (F2/k; x̂_t the next input with the mean policy's own command), and KL control: either an early
      stop once approx KL > 1.5·target (CleanRL/SB3), or RLlib's adaptive penalty β_KL·KL(π_old‖π) with
-     β_KL ×1.5 when KL > 2·target and ×0.5 when KL < target/2 (the reading of the paper's table).
+     β_KL ×1.5 when KL > 2·target and ×0.5 when KL < target/2 (the reading of the paper's table); optional
+     imitation of the guide c·β·‖μ(x) − y*‖² on a minibatch of the guide fleet's own steps (y* the output
+     that gives the guide's command; curriculum.imitation_coef).
   4. β annealing: "success" (the paper's Algorithm 1)  β ← max(β − α·I(P ≥ P_thresh), 0)  once per
      iteration, or "ramp"  β = clip(1 − steps/S_ramp, 0, 1)  on plant steps.
 
