@@ -6,9 +6,6 @@ would see flying the guide's flight from the start, the loss pulls the network's
 
 from __future__ import annotations
 
-import csv
-import json
-
 import numpy as np
 import pytest
 import torch
@@ -21,6 +18,7 @@ from train.config import TrainConfigError, preset
 from train.curriculum import GuideFleet
 from train.features import FeatureState, policy_input
 from train.ppo import Trainer, imitation_loss
+from tests.train_helpers import metrics, set_args
 
 TINY = dict(num_envs=16, rollout_steps=8, hidden=(16, 16), minibatch_size=32, update_epochs=2, torch_threads=1,
             fleet_envs=8, guide="braking", features=("position_integral", "disturbance_estimate"))
@@ -136,20 +134,15 @@ def test_imitation_needs_a_fleet_guide_and_a_plain_action_mode():
             tiny(**kw)
 
 
-def _metrics(path) -> list[dict]:
-    rows = list(csv.DictReader(open(path)))
-    return [{k: v for k, v in r.items() if not k.startswith("time/") and k != "charts/SPS"} for r in rows]
-
-
 def test_a_run_with_imitation_resumes_bit_for_bit_and_a_fork_may_switch_it_on(tmp_path):
     cfg = {**TINY, "imitation_coef": 1.0, "imitation_buffer_steps": 300}
     common = ["--preset", "ppo-rajs", "--seed", "2", "--no-progress",
-              *[x for k, v in cfg.items() for x in ("--set", f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}")]]
+              *set_args(cfg)]
     assert train_main([*common, "--steps", "2500", "--out", str(tmp_path / "a")]) == 0
     assert train_main([*common, "--steps", "900", "--out", str(tmp_path / "b")]) == 0
-    first = len(_metrics(tmp_path / "b" / "metrics.csv"))
+    first = len(metrics(tmp_path / "b" / "metrics.csv"))
     assert train_main(["--resume", str(tmp_path / "b"), "--steps", "2500", "--no-progress"]) == 0
-    a, b = _metrics(tmp_path / "a" / "metrics.csv"), _metrics(tmp_path / "b" / "metrics.csv")
+    a, b = metrics(tmp_path / "a" / "metrics.csv"), metrics(tmp_path / "b" / "metrics.csv")
     assert 1 <= first < len(a) - 1 and a == b
     assert float(a[-1]["losses/imitation"]) > 0
     back = ckpt.load(tmp_path / "b" / "checkpoint.pt")

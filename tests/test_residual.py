@@ -6,7 +6,6 @@ resume), and the exporter refusing what it cannot generate yet."""
 
 from __future__ import annotations
 
-import csv
 import json
 
 import numpy as np
@@ -23,6 +22,7 @@ from train.cli import main as train_main
 from train.config import TrainConfigError, preset
 from train.controller import PolicyController
 from train.ppo import Trainer
+from tests.train_helpers import metrics, set_args
 
 TINY = dict(num_envs=16, rollout_steps=8, hidden=(16, 16), minibatch_size=32, update_epochs=2, torch_threads=1)
 
@@ -49,11 +49,6 @@ def _fly(controller, n: int = 24, seed: int = 5, steps: int = 400) -> np.ndarray
         if core.done.all():
             break
     return np.array(out)
-
-
-def _metrics(path) -> list[dict]:
-    rows = list(csv.DictReader(open(path)))
-    return [{k: v for k, v in r.items() if not k.startswith("time/") and k != "charts/SPS"} for r in rows]
 
 
 def _zero_correction(policy: pf.Policy) -> pf.Policy:
@@ -188,13 +183,12 @@ def test_the_trainer_feeds_the_guide_command_and_the_critic_warms_up_alone():
 @pytest.mark.parametrize("mode", MODES)
 def test_a_residual_run_resumes_bit_for_bit(tmp_path, mode):
     common = ["--preset", "ppo", "--seed", "4", "--no-progress",
-              *[x for k, v in {**TINY, "action_mode": mode, "action_k": 0.25,
-                               "features": ["position_integral", "disturbance_estimate"]}.items()
-                for x in ("--set", f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}")]]
+              *set_args({**TINY, "action_mode": mode, "action_k": 0.25,
+                         "features": ["position_integral", "disturbance_estimate"]})]
     assert train_main([*common, "--steps", "1024", "--out", str(tmp_path / "a")]) == 0
     assert train_main([*common, "--steps", "384", "--out", str(tmp_path / "b")]) == 0
     assert train_main(["--resume", str(tmp_path / "b"), "--steps", "1024", "--no-progress"]) == 0
-    a, b = _metrics(tmp_path / "a" / "metrics.csv"), _metrics(tmp_path / "b" / "metrics.csv")
+    a, b = metrics(tmp_path / "a" / "metrics.csv"), metrics(tmp_path / "b" / "metrics.csv")
     assert len(a) == len(b) > 4 and a == b
     pa, pb = pf.load(tmp_path / "a" / "policy.pt"), pf.load(tmp_path / "b" / "policy.pt")
     assert all(torch.equal(x, y) for x, y in zip(pa.weights, pb.weights))

@@ -20,6 +20,7 @@ from train.config import TrainConfig, TrainConfigError, preset
 from train.curriculum import anneal_beta, sample_guide_steps
 from train.ppo import (RunningMeanStd, Trainer, adapt_kl_coef, clipped_surrogate, consecutive_pairs, gae,
                        temporal_smoothness)
+from tests.train_helpers import metrics, set_args
 
 TINY = dict(num_envs=16, rollout_steps=8, hidden=(16, 16), minibatch_size=32, update_epochs=2, torch_threads=1,
             fleet_envs=8)
@@ -226,21 +227,16 @@ def test_incremental_policy_matches_the_exported_step_function():
 
 
 # -------------------------------------------------------------------------- checkpoints
-def _metrics(path) -> list[dict]:
-    rows = list(csv.DictReader(open(path)))
-    return [{k: v for k, v in r.items() if not k.startswith("time/") and k != "charts/SPS"} for r in rows]
-
-
 def test_resume_reproduces_the_uninterrupted_run(tmp_path):
     common = ["--preset", "ppo-rajs", "--seed", "3", "--no-progress",
-              *[x for k, v in TINY.items() for x in ("--set", f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}")]]
+              *set_args(TINY)]
     # Plant steps per iteration vary with the guide fleet's work, so the runs are sized in steps: b stops
     # at one of a's iteration boundaries (it is the same run), then resumes to a's total.
     assert train_main([*common, "--steps", "2500", "--out", str(tmp_path / "a")]) == 0
     assert train_main([*common, "--steps", "900", "--out", str(tmp_path / "b")]) == 0
-    first = len(_metrics(tmp_path / "b" / "metrics.csv"))
+    first = len(metrics(tmp_path / "b" / "metrics.csv"))
     assert train_main(["--resume", str(tmp_path / "b"), "--steps", "2500", "--no-progress"]) == 0
-    a, b = _metrics(tmp_path / "a" / "metrics.csv"), _metrics(tmp_path / "b" / "metrics.csv")
+    a, b = metrics(tmp_path / "a" / "metrics.csv"), metrics(tmp_path / "b" / "metrics.csv")
     assert 1 <= first < len(a) - 1 and len(a) == len(b)
     assert a == b
     pa, pb = pf.load(tmp_path / "a" / "policy.pt"), pf.load(tmp_path / "b" / "policy.pt")
@@ -442,8 +438,7 @@ def test_cascading_jump_start_smoke_with_a_policy_guide(tmp_path):
     pf.save(first.policy(), guide)
     out = tmp_path / "s"
     rc = train_main(["--preset", "ppo-rajs-s", "--guide", str(guide), "--steps", "600", "--out", str(out),
-                     "--no-progress", "--set", 'handover="time"', *[x for k, v in TINY.items()
-                                        for x in ("--set", f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}")]])
+                     "--no-progress", "--set", 'handover="time"', *set_args(TINY)])
     assert rc == 0
     pol = pf.load(out / "policy.pt")
     assert pol.spec.action_mode.incremental and pol.spec.obs_dim == 17
@@ -768,8 +763,7 @@ def test_init_starts_a_new_runs_networks_from_another_runs_checkpoint(tmp_path, 
     # the cascading jump start's learner: a ppo-rajs-s run whose actor, critic and normalizer begin as the
     # guide run's, with its own fresh optimizer, β and counters
     src, dst = tmp_path / "src", tmp_path / "dst"
-    sets = [x for k, v in {**TINY, "fleet_envs": 8}.items()
-            for x in ("--set", f"{k}={json.dumps(list(v) if isinstance(v, tuple) else v)}")]
+    sets = set_args({**TINY, "fleet_envs": 8})
     assert train_main(["--preset", "ppo-rajs", "--steps", "300", "--out", str(src), "--no-progress", *sets]) == 0
     source = ckpt.load(src / "checkpoint.pt")
     guide = src / "policy.pt"
