@@ -1,6 +1,6 @@
 """Evaluation throughput: episodes per second of `rajs-eval` at 1 and K workers, and where the time goes.
 
-    python bench/bench_eval.py --policy policies/ppo-rajs-s.pt --episodes 10000 --workers 1 2 [--peer baseline]
+    python bench/bench_eval.py --policy policies/ppo-rajs-s.pt --episodes 10000 --workers 1 2 [--peer baseline] [--repeat 5]
 
 For each worker count it runs the same sharded evaluation rajs-eval runs (evaluation.shard over evaluation.resolve)
 and reports episodes/s and the projected wall clock for 10^6 episodes. A single-process pass
@@ -26,6 +26,7 @@ import numpy as np  # noqa: E402
 
 from evaluation.resolve import resolve  # noqa: E402
 from evaluation import shard  # noqa: E402
+from sim.atomic import OutputPathError, atomic_write, check_output_file  # noqa: E402
 from sim.config import PlantConfig  # noqa: E402
 from sim.evaluate import run_episodes  # noqa: E402
 
@@ -61,8 +62,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--peer", default="baseline",
                    help="controller flown on the same episodes and workers in the same run, the ratio's "
                         "denominator (default: baseline, the bare plant plus a cheap controller; 'none': skip)")
+    p.add_argument("--repeat", type=int, default=1,
+                   help="pairs of (policy, peer) runs, alternating; the medians are reported (default: 1)")
     p.add_argument("--json", help="write the figures as JSON")
     a = p.parse_args(argv)
+    if a.repeat < 1:
+        p.error(f"--repeat: must be >= 1, got {a.repeat}")
+    if a.json:
+        try:
+            check_output_file(a.json)
+        except OutputPathError as e:
+            p.error(str(e))
     import torch
     torch.set_num_threads(1)
     cfg = PlantConfig()
@@ -83,35 +93,47 @@ def main(argv: list[str] | None = None) -> int:
               f"({100 * clock[0] / total:.0f} %), plant and the rest {total - clock[0]:.1f} s "
               f"({100 * (total - clock[0]) / total:.0f} %); {steps:,} episode steps flown")
 
-    out["workers"] = {}
-    for k in a.workers:
-        work = shard.chunks(cfg, a.policy, a.seed, a.episodes, a.batch_size)
+    def rate(policy: str, k: int):
+        work = shard.chunks(cfg, policy, a.seed, a.episodes, a.batch_size)
         t0 = time.perf_counter()
         stats = shard.run_local(work, k)
         dt = time.perf_counter() - t0
-        eps = a.episodes / dt
-        out["workers"][str(k)] = {"wall_s": dt, "episodes_per_s": eps, "projected_1e6_min": 1e6 / eps / 60,
-                                  "success_rate": stats.successes / stats.n}
-        print(f"--workers {k}: {dt:.1f} s, {eps:,.0f} episodes/s -> 10^6 episodes in {1e6 / eps / 60:.1f} min "
-              f"(success {stats.successes / stats.n:.4f})")
+        return dt, a.episodes / dt, stats.successes / stats.n
+
+    # The policy and its peer alternate, `repeat` times each: on a shared machine the speed drifts between
+    # minutes, and a ratio of neighbouring runs sees less of that drift than one of two separate passes.
+    out["repeat"] = a.repeat
+    out["workers"] = {}
     if a.peer != "none":
         out["peer"] = {"policy": a.peer, "workers": {}}
-        for k in a.workers:
-            work = shard.chunks(cfg, a.peer, a.seed, a.episodes, a.batch_size)
-            t0 = time.perf_counter()
-            shard.run_local(work, k)
-            eps = a.episodes / (time.perf_counter() - t0)
-            ratio = out["workers"][str(k)]["episodes_per_s"] / eps
-            out["peer"]["workers"][str(k)] = {"episodes_per_s": eps, "ratio": ratio}
-            print(f"--workers {k}: {a.peer} {eps:,.0f} episodes/s on the same episodes; {a.policy} / {a.peer} = "
-                  f"{ratio:.2f}x")
+    for k in a.workers:
+        runs, peer_runs = [], []
+        for _ in range(a.repeat):
+            dt, eps, success = rate(a.policy, k)
+            runs.append(eps)
+            print(f"--workers {k}: {dt:.1f} s, {eps:,.0f} episodes/s -> 10^6 episodes in {1e6 / eps / 60:.1f} min "
+                  f"(success {success:.4f})")
+            if a.peer != "none":
+                peer_runs.append(rate(a.peer, k)[1])
+                print(f"--workers {k}: {a.peer} {peer_runs[-1]:,.0f} episodes/s on the same episodes; "
+                      f"{a.policy} / {a.peer} = {eps / peer_runs[-1]:.2f}x")
+        eps = float(np.median(runs))
+        out["workers"][str(k)] = {"episodes_per_s": eps, "episodes_per_s_runs": runs,
+                                  "projected_1e6_min": 1e6 / eps / 60, "success_rate": success}
+        if a.peer != "none":
+            ratios = [r / q for r, q in zip(runs, peer_runs)]
+            out["peer"]["workers"][str(k)] = {"episodes_per_s": float(np.median(peer_runs)),
+                                              "episodes_per_s_runs": peer_runs,
+                                              "ratio": float(np.median(ratios)), "ratio_runs": ratios}
+            if a.repeat > 1:
+                print(f"--workers {k}: median ratio {np.median(ratios):.2f}x over {a.repeat} pairs "
+                      f"(range {min(ratios):.2f}-{max(ratios):.2f})")
     base = out["workers"].get("1")
     for k, v in out["workers"].items():
         if base and k != "1":
             print(f"speed-up of {k} workers over 1: {v['episodes_per_s'] / base['episodes_per_s']:.2f}x")
     if a.json:
-        with open(a.json, "w") as f:
-            json.dump(out, f, indent=2)
+        atomic_write(a.json, lambda f: f.write((json.dumps(out, indent=2) + "\n").encode()))
     return 0
 
 

@@ -146,3 +146,43 @@ def test_cli_creates_seeded_policy(tmp_path: Path) -> None:
     assert pol.spec.layer_sizes == (17, 32, 16, 4) and pol.spec.seed == 5
     assert P.main(["--hidden", "0", "-o", str(tmp_path / "x.pt")]) == 2
     assert not (tmp_path / "x.pt").exists()
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu", "leaky_relu", "sigmoid"])
+def test_controller_inference_is_the_module_function(activation: str) -> None:
+    """The evaluation's in-place, chunked forward computes PolicyModule.forward's function (the exported
+    graph) to float32 rounding, clips included."""
+    from train.controller import infer
+    spec = P.PolicySpec(hidden=(64, 64), activation=activation)
+    module = P.untrained(spec, seed=3).module().eval()
+    x = torch.randn(2500, spec.obs_dim, generator=torch.Generator().manual_seed(1)) * 400.0
+    with torch.inference_mode():
+        ref, got = module(x), infer(module, x.clone())
+    assert got.shape == ref.shape and got.dtype == torch.float32
+    assert (got - ref).abs().max().item() < 2e-6
+    assert got.abs().max().item() <= spec.action_clip
+
+
+def test_controller_inference_rows_do_not_depend_on_their_batch() -> None:
+    """A row's action is bit for bit the same whatever batch (and so whichever chunks) it is computed in:
+    an episode's commands must not depend on how many episodes share its batch."""
+    from train.controller import CHUNK_ROWS, MIN_ROWS, infer
+    spec = P.PolicySpec()
+    module = P.untrained(spec, seed=5).module().eval()
+    x = torch.randn(3 * CHUNK_ROWS + 17, spec.obs_dim, generator=torch.Generator().manual_seed(2)) * 300.0
+    with torch.inference_mode():
+        whole = infer(module, x)
+        for n, off in [(MIN_ROWS, 0), (MIN_ROWS + 1, 999), (CHUNK_ROWS, 5), (CHUNK_ROWS + 3, 100),
+                       (2 * CHUNK_ROWS + MIN_ROWS - 1, 30)]:
+            assert torch.equal(infer(module, x[off:off + n].clone()), whole[off:off + n]), (n, off)
+
+
+def test_inference_tanh_accuracy() -> None:
+    """2·σ(2x) − 1 in float32 is within 2e-7 of the true tanh everywhere (the C's tanh: 4.1e-7)."""
+    import numpy as np
+    from train.controller import _tanh_
+    x = torch.linspace(-20.0, 20.0, 400001, dtype=torch.float32)
+    got = _tanh_(x.clone()).double()
+    err = (got - torch.tanh(x.double())).abs().max().item()
+    assert err < 2e-7
+    assert np.all(np.diff(got.numpy()) >= 0)          # monotone, as tanh is

@@ -8,8 +8,8 @@ handover() to the command a guide left (or the reset action, as the policy file 
 plant reports replaces it (under a computation delay the plant applies an older command than the one the
 controller sent, and the C never sees that). Residual mode: the braking-aware guide (sim/guide.py, wind
 unobserved) flies inside the controller with its own state, the network sees its command g and the command
-becomes clip(g + k·y, −1, 1). The network runs in float32 torch (the C is checked against its own golden
-reference elsewhere).
+becomes clip(g + k·y, −1, 1). The network runs in float32 torch, in place and in chunks (infer: the exported
+graph's function, its tanh as 2·σ(2x) − 1); the C is checked against its own golden reference elsewhere.
 """
 
 from __future__ import annotations
@@ -32,6 +32,39 @@ def _control_period_s(spec: pf.PolicySpec) -> float:
 # episode's commands do not depend on how many other episodes share its batch (rajs-eval's split
 # invariance; tests/test_eval_scale.py).
 MIN_ROWS = 64
+
+# The inference forward runs the batch in chunks of this many rows (its activations then stay in a core's
+# L2 cache). Every chunk has at least MIN_ROWS rows, so no row's rounding depends on the chunking.
+CHUNK_ROWS = 1024
+
+
+def _tanh_(x: torch.Tensor) -> torch.Tensor:
+    """tanh in place as 2·σ(2x) − 1: torch's float32 sigmoid kernel is about 2× faster on this CPU than its tanh
+    (a 4096 × 256 batch: 1.9 ms against 4.2 ms), at most 1.8e-7 from the true tanh (torch's own: 3e-8; the
+    generated C's rational tanh: 4.1e-7)."""
+    return x.mul_(2.0).sigmoid_().mul_(2.0).sub_(1.0)
+
+
+def infer(module: pf.PolicyModule, x: torch.Tensor) -> torch.Tensor:
+    """The deterministic action of `module` for float32 rows `x`: PolicyModule.forward's function (the
+    same linear layers, normalizer and clips; the exported graph), computed in place and in chunks, with a
+    hidden tanh as 2·σ(2x) − 1 (_tanh_). The evaluation's hot loop: the forward is about half of a policy
+    evaluation's time (bench/bench_eval.py)."""
+    n = x.shape[0]
+    bounds = list(range(0, n, CHUNK_ROWS)) + [n]
+    if len(bounds) > 2 and bounds[-1] - bounds[-2] < MIN_ROWS:     # fold a short last chunk into the one before
+        del bounds[-2]
+    act = _tanh_ if module.activation == "tanh" else module.activate
+    last = len(module.layers) - 1
+    out = torch.empty((n, module.layers[-1].out_features), dtype=torch.float32)
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        h = (x[a:b] - module.obs_mean).div_(module.obs_std).clamp_(-module.obs_clip, module.obs_clip)
+        for i, lin in enumerate(module.layers):
+            h = torch.nn.functional.linear(h, lin.weight, lin.bias)
+            if i < last:
+                h = act(h)
+        torch.clamp(h, -module.action_clip, module.action_clip, out=out[a:b])
+    return out
 
 
 class PolicyController:
@@ -95,7 +128,7 @@ class PolicyController:
         if n < MIN_ROWS:
             x = np.concatenate([x, np.zeros((MIN_ROWS - n, x.shape[1]))])
         with torch.inference_mode():
-            return self.module(torch.as_tensor(x, dtype=torch.float32)).double().numpy()[:n]
+            return infer(self.module, torch.as_tensor(x, dtype=torch.float32)).double().numpy()[:n]
 
     def act(self, obs: np.ndarray, wind: np.ndarray | None = None) -> np.ndarray:
         """Commands (N, 4) from observations (N, 13) and the controller's own command and feature state."""

@@ -271,7 +271,7 @@ class PolicyModule(nn.Module):
                 lin.bias.copy_(b)
             self.layers.append(lin)
 
-    def _act(self, x: torch.Tensor) -> torch.Tensor:
+    def activate(self, x: torch.Tensor) -> torch.Tensor:
         if self.activation == "tanh":
             return torch.tanh(x)
         if self.activation == "relu":
@@ -286,7 +286,7 @@ class PolicyModule(nn.Module):
         for i, lin in enumerate(self.layers):
             x = lin(x)
             if i < len(self.layers) - 1:
-                x = self._act(x)
+                x = self.activate(x)
         return torch.clamp(x, -self.action_clip, self.action_clip)
 
 
