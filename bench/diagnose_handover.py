@@ -1,66 +1,144 @@
-"""Where a RAJS run stands: its policy against its guide from the same handover states, per constraint.
+"""Where a RAJS run stands: its policy against its own guide, from the guide's handover states or after a guide prefix.
 
-Loads a run's checkpoint, draws handover states from its guide fleet at the run's β (or --beta), and flies
-each twice: the policy's deterministic (mean) action from there, and the guide from there (the same state
-restored into a second plant). Reports success, landing and per-constraint satisfaction for both, by
-handover time-to-go band, so one sees which constraint the policy still misses and where.
+Two views of a run's checkpoint (its deterministic policy, the mean action; its own guide: the braking-aware
+guide with its gains, a guide policy file, or the plant's PID baseline):
+
+- handovers (default): draws handover states from the run's guide fleet at the run's β (or --beta) and flies
+  each twice, the policy from there and the guide from there (the same state restored into a second plant,
+  the guide restarted from the command it left). Success, landing and per-constraint satisfaction for both,
+  by the handover's planned time to go.
+- --prefix-s T ...: fresh starts of a held-out seed (--seed); the guide flies the first T seconds, then the
+  policy the rest (its command state from the guide's last command, its feature state reset: the trainer's
+  handover semantics). T = 0 is the policy's own whole flight (what rajs-eval measures), a T beyond the
+  flight is the guide alone. It says how much of the descent the policy can fly: the curriculum's β falls
+  on the training success averaged over all handovers, which can pass its gate while the long ones fail.
 
     python bench/diagnose_handover.py RUN --episodes 4000 [--beta B]
+    python bench/diagnose_handover.py RUN --prefix-s 0 2 5 8 12 16 --episodes 500 [--seed 1]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 
-import numpy as np
-import torch
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from sim.core import RocketCore
-from sim.terminal import CONSTRAINED_NAMES
-from train import checkpoint as ckpt
-from train.controller import PolicyController
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from sim.config import PlantConfig  # noqa: E402
+from sim.core import RocketCore  # noqa: E402
+from sim.guide import BrakingGuide  # noqa: E402
+from sim.terminal import CONSTRAINED_NAMES  # noqa: E402
+from train import checkpoint as ckpt  # noqa: E402
+from train.controller import PolicyController  # noqa: E402
+
+
+def fresh_guide(guide, plant: PlantConfig, n: int):
+    """A new controller like the run's guide `guide` (its fleet's) for n environments; None: the PID baseline."""
+    if guide is None:
+        return None
+    if isinstance(guide, PolicyController):
+        return PolicyController(guide.policy, n)
+    if isinstance(guide, BrakingGuide):
+        return BrakingGuide(plant, n, gains=guide.gains)
+    raise TypeError(f"diagnose_handover: unknown guide {type(guide).__name__}")
+
+
+def step_guide(core: RocketCore, guide, obs: np.ndarray) -> None:
+    if guide is None:
+        core.step(np.zeros((core.num_envs, 4)), use_baseline=np.ones(core.num_envs, bool))
+    else:
+        core.step(guide.act(obs))
 
 
 def fly(core: RocketCore, act) -> dict:
-    n = core.num_envs
     while not core.done.all():
-        obs = core.observation()
-        if act is None:
-            core.step(np.zeros((n, 4)), use_baseline=np.ones(n, bool))
-        else:
-            core.step(act(obs, core))
-    return core.episode_results(np.arange(n))
+        act(core.observation())
+    return core.episode_results(np.arange(core.num_envs))
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("run", help="rajs-train run folder (with checkpoint.pt)")
-    ap.add_argument("--episodes", type=int, default=4000, help="handover states (default 4000)")
-    ap.add_argument("--beta", type=float, help="β to draw handovers at (default: the run's)")
-    a = ap.parse_args()
-    torch.set_num_threads(1)
-    tr = ckpt.load(f"{a.run}/checkpoint.pt")
-    if tr.fleet is None:
-        raise SystemExit("diagnose_handover: the run has no guide fleet")
-    if a.beta is not None:
-        tr.beta = a.beta
+def prefix(tr, plant: PlantConfig, seconds: list[float], episodes: int, seed: int) -> list[dict]:
+    """Per T in `seconds`: the guide flies the first T s of `episodes` fresh starts of `seed`, the policy the rest."""
+    policy, dt = tr.policy(), plant.timing.control_period_s
+    out = []
+    for t in seconds:
+        core = RocketCore(plant, episodes, builtin_baseline=tr.fleet.guide is None)
+        core.reset(seed, np.arange(episodes))
+        guide = fresh_guide(tr.fleet.guide, plant, episodes)
+        if guide is not None:
+            guide.reset()
+        ctl = PolicyController(policy, episodes)
+        ctl.reset()
+        for _ in range(int(round(t / dt))):
+            if core.done.all():
+                break
+            step_guide(core, guide, core.observation())
+        if t > 0:
+            ctl.handover(None, core.applied.copy())
+        res = fly(core, lambda obs: core.step(ctl.act(obs)))
+        out.append({"prefix_s": t, "success_rate": float(res["success"].mean()),
+                    "landing_rate": float(res["landed"].mean()),
+                    "success": res["success"], "time_s": res["time_s"]})
+    return out
+
+
+def handovers(tr, plant: PlantConfig, episodes: int) -> tuple[np.ndarray, dict, dict]:
+    """Handover states of the run's fleet at its β: (planned time to go, policy results, guide results)."""
     tr.fleet.queue = {}
     tr.fleet.start(np.arange(tr.fleet.g), tr.beta)    # fresh flights at this β
-    snap = tr.fleet.pop(a.episodes, tr.beta)
-    plant = tr.plant.replace(termination={"early_termination": False})
-    ctl = PolicyController(tr.policy(), a.episodes)
-    pol_core, gd_core = RocketCore(plant, a.episodes), RocketCore(plant, a.episodes)
+    snap = tr.fleet.pop(episodes, tr.beta)
+    ctl = PolicyController(tr.policy(), episodes)
+    guide = fresh_guide(tr.fleet.guide, plant, episodes)
+    pol_core, gd_core = RocketCore(plant, episodes), RocketCore(plant, episodes)
     for c in (pol_core, gd_core):
         c.reset(0)
-        c.restore(np.arange(a.episodes), snap)
+        c.restore(np.arange(episodes), snap)
     ttg = pol_core.baseline.time_to_go(pol_core.observation()[:, 1])
-    t0 = pol_core.time_s.copy()
-    ctl.handover(None, pol_core.applied)              # the policy continues from the guide's last command
-    pol = fly(pol_core, lambda obs, core: ctl.act(obs))
-    gd = fly(gd_core, None)
-    flown = pol["time_s"] - t0
-    print(f"run {a.run}: β {tr.beta:.3f}, {a.episodes} handover states, policy flies {flown.mean():.1f} s on average "
-          f"(planned time to go at handover: median {np.median(ttg):.1f} s)")
+    ctl.handover(None, pol_core.applied.copy())      # the policy continues from the guide's last command
+    if guide is not None:
+        guide.reset()
+        guide.handover(None, gd_core.applied.copy())
+    pol = fly(pol_core, lambda obs: pol_core.step(ctl.act(obs)))
+    gd = fly(gd_core, lambda obs: step_guide(gd_core, guide, obs))
+    return ttg, pol, gd
+
+
+def main(argv: list[str] | None = None) -> list[dict] | None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("run", help="rajs-train run folder (with checkpoint.pt)")
+    ap.add_argument("--episodes", type=int, default=4000, help="handover states or starts (default 4000)")
+    ap.add_argument("--beta", type=float, help="β to draw handovers at (default: the run's)")
+    ap.add_argument("--prefix-s", type=float, nargs="+", metavar="T",
+                    help="guide prefixes (s) flown before the policy takes over, from fresh starts of --seed")
+    ap.add_argument("--seed", type=int, default=1, help="episode seed of --prefix-s (default 1: held out)")
+    a = ap.parse_args(argv)
+    if a.episodes < 1:
+        ap.error(f"--episodes: must be >= 1, got {a.episodes}")
+    if a.prefix_s and min(a.prefix_s) < 0:
+        ap.error(f"--prefix-s: must be >= 0, got {min(a.prefix_s)}")
+    path = os.path.join(a.run, "checkpoint.pt")
+    if not os.path.isfile(path):
+        ap.error(f"{path}: no checkpoint (give a rajs-train run folder)")
+    torch.set_num_threads(1)
+    tr = ckpt.load(path)
+    if tr.fleet is None:
+        ap.error(f"{a.run}: the run has no guide fleet")
+    if a.beta is not None:
+        tr.beta = a.beta
+    plant = tr.plant.replace(termination={"early_termination": False})
+    if a.prefix_s:
+        rows = prefix(tr, plant, a.prefix_s, a.episodes, a.seed)
+        print(f"run {a.run}: β {tr.beta:.3f}; {a.episodes} starts of seed {a.seed}; the guide flies the first T s")
+        for r in rows:
+            print(f"  guide {r['prefix_s']:>5.1f} s, then the policy: success {r['success_rate']:.3f}, "
+                  f"landed {r['landing_rate']:.3f}")
+        return rows
+    ttg, pol, gd = handovers(tr, plant, a.episodes)
+    print(f"run {a.run}: β {tr.beta:.3f}, {a.episodes} handover states (planned time to go at handover: "
+          f"median {np.median(ttg):.1f} s)")
     bands = [(0, 2), (2, 5), (5, 10), (10, 20), (20, 99)]
     print(f"{'time to go':>12} {'n':>6} {'success pol/guide':>18} " + " ".join(f"{n[:6]:>11}" for n in CONSTRAINED_NAMES))
     for lo, hi in bands + [(0, 99)]:
@@ -72,6 +150,7 @@ def main() -> None:
         label = f"{lo}-{hi} s" if (lo, hi) != (0, 99) else "all"
         print(f"{label:>12} {m.sum():>6} {pol['success'][m].mean():>8.3f}/{gd['success'][m].mean():<9.3f} {sat}")
     print("(per constraint: fraction of episodes within the Table I tolerance, policy/guide)")
+    return None
 
 
 if __name__ == "__main__":
