@@ -9,7 +9,8 @@ guide with its gains, a guide policy file, or the plant's PID baseline):
   by the handover's planned time to go.
 - --prefix-s T ...: fresh starts of a held-out seed (--seed); the guide flies the first T seconds, then the
   policy the rest (its command state from the guide's last command, its feature state reset: the trainer's
-  handover semantics). T = 0 is the policy's own whole flight (what rajs-eval measures), a T beyond the
+  handover semantics; a residual policy's inner guide restarts from that command, the controller's handover,
+  where the trainer hands it the fleet guide's own state). T = 0 is the policy's own whole flight (what rajs-eval measures), a T beyond the
   flight is the guide alone. It says how much of the descent the policy can fly: the curriculum's β falls
   on the training success averaged over all handovers, which can pass its gate while the long ones fail.
 
@@ -20,6 +21,7 @@ guide with its gains, a guide policy file, or the plant's PID baseline):
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 
@@ -72,16 +74,18 @@ def prefix(tr, plant: PlantConfig, seconds: list[float], episodes: int, seed: in
             guide.reset()
         ctl = PolicyController(policy, episodes)
         ctl.reset()
-        for _ in range(int(round(t / dt))):
+        steps = int(round(t / dt))
+        for _ in range(steps):
             if core.done.all():
                 break
             step_guide(core, guide, core.observation())
-        if t > 0:
+        if steps > 0:
             ctl.handover(None, core.applied.copy())
+        start = ctl.applied.copy()
         res = fly(core, lambda obs: core.step(ctl.act(obs)))
         out.append({"prefix_s": t, "success_rate": float(res["success"].mean()),
                     "landing_rate": float(res["landed"].mean()),
-                    "success": res["success"], "time_s": res["time_s"]})
+                    "success": res["success"], "time_s": res["time_s"], "start_command": start})
     return out
 
 
@@ -110,15 +114,18 @@ def main(argv: list[str] | None = None) -> list[dict] | None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run", help="rajs-train run folder (with checkpoint.pt)")
     ap.add_argument("--episodes", type=int, default=4000, help="handover states or starts (default 4000)")
-    ap.add_argument("--beta", type=float, help="β to draw handovers at (default: the run's)")
+    ap.add_argument("--beta", type=float, help="β to draw handovers at (default: the run's; handover view only)")
     ap.add_argument("--prefix-s", type=float, nargs="+", metavar="T",
                     help="guide prefixes (s) flown before the policy takes over, from fresh starts of --seed")
-    ap.add_argument("--seed", type=int, default=1, help="episode seed of --prefix-s (default 1: held out)")
+    ap.add_argument("--seed", type=int, default=1, help="episode seed of --prefix-s (default 1: held out; prefix view only)")
     a = ap.parse_args(argv)
     if a.episodes < 1:
         ap.error(f"--episodes: must be >= 1, got {a.episodes}")
-    if a.prefix_s and min(a.prefix_s) < 0:
-        ap.error(f"--prefix-s: must be >= 0, got {min(a.prefix_s)}")
+    for t in a.prefix_s or []:
+        if not (math.isfinite(t) and t >= 0):
+            ap.error(f"--prefix-s: each T must be a finite number of seconds >= 0, got {t}")
+    if a.beta is not None and not 0 <= a.beta <= 1:
+        ap.error(f"--beta: must lie in [0, 1], got {a.beta}")
     path = os.path.join(a.run, "checkpoint.pt")
     if not os.path.isfile(path):
         ap.error(f"{path}: no checkpoint (give a rajs-train run folder)")

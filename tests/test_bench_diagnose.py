@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
+from sim.core import RocketCore
 from sim.evaluate import run_episodes
 from sim.guide import BrakingGuide
 from train import checkpoint as ckpt
@@ -37,15 +39,29 @@ def test_prefix_zero_is_the_policy_alone_and_a_long_prefix_is_the_guide_alone(ru
     assert np.array_equal(rows[0]["time_s"], alone["time_s"]) and np.array_equal(rows[0]["success"], alone["success"])
     assert np.array_equal(rows[2]["time_s"], guide["time_s"]) and np.array_equal(rows[2]["success"], guide["success"])
     assert not np.array_equal(rows[1]["time_s"], alone["time_s"])     # 3 s of the guide change the flight
+    # the policy starts from the command the guide left after its 30 steps (the reset action at T = 0)
+    core = RocketCore(plant, 6)
+    core.reset(1, np.arange(6))
+    g = BrakingGuide(plant, 6)
+    g.reset()
+    for _ in range(30):
+        core.step(g.act(core.observation()))
+    assert np.array_equal(rows[1]["start_command"], np.clip(core.applied, -1.0, 1.0))
+    assert np.array_equal(rows[0]["start_command"], np.tile(policy.spec.action_mode.reset_action, (6, 1)))
 
 
 def test_cli_prints_each_prefix_and_refuses_bad_input(run, capsys, tmp_path):
     bench = bench_module("diagnose_handover")
-    rows = bench.main([str(run), "--prefix-s", "0", "2", "--episodes", "4"])
+    threads = torch.get_num_threads()
+    try:
+        rows = bench.main([str(run), "--prefix-s", "0", "2", "--episodes", "4"])
+    finally:
+        torch.set_num_threads(threads)
     assert [r["prefix_s"] for r in rows] == [0.0, 2.0]
     assert capsys.readouterr().out.count("then the policy") == 2
     for argv, msg in (([str(tmp_path)], "no checkpoint"), ([str(run), "--episodes", "0"], "--episodes"),
-                      ([str(run), "--prefix-s", "-1"], "--prefix-s")):
+                      ([str(run), "--prefix-s", "-1"], "--prefix-s"), ([str(run), "--prefix-s", "nan"], "--prefix-s"),
+                      ([str(run), "--beta", "2"], "--beta")):
         with pytest.raises(SystemExit) as e:
             bench.main(argv)
         assert e.value.code == 2 and msg in capsys.readouterr().err

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from tests.bench_helpers import bench_module
 
@@ -14,8 +15,13 @@ from tests.bench_helpers import bench_module
 def test_pairs_alternate_and_the_medians_are_of_the_runs(tmp_path, capsys):
     bench = bench_module("bench_eval")
     out = tmp_path / "ratio.json"
-    assert bench.main(["--policy", "policies/ppo-rajs-s.pt", "--episodes", "24", "--batch-size", "12",
-                       "--workers", "1", "--no-split", "--repeat", "3", "--json", str(out)]) == 0
+    threads = torch.get_num_threads()
+    try:
+        rc = bench.main(["--policy", "policies/ppo-rajs-s.pt", "--episodes", "24", "--batch-size", "12",
+                         "--workers", "1", "--no-split", "--repeat", "3", "--json", str(out)])
+    finally:
+        torch.set_num_threads(threads)
+    assert rc == 0
     r = json.loads(out.read_text())
     w, peer = r["workers"]["1"], r["peer"]["workers"]["1"]
     assert r["repeat"] == 3 and len(w["episodes_per_s_runs"]) == 3 == len(peer["ratio_runs"])
@@ -36,4 +42,4 @@ def test_bad_output_path_is_refused_before_the_work(tmp_path, capsys):
     assert "is a directory" in capsys.readouterr().err
     with pytest.raises(SystemExit) as e:
         bench.main(["--episodes", "4", "--no-split", "--repeat", "0"])
-    assert e.value.code == 2
+    assert e.value.code == 2 and "--repeat" in capsys.readouterr().err

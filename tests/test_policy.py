@@ -156,10 +156,16 @@ def test_controller_inference_is_the_module_function(activation: str) -> None:
     spec = P.PolicySpec(hidden=(64, 64), activation=activation)
     module = P.untrained(spec, seed=3).module().eval()
     x = torch.randn(2500, spec.obs_dim, generator=torch.Generator().manual_seed(1)) * 400.0
+    before = x.clone()
     with torch.inference_mode():
-        ref, got = module(x), infer(module, x.clone())
+        ref = module(x)
+    got = infer(module, x)
+    assert torch.equal(x, before)                       # the input is left as it was
     assert got.shape == ref.shape and got.dtype == torch.float32
-    assert (got - ref).abs().max().item() < 2e-6
+    if activation == "tanh":                            # only the tanh is computed another way
+        assert 0 < (got - ref).abs().max().item() < 5e-7
+    else:
+        assert torch.equal(got, ref)
     assert got.abs().max().item() <= spec.action_clip
 
 

@@ -33,8 +33,8 @@ def _control_period_s(spec: pf.PolicySpec) -> float:
 # invariance; tests/test_eval_scale.py).
 MIN_ROWS = 64
 
-# The inference forward runs the batch in chunks of this many rows (its activations then stay in a core's
-# L2 cache). Every chunk has at least MIN_ROWS rows, so no row's rounding depends on the chunking.
+# The inference forward runs the batch in chunks of this many rows (the fastest of 512-4,096 rows measured
+# here: a chunk's activations then fit about a core's L2 cache). Every chunk has at least MIN_ROWS rows, so no row's rounding depends on the chunking.
 CHUNK_ROWS = 1024
 
 
@@ -45,11 +45,12 @@ def _tanh_(x: torch.Tensor) -> torch.Tensor:
     return x.mul_(2.0).sigmoid_().mul_(2.0).sub_(1.0)
 
 
+@torch.inference_mode()
 def infer(module: pf.PolicyModule, x: torch.Tensor) -> torch.Tensor:
     """The deterministic action of `module` for float32 rows `x`: PolicyModule.forward's function (the
     same linear layers, normalizer and clips; the exported graph), computed in place and in chunks, with a
     hidden tanh as 2·σ(2x) − 1 (_tanh_). The evaluation's hot loop: the forward is about half of a policy
-    evaluation's time (bench/bench_eval.py)."""
+    evaluation's time (bench/bench_eval.py). Runs in inference mode (no autograd); `x` is not modified."""
     n = x.shape[0]
     bounds = list(range(0, n, CHUNK_ROWS)) + [n]
     if len(bounds) > 2 and bounds[-1] - bounds[-2] < MIN_ROWS:     # fold a short last chunk into the one before
