@@ -970,3 +970,46 @@ def test_tracking_normalizer_follows_the_inputs_and_keeps_the_networks_function(
     assert back.obs_rms.count == tr.obs_rms.count
     with pytest.raises(TrainConfigError, match="normalizer_window_steps"):
         tiny(normalizer="tracking", normalizer_window_steps=0)
+
+
+def test_the_frontier_gate_counts_only_the_long_handovers_and_resumes_bit_for_bit(tmp_path):
+    """gate_frontier_share = s: P is the success of the episodes the policy took over at a planned time to go
+    ≥ s·τ̄(β) (whole flights always); a run with it resumes on the same curve; an old checkpoint without the
+    takeover times still loads."""
+    from train import checkpoint as ckpt
+    from train.ppo import Trainer
+    from train.curriculum import handover_window_s
+    cfg = preset("ppo-rajs", num_envs=16, rollout_steps=8, hidden=(16, 16), minibatch_size=32, update_epochs=1,
+                 torch_threads=1, fleet_envs=8, guide="braking", gate_frontier_share=0.5, success_window=150)
+    tr = Trainer(cfg)
+    tr.window = [1.0] * 100 + [0.0] * 100 + [1.0] * 100
+    tr.window_ttg = [1.0] * 100 + [20.0] * 100 + [float("inf")] * 100
+    tr.beta = 0.5                                   # τ̄ = 2 + 28·0.5 = 16 s: the threshold is 8 s
+    assert handover_window_s(0.5, cfg) == 16.0
+    assert tr.gate_success() == 0.5                 # the 200 long ones: half succeed; the short ones left out
+    tr.window_ttg = [1.0] * 250 + [20.0] * 50
+    assert tr.gate_success() is None                # fewer than 100 count: β holds
+    with pytest.raises(TrainConfigError, match="gate_frontier_share"):
+        preset("ppo-rajs", gate_frontier_share=1.5)
+    with pytest.raises(TrainConfigError, match="gate_frontier_share"):
+        preset("ppo-rajs", gate_frontier_share=0.5, handover="time")
+    # a run's takeover times are real: every policy-flown episode gets its planned time to go
+    fresh = Trainer(cfg)
+    for _ in range(3):
+        fresh.iterate()
+    assert len(fresh.window_ttg) == len(fresh.window) > 0
+    assert all(t > 0 for t in fresh.window_ttg)
+    saved = list(fresh.window)
+    ckpt.save(fresh, tmp_path / "c.pt")
+    back = ckpt.load(tmp_path / "c.pt")
+    assert back.window_ttg == fresh.window_ttg and np.array_equal(back.takeover_ttg, fresh.takeover_ttg)
+    for t in (fresh, back):
+        t.iterate()
+    assert back.window == fresh.window and back.beta == fresh.beta
+    # a checkpoint written before the gate existed (no takeover arrays) loads, its window counted as short
+    blob = torch.load(tmp_path / "c.pt", weights_only=False)
+    del blob["arrays"]["trainer.window_ttg"], blob["arrays"]["trainer.takeover_ttg"]
+    torch.save(blob, tmp_path / "old.pt")
+    old = ckpt.load(tmp_path / "old.pt")
+    assert old.window == saved and len(old.window_ttg) == len(saved) > 0 and all(t == 0.0 for t in old.window_ttg)
+    assert not old.takeover_ttg.any()

@@ -58,8 +58,7 @@ def _arrays(tr: Trainer) -> dict[str, torch.Tensor]:
     out["trainer.guide_steps"] = torch.from_numpy(tr.guide_steps.copy())
     for name, arr in tr.features.arrays().items():          # the policy's input-feature state
         out[f"features.{name}"] = torch.from_numpy(arr.copy())
-    if tr.features.features:
-        out["trainer.features_started"] = torch.from_numpy(tr.features_started.copy())
+    out["trainer.features_started"] = torch.from_numpy(tr.features_started.copy())   # the policy has taken over
     if tr.fleet is not None and tr.fleet.imitation is not None:
         for name, arr in tr.fleet.imitation.features.arrays().items():
             out[f"imitation.features.{name}"] = torch.from_numpy(arr.copy())
@@ -69,6 +68,8 @@ def _arrays(tr: Trainer) -> dict[str, torch.Tensor]:
     out["trainer.obs_rms.mean"] = torch.from_numpy(tr.obs_rms.mean.copy())
     out["trainer.obs_rms.var"] = torch.from_numpy(tr.obs_rms.var.copy())
     out["trainer.window"] = torch.tensor(tr.window, dtype=torch.float64)
+    out["trainer.window_ttg"] = torch.tensor(tr.window_ttg, dtype=torch.float64)
+    out["trainer.takeover_ttg"] = torch.from_numpy(tr.takeover_ttg.copy())
     if tr.fleet is not None:
         for k, v in tr.fleet.queue.items():
             out[f"queue.{k}"] = torch.from_numpy(np.ascontiguousarray(v).copy())
@@ -199,6 +200,16 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
         for k in [k for k in arrays if k.startswith(IMITATION_KEYS) and k not in fresh]:
             del arrays[k]
         arrays.update({k: torch.zeros_like(v) for k, v in fresh.items() if k.startswith(IMITATION_KEYS) and k not in arrays})
+        # a checkpoint from before the frontier gate: its episodes' takeover times to go are unknown (0: they
+        # count in P only while gate_frontier_share is 0)
+        if "trainer.window_ttg" not in arrays and "trainer.window" in arrays:
+            arrays["trainer.window_ttg"] = torch.zeros_like(arrays["trainer.window"])
+        if "trainer.takeover_ttg" not in arrays:
+            arrays["trainer.takeover_ttg"] = torch.zeros_like(fresh["trainer.takeover_ttg"])
+        if "trainer.features_started" not in arrays:     # written only for policies with features before
+            steps, guided = arrays.get("core.steps"), arrays.get("trainer.guide_steps")
+            started = (steps >= guided) if steps is not None and guided is not None else torch.zeros_like(fresh["trainer.features_started"])
+            arrays["trainer.features_started"] = started.to(fresh["trainer.features_started"].dtype)
         fresh.update({k: arrays[k] for k in stored_queue})      # the queue's length varies
         for k in fresh_queue - stored_queue:
             del fresh[k]
@@ -207,7 +218,7 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
             raise ValueError(f"state arrays do not match this trainer (e.g. {missing[0]!r})")
         for name, t in arrays.items():
             want = fresh[name]
-            resizable = name == "trainer.window" or name.startswith("queue.")
+            resizable = name in ("trainer.window", "trainer.window_ttg") or name.startswith("queue.")
             if t.dtype != want.dtype or (not resizable and t.shape != want.shape):
                 raise ValueError(f"{name}: shape {tuple(t.shape)} {t.dtype}, expected {tuple(want.shape)} {want.dtype}")
         holders = _array_holders(tr)
@@ -222,8 +233,7 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
         tr.guide_steps = arrays["trainer.guide_steps"].numpy().copy()
         for name in tr.features.features:
             tr.features.state[name] = arrays[f"features.{name}"].numpy().copy()
-        if tr.features.features:
-            tr.features_started = arrays["trainer.features_started"].numpy().copy()
+        tr.features_started = arrays["trainer.features_started"].numpy().copy()
         if tr.fleet is not None and tr.fleet.imitation is not None:
             for name in tr.features.features:
                 tr.fleet.imitation.features.state[name] = arrays[f"imitation.features.{name}"].numpy().copy()
@@ -232,6 +242,10 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
                       int(meta["pending_count"]))
         tr.obs_rms = _normalizer(arrays, meta)
         tr.window = [float(v) for v in arrays["trainer.window"].tolist()]
+        tr.window_ttg = [float(v) for v in arrays["trainer.window_ttg"].tolist()]
+        tr.takeover_ttg = arrays["trainer.takeover_ttg"].numpy().copy()
+        if len(tr.window_ttg) != len(tr.window):
+            raise ValueError(f"trainer.window_ttg: {len(tr.window_ttg)} entries for {len(tr.window)} in trainer.window")
         tr.iteration, tr.global_step = int(meta["iteration"]), int(meta["global_step"])
         tr.beta, tr.kl_coef, tr.next_episode = float(meta["beta"]), float(meta["kl_coef"]), int(meta["next_episode"])
         tr.rng.bit_generator.state = meta["numpy_rng"]

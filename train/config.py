@@ -208,6 +208,11 @@ class CurriculumConfig:
     """α: the β decrement per iteration whose moving success P ≥ P_thresh."""
     success_window: int = _f(1000, "curriculum", "state")
     """Episodes in the moving success rate P (only episodes the exploration policy flew a part of)."""
+    gate_frontier_share: float = _f(0.0, "curriculum", "fork")
+    """The success gate on the frontier: P counts only the window's episodes whose policy took over at a
+    planned time to go of at least this share of the handover window τ̄(β) (whole flights always count), so
+    that β falls only when the longest handovers succeed, not on an average the short ones carry. 0: every
+    policy-flown episode (the paper's P). Needs handover = "time_to_go"."""
     anneal_ramp_steps: int = _f(40_000_000, "curriculum", "fork")
     """Plant steps over which the ramp takes β from 1 to 0."""
     imitation_coef: float = _f(0.0, "curriculum", "fork")
@@ -349,6 +354,10 @@ class TrainConfig:
             bad("full_flight_share", "needs handover = 'time_to_go'")
         if not 0 <= f.success_threshold <= 1:
             bad("success_threshold", f"must lie in [0, 1], got {f.success_threshold}")
+        if not 0 <= f.gate_frontier_share <= 1:
+            bad("gate_frontier_share", f"must lie in [0, 1], got {f.gate_frontier_share}")
+        if f.gate_frontier_share > 0 and f.handover != "time_to_go":
+            bad("gate_frontier_share", "needs handover = 'time_to_go'")
         if not f.hidden or not all(isinstance(h, int) and not isinstance(h, bool) and 1 <= h <= 4096
                                       for h in f.hidden):
             bad("hidden", f"need one or more layer sizes in [1, 4096], got {f.hidden!r}")

@@ -18,7 +18,8 @@ One iteration:
      imitation of the guide c·β·‖μ(x) − y*‖² on a minibatch of the guide fleet's own steps (y* the output
      that gives the guide's command; curriculum.imitation_coef).
   4. β annealing: "success" (the paper's Algorithm 1)  β ← max(β − α·I(P ≥ P_thresh), 0)  once per
-     iteration, or "ramp"  β = clip(1 − steps/S_ramp, 0, 1)  on plant steps.
+     iteration, or "ramp"  β = clip(1 − steps/S_ramp, 0, 1)  on plant steps. With gate_frontier_share s > 0,
+     P counts only the episodes the policy took over at a planned time to go ≥ s·τ̄(β) (and whole flights).
 
 Reward (the paper's): zero at every step, max(b − log(1 + p·max e), 0) on landings, zero on other endings;
 the kinematic early termination ends hopeless episodes. PPO-Track adds a quadratic penalty for leaving
@@ -340,6 +341,7 @@ class Trainer:
         self.kl_coef = cfg.ppo.kl_coef_init
         self.iteration = 0
         self.window: list[float] = []                              # moving success of policy-flown episodes
+        self.window_ttg: list[float] = []                          # their planned time to go at the takeover (s)
         # Moments of the last rollout's policy inputs, merged into obs_rms at the next iteration's start.
         self.pending = moments(np.zeros((0, self.obs_dim)))
         self.guide = None
@@ -356,6 +358,7 @@ class Trainer:
         # The policy's input features (train/features.py), reset when the policy takes over an episode.
         self.features = FeatureState(cfg.network.features, n, self.plant.timing.control_period_s)
         self.features_started = np.zeros(n, dtype=bool)
+        self.takeover_ttg = np.zeros(n)                  # planned time to go at the policy's first step (s)
         # residual: the guide inside the policy, one per environment, with its own state (train/controller.py)
         self.res_guide = residual_guide(self.policy_spec(), n, self.plant) if self.residual else None
         self.res_corr = CorrectionState(np.zeros((n, ACTION_DIM))) if self.res_incremental else None
@@ -396,6 +399,17 @@ class Trainer:
         err = ((obs[:, 4] - vy_ref) ** 2 + (obs[:, 3] + obs[:, 0] / tau) ** 2 + (obs[:, 5] + obs[:, 2] / tau) ** 2)
         return -self.cfg.reward.track_coef * self.plant.timing.control_period_s * np.minimum(err / 100.0, 10.0)
 
+    def gate_success(self) -> float | None:
+        """P of the success gate: the moving success of the window's policy-flown episodes, or with
+        gate_frontier_share = s only of those whose policy took over at a planned time to go ≥ s·τ̄(β) (whole
+        flights always count). None (β holds) until at least min(success_window, 100) episodes count."""
+        cur = self.cfg.curriculum
+        w = np.asarray(self.window, dtype=np.float64)
+        if cur.gate_frontier_share > 0:
+            ttg = np.asarray(self.window_ttg, dtype=np.float64)
+            w = w[ttg >= cur.gate_frontier_share * min(handover_window_s(self.beta, self.cfg), cur.guide_horizon_max_s)]
+        return float(w.mean()) if w.size >= min(cur.success_window, 100) else None
+
     # ------------------------------------------------------------------------- rollout
     def rollout(self) -> tuple[dict[str, np.ndarray], EpisodeLog]:
         cfg, core, agent = self.cfg, self.core, self.agent
@@ -419,6 +433,9 @@ class Trainer:
             if taking_over.any():
                 self.features.reset(np.flatnonzero(taking_over))
                 self.features_started |= taking_over
+                if cfg.curriculum.handover == "time_to_go":      # a whole flight (from its first step): ∞
+                    self.takeover_ttg[taking_over] = np.where(core.steps[taking_over] == 0, np.inf,
+                                                              core.baseline.time_to_go(obs[taking_over, 1]))
             g_res = self.res_guide.act(obs) if self.residual else None
             x_raw = self._policy_input(obs, guide_cmd=g_res)
             xn = self._normalize(x_raw)
@@ -509,6 +526,8 @@ class Trainer:
             log.reasons.append(int(res["reason"][k]))
         self.window.extend(float(s) for s in res["success"][flown])
         self.window = self.window[-cfg.curriculum.success_window:]
+        self.window_ttg.extend(float(t) for t in self.takeover_ttg[idx][flown])
+        self.window_ttg = self.window_ttg[-cfg.curriculum.success_window:]
         if self.fleet is None:
             ids = np.arange(self.next_episode, self.next_episode + idx.size)
             self.next_episode += idx.size
@@ -726,7 +745,7 @@ class Trainer:
         stats = self.update(buf)
         t2 = time.perf_counter()
         self.iteration += 1
-        p = float(np.mean(self.window)) if len(self.window) >= min(self.cfg.curriculum.success_window, 100) else None
+        p = self.gate_success()
         self.beta = anneal_beta(self.beta, self.cfg, p, self.global_step) if self.cfg.curriculum.guide != "none" else 0.0
         m = {
             "iteration": self.iteration, "global_step": self.global_step,
