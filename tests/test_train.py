@@ -89,6 +89,27 @@ def test_kl_early_stop_ends_the_epochs():
     assert stats["losses/early_stop"] == 0 and stats["losses/grad_steps"] == 3 * max(1, round(stats["samples"] / 32))
 
 
+def test_fast_update_epochs_apply_while_the_gate_success_is_high():
+    cfg = tiny("ppo-rajs", update_epochs=3, fast_update_epochs=1, fast_update_min_success=0.6, target_kl=1e9)
+    per_epoch = None
+    for window, epochs in (([], 3), ([1.0] * 150 + [0.0] * 50, 1), ([1.0] * 110 + [0.0] * 90, 3),
+                           ([1.0] * 120 + [0.0] * 80, 1)):
+        tr = Trainer(cfg)
+        buf, _ = tr.rollout()
+        tr.window = list(window)                  # P: undefined (< 100 episodes), 0.75, 0.55, 0.6
+        assert tr.update_epochs() == epochs
+        stats = tr.update(buf)
+        n_mb = max(1, round(stats["samples"] / cfg.ppo.minibatch_size))
+        assert stats["losses/grad_steps"] == epochs * n_mb
+    # 0 (the default): always update_epochs
+    tr = Trainer(tiny("ppo-rajs", update_epochs=3))
+    tr.window = [1.0] * 200
+    assert tr.update_epochs() == 3
+    for bad in (dict(fast_update_epochs=-1), dict(fast_update_epochs=1.5), dict(fast_update_min_success=1.5)):
+        with pytest.raises(TrainConfigError, match=next(iter(bad))):
+            tiny("ppo-rajs", **bad)
+
+
 def test_adaptive_penalty_mode_moves_the_coefficient():
     tr = Trainer(tiny("ppo", kl_mode="adaptive_penalty", target_kl=1e-9))
     buf, _ = tr.rollout()

@@ -85,6 +85,14 @@ class PPOConfig:
     """GAE λ."""
     update_epochs: int = _f(4, "ppo", "fork")
     """Passes over the batch per iteration (RLlib's num_sgd_iter: the paper's "30 gradient iterations")."""
+    fast_update_epochs: int = _f(0, "ppo", "fork")
+    """Passes over the batch while the success gate's P is at least fast_update_min_success, instead of
+    update_epochs (0: always update_epochs). While a jump start's success is well above its gate, β falls at
+    its full pace whatever the update learns, so fewer passes cost no curriculum progress and the update's
+    wall clock falls with them."""
+    fast_update_min_success: float = _f(0.6, "ppo", "fork")
+    """The P (Trainer.gate_success, the moving success the gate uses) from which fast_update_epochs apply;
+    below it, or before P is defined, update_epochs."""
     minibatch_size: int = _f(1024, "ppo", "fork")
     """Samples per gradient step."""
     clip_coef: float = _f(0.2, "ppo", "fork")
@@ -325,6 +333,11 @@ class TrainConfig:
                 bad(name, f"must be a positive integer, got {v!r}")
         if isinstance(f.seed, bool) or not isinstance(f.seed, int) or not 0 <= f.seed < 2**31:
             bad("seed", f"must be an integer in [0, 2^31), got {f.seed!r}")
+        if isinstance(f.fast_update_epochs, bool) or not isinstance(f.fast_update_epochs, int) \
+                or f.fast_update_epochs < 0:
+            bad("fast_update_epochs", f"must be a non-negative integer, got {f.fast_update_epochs!r}")
+        if not 0 <= f.fast_update_min_success <= 1:
+            bad("fast_update_min_success", f"must lie in [0, 1], got {f.fast_update_min_success}")
         if isinstance(f.anneal_lr_steps, bool) or not isinstance(f.anneal_lr_steps, int) or f.anneal_lr_steps < 0:
             bad("anneal_lr_steps", f"must be a non-negative integer, got {f.anneal_lr_steps!r}")
         if not 0 < f.learning_rate < 1:

@@ -640,8 +640,18 @@ class Trainer:
         out["loss"] = loss
         return out
 
+    def update_epochs(self) -> int:
+        """This iteration's passes over the batch: fast_update_epochs while the gate's P ≥
+        fast_update_min_success, else update_epochs."""
+        ppo = self.cfg.ppo
+        if ppo.fast_update_epochs > 0:
+            p = self.gate_success()
+            if p is not None and p >= ppo.fast_update_min_success:
+                return ppo.fast_update_epochs
+        return ppo.update_epochs
+
     def update(self, buf: dict[str, np.ndarray]) -> dict[str, float]:
-        """GAE, then update_epochs passes of clipped-surrogate PPO over minibatches, with KL control."""
+        """GAE, then update_epochs() passes of clipped-surrogate PPO over minibatches, with KL control."""
         cfg, agent = self.cfg, self.agent
         adv, ret = gae(buf["reward"], buf["value"], buf["done"], buf["boot"], buf["next_value"],
                        cfg.ppo.gamma, cfg.ppo.gae_lambda)
@@ -668,7 +678,7 @@ class Trainer:
         losses = {"policy": zero, "value": zero, "entropy": zero, "smoothness": zero, "temporal": zero, "kl": zero,
                   "imitation": zero}
         stopped = False
-        for epoch in range(cfg.ppo.update_epochs):
+        for epoch in range(self.update_epochs()):
             perm = torch.randperm(nb, generator=self.gen).to(self.device)
             for i in torch.chunk(perm, n_mb):
                 mean, logstd = agent.dist(b["x"][i])
