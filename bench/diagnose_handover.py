@@ -10,7 +10,8 @@ guide with its gains, a guide policy file, or the plant's PID baseline):
 - --prefix-s T ...: fresh starts of a held-out seed (--seed); the guide flies the first T seconds, then the
   policy the rest (its command state from the guide's last command, its feature state reset: the trainer's
   handover semantics; a residual policy's inner guide restarts from that command, the controller's handover,
-  where the trainer hands it the fleet guide's own state). T = 0 is the policy's own whole flight (what rajs-eval measures), a T beyond the
+  where the trainer hands it the fleet guide's own state), with the share of the landings within each
+  Table I constraint's tolerance (which one a handover fails). T = 0 is the policy's own whole flight (what rajs-eval measures), a T beyond the
   flight is the guide alone. It says how much of the descent the policy can fly: the curriculum's β falls
   on the training success averaged over all handovers, which can pass its gate while the long ones fail.
 
@@ -83,8 +84,12 @@ def prefix(tr, plant: PlantConfig, seconds: list[float], episodes: int, seed: in
             ctl.handover(None, core.applied.copy())
         start = ctl.applied.copy()
         res = fly(core, lambda obs: core.step(ctl.act(obs)))
+        landed = res["landed"].astype(bool)
         out.append({"prefix_s": t, "success_rate": float(res["success"].mean()),
-                    "landing_rate": float(res["landed"].mean()),
+                    "landing_rate": float(landed.mean()),
+                    # per Table I constraint: the share of the landings within its tolerance
+                    "within": ((res["normalized_error"][landed] <= 1.0).mean(0) if landed.any()
+                               else np.full(len(CONSTRAINED_NAMES), np.nan)),
                     "success": res["success"], "time_s": res["time_s"], "start_command": start})
     return out
 
@@ -142,6 +147,9 @@ def main(argv: list[str] | None = None) -> list[dict] | None:
         for r in rows:
             print(f"  guide {r['prefix_s']:>5.1f} s, then the policy: success {r['success_rate']:.3f}, "
                   f"landed {r['landing_rate']:.3f}")
+        print("  within tolerance, share of the landings: " + " ".join(f"{n:>10}" for n in CONSTRAINED_NAMES))
+        for r in rows:
+            print(f"  guide {r['prefix_s']:>5.1f} s{'':>27}" + " ".join(f"{v:>10.3f}" for v in r["within"]))
         return rows
     ttg, pol, gd = handovers(tr, plant, a.episodes)
     print(f"run {a.run}: β {tr.beta:.3f}, {a.episodes} handover states (planned time to go at handover: "

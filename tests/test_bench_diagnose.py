@@ -39,6 +39,9 @@ def test_prefix_zero_is_the_policy_alone_and_a_long_prefix_is_the_guide_alone(ru
     assert np.array_equal(rows[0]["time_s"], alone["time_s"]) and np.array_equal(rows[0]["success"], alone["success"])
     assert np.array_equal(rows[2]["time_s"], guide["time_s"]) and np.array_equal(rows[2]["success"], guide["success"])
     assert not np.array_equal(rows[1]["time_s"], alone["time_s"])     # 3 s of the guide change the flight
+    landed = guide["landed"].astype(bool)                             # the guide lands most of its flights
+    assert landed.any()
+    np.testing.assert_array_equal(rows[2]["within"], (guide["normalized_error"][landed] <= 1.0).mean(0))
     # the policy starts from the command the guide left after its 30 steps (the reset action at T = 0)
     core = RocketCore(plant, 6)
     core.reset(1, np.arange(6))
@@ -58,7 +61,8 @@ def test_cli_prints_each_prefix_and_refuses_bad_input(run, capsys, tmp_path):
     finally:
         torch.set_num_threads(threads)
     assert [r["prefix_s"] for r in rows] == [0.0, 2.0]
-    assert capsys.readouterr().out.count("then the policy") == 2
+    out = capsys.readouterr().out
+    assert out.count("then the policy") == 2 and "within tolerance" in out and "pitch_rate" in out
     for argv, msg in (([str(tmp_path)], "no checkpoint"), ([str(run), "--episodes", "0"], "--episodes"),
                       ([str(run), "--prefix-s", "-1"], "--prefix-s"), ([str(run), "--prefix-s", "nan"], "--prefix-s"),
                       ([str(run), "--beta", "2"], "--beta")):
