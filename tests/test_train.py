@@ -438,6 +438,54 @@ def test_tracking_reward_penalises_leaving_the_reference():
     assert (tr._tracking_penalty(off) < 0).all()
 
 
+def test_guide_shaping_potential_on_hand_computed_states(monkeypatch):
+    # Over the pad (x = z = 0) the guide's lateral reference is 0, so an upright vehicle on the vertical
+    # profile has Φ = 0, and a lateral drift of (3, 4) m/s costs c·5/10; away from the pad, moving towards
+    # it is worth more than moving away.
+    c = 2.0
+    tr = Trainer(tiny(guide_shaping_coef=c))
+    obs = tr.core.true_observation()
+    n = obs.shape[0]
+    crafted = obs.copy()
+    crafted[:, 0] = crafted[:, 2] = 0.0
+    crafted[:, 6:12] = [90.0, 0.0, 0.0, 0.0, 0.0, 0.0]           # upright, no rates: the base is the CoM
+    crafted[:, 4], _ = tr.shaping_ref.vy_reference(crafted[:, 1])
+    crafted[:, 3] = crafted[:, 5] = 0.0
+    monkeypatch.setattr(tr.core, "true_observation", lambda: crafted.copy())
+    np.testing.assert_allclose(tr.guide_potential(), 0.0, atol=1e-12)
+    crafted[:, 3], crafted[:, 5] = 3.0, 4.0
+    np.testing.assert_allclose(tr.guide_potential(), -c * 0.5, rtol=1e-12)
+    crafted[:, 0], crafted[:, 2] = 200.0, 0.0
+    crafted[:, 3], crafted[:, 5] = -5.0, 0.0                      # towards the pad
+    towards = tr.guide_potential()
+    crafted[:, 3] = 5.0                                            # away
+    away = tr.guide_potential()
+    assert (towards > away).all() and (towards <= 0).all() and towards.shape == (n,)
+
+
+def test_guide_shaping_adds_gamma_phi_next_minus_phi_on_flown_steps_only(monkeypatch):
+    # the guide flies the first 8 environments' flights in the training core, the policy the others' from
+    # their first step; the rollout is long enough for policy flights to end
+    base = Trainer(tiny(guide_fleet=False, rollout_steps=300))
+    shaped = Trainer(tiny(guide_fleet=False, rollout_steps=300, guide_shaping_coef=1.0))
+    for tr in (base, shaped):
+        tr.guide_steps[:8], tr.guide_steps[8:] = 10**6, 0
+    seen = []
+    original = shaped.guide_potential
+    monkeypatch.setattr(shaped, "guide_potential", lambda: seen.append(original()) or seen[-1])
+    b0, _ = base.rollout()
+    b1, _ = shaped.rollout()
+    np.testing.assert_array_equal(b0["action"], b1["action"])      # the shaping changes rewards only
+    phi, phi_next = np.array(seen[0::2]), np.array(seen[1::2])
+    terminated = b1["done"].astype(bool) & (b1["boot"] == 0)
+    gamma = shaped.cfg.ppo.gamma
+    expect = np.where(b1["valid"].astype(bool), gamma * np.where(terminated, 0.0, phi_next) - phi, 0.0)
+    np.testing.assert_allclose(b1["reward"] - b0["reward"], expect, rtol=1e-12, atol=1e-12)
+    assert np.abs(expect).max() > 0 and (~b1["valid"].astype(bool)).any() and terminated[:, 8:].any()
+    with pytest.raises(TrainConfigError, match="guide_shaping_coef"):
+        tiny(guide_shaping_coef=-1.0)
+
+
 def test_resume_accepts_only_runtime_overrides(tmp_path, capsys):
     out = tmp_path / "run"
     args = ["--preset", "ppo", "--steps", "64", "--out", str(out), "--no-progress",

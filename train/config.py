@@ -251,6 +251,15 @@ class RewardConfig:
     scores like an upright one while a lateral error dominates); it is largest (b) for a landing on target
     in every constraint, 2.64 with all nine at their tolerance, zero only far outside (all nine beyond
     about 4.8 tolerances, or one beyond about 320)."""
+    guide_shaping_coef: float = _f(0.0, "reward", "fork")
+    """c of a potential-based shaping term γ·Φ(s') − Φ(s) added to the reward of every step the exploration
+    policy flies, Φ(s) = −c·min(‖v − v_ref(s)‖, 50 m/s)/(10 m/s): v the centre of mass's velocity, v_ref
+    the braking-aware guide's reference at that state (the lateral speed it can still brake to zero over the
+    remaining distance, sim.guide, and the vertical descent profile; default gains, the plant's mass, the
+    noise-free observation) and Φ = 0 at an episode's end. Each step then pays for closing on the guide's
+    plan, where the landing reward comes only at touchdown; the shaping terms of an episode sum to
+    −Φ(first state) whatever the policy does, so the best policy is the unshaped one's (Ng, Harada and
+    Russell 1999). 0: off."""
     early_termination: bool = _f(True, "reward", "state")
     """End episodes from which success is kinematically impossible (y <= y_min(vy))."""
 
@@ -355,6 +364,8 @@ class TrainConfig:
                      "anneal_step", "checkpoint_minutes", "handover_min_s", "imitation_coef"):
             if f[name] < 0:
                 bad(name, f"must be >= 0, got {f[name]}")
+        if not f.guide_shaping_coef >= 0:
+            bad("guide_shaping_coef", f"must be >= 0, got {f.guide_shaping_coef}")
         if not 0 <= f.full_flight_beta <= 1:
             bad("full_flight_beta", f"must lie in [0, 1], got {f.full_flight_beta}")
         if not 0 <= f.high_wind_share <= 1:

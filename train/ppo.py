@@ -39,7 +39,7 @@ import torch
 from torch import nn
 
 from sim.baseline import BaselineController
-from sim.guide import GuideGains
+from sim.guide import BrakingGuide, GuideGains
 from sim.config import PlantConfig
 from sim.core import RocketCore
 from sim.terminal import ACTION_DIM, OBS_DIM, Reason
@@ -368,6 +368,7 @@ class Trainer:
                                  imitation_dim=self.obs_dim) if self.use_fleet else None)
         self._start_episodes(np.arange(n))
         self.track_ref = BaselineController(self.plant, 1) if cfg.reward.kind == "track" else None
+        self.shaping_ref = BrakingGuide(self.plant, n) if cfg.reward.guide_shaping_coef > 0 else None
         if cfg.network.normalizer == "guide_flights" and fit_normalizer:
             self.obs_rms = guide_flight_normalizer(cfg, self.plant, self.guide_file, self.plant_seed)
 
@@ -398,6 +399,19 @@ class Trainer:
         tau = np.maximum(ref.gains.tau_fraction * ref.time_to_go(y), ref.gains.tau_min_s)
         err = ((obs[:, 4] - vy_ref) ** 2 + (obs[:, 3] + obs[:, 0] / tau) ** 2 + (obs[:, 5] + obs[:, 2] / tau) ** 2)
         return -self.cfg.reward.track_coef * self.plant.timing.control_period_s * np.minimum(err / 100.0, 10.0)
+
+    def guide_potential(self) -> np.ndarray:
+        """Φ(s) of the guide shaping (RewardConfig.guide_shaping_coef), (N,), of the core's current states:
+        −c·min(‖v_cm − v_ref‖, 50 m/s)/(10 m/s) with the braking guide's lateral and vertical reference."""
+        ref, core = self.shaping_ref, self.core
+        obs = core.true_observation()
+        mass = core.Y[13].copy()
+        ref.mass_kg = mass                          # the reference's braking authority at the plant's mass
+        lat = ref.lateral_state(obs, mass)
+        vx_ref, vz_ref = ref.lateral_velocity_reference(lat, np.maximum(obs[:, 12], 1.0), ref.stage2)
+        vy_ref, _ = ref.vy_reference(obs[:, 1])
+        err = np.sqrt((lat[:, 3] - vx_ref) ** 2 + (obs[:, 4] - vy_ref) ** 2 + (lat[:, 5] - vz_ref) ** 2)
+        return -self.cfg.reward.guide_shaping_coef * np.minimum(err, 50.0) / 10.0
 
     def gate_success(self) -> float | None:
         """P of the success gate: the moving success of the window's policy-flown episodes, or with
@@ -464,7 +478,11 @@ class Trainer:
             elif self.guide is not None:              # a policy guide flying its prefix in this core
                 g = self.guide.act(obs)
                 cmd = np.where(flying[:, None], cmd, g)
+            phi = self.guide_potential() if self.shaping_ref is not None else None
             _, reward, terminated, truncated, info = core.step(cmd, use_baseline=use_baseline)
+            if phi is not None:                       # γ·Φ(s') − Φ(s), Φ = 0 once the episode has ended
+                phi_next = np.where(terminated, 0.0, self.guide_potential())
+                reward = reward + np.where(flying, cfg.ppo.gamma * phi_next - phi, 0.0)
             if self.track_ref is not None:
                 reward = reward + np.where(flying, self._tracking_penalty(obs), 0.0)
             if (cfg.reward.success_bonus or cfg.reward.constraint_reward) and terminated.any():
