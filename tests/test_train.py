@@ -461,9 +461,16 @@ def test_guide_shaping_potential_on_hand_computed_states(monkeypatch):
     crafted[:, 3] = 5.0                                            # away
     away = tr.guide_potential()
     assert (towards > away).all() and (towards <= 0).all() and towards.shape == (n,)
+    # guide_shaping_vertical = False: only the horizontal velocity counts
+    crafted[:, 0] = 0.0
+    crafted[:, 3], crafted[:, 4], crafted[:, 5] = 3.0, crafted[:, 4] - 20.0, 4.0
+    assert (tr.guide_potential() < -c * 0.5 - 1e-9).all()
+    lateral = Trainer(tiny(guide_shaping_coef=c, guide_shaping_vertical=False))
+    monkeypatch.setattr(lateral.core, "true_observation", lambda: crafted.copy())
+    np.testing.assert_allclose(lateral.guide_potential(), -c * 0.5, rtol=1e-12)
 
 
-def test_guide_shaping_adds_gamma_phi_next_minus_phi_on_flown_steps_only(monkeypatch):
+def test_guide_shaping_adds_gamma_phi_next_minus_phi_or_the_penalty_on_flown_steps_only(monkeypatch):
     # the guide flies the first 8 environments' flights in the training core, the policy the others' from
     # their first step; the rollout is long enough for policy flights to end
     base = Trainer(tiny(guide_fleet=False, rollout_steps=300))
@@ -484,6 +491,22 @@ def test_guide_shaping_adds_gamma_phi_next_minus_phi_on_flown_steps_only(monkeyp
     assert np.abs(expect).max() > 0 and (~b1["valid"].astype(bool)).any() and terminated[:, 8:].any()
     with pytest.raises(TrainConfigError, match="guide_shaping_coef"):
         tiny(guide_shaping_coef=-1.0)
+    with pytest.raises(TrainConfigError, match="guide_shaping_kind"):
+        tiny(guide_shaping_kind="dense")
+    with pytest.raises(TrainConfigError, match="guide_shaping_vertical: must be true or false"):
+        tiny(guide_shaping_vertical="no")
+    # "penalty": Φ(s')·dt on each flown step instead
+    penal = Trainer(tiny(guide_fleet=False, rollout_steps=300, guide_shaping_coef=1.0, guide_shaping_kind="penalty"))
+    penal.guide_steps[:8], penal.guide_steps[8:] = 10**6, 0
+    seen.clear()
+    original = penal.guide_potential
+    monkeypatch.setattr(penal, "guide_potential", lambda: seen.append(original()) or seen[-1])
+    b2, _ = penal.rollout()
+    np.testing.assert_array_equal(b0["action"], b2["action"])
+    dt = penal.plant.timing.control_period_s
+    expect = np.where(b2["valid"].astype(bool), np.array(seen) * dt, 0.0)
+    np.testing.assert_allclose(b2["reward"] - b0["reward"], expect, rtol=1e-12, atol=1e-12)
+    assert expect.min() < 0 and expect.max() <= 0
 
 
 def test_resume_accepts_only_runtime_overrides(tmp_path, capsys):

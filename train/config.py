@@ -260,6 +260,14 @@ class RewardConfig:
     plan, where the landing reward comes only at touchdown; the shaping terms of an episode sum to
     −Φ(first state) whatever the policy does, so the best policy is the unshaped one's (Ng, Harada and
     Russell 1999). 0: off."""
+    guide_shaping_kind: str = _f("potential", "reward", "fork")
+    """How guide_shaping_coef's Φ enters the reward: "potential" (γ·Φ(s') − Φ(s), the best policy
+    unchanged; an actor-critic whose critic has learnt V − Φ gets the same TD errors as without it) or
+    "penalty" (Φ(s')·dt/1 s on each flown step: a cost per second of flight off the guide's plan, which
+    changes what the policy optimizes)."""
+    guide_shaping_vertical: bool = _f(True, "reward", "fork")
+    """Whether guide_shaping_coef's ‖v − v_ref‖ counts the vertical speed against the descent profile
+    (True) or only the horizontal velocity against the lateral reference (False)."""
     early_termination: bool = _f(True, "reward", "state")
     """End episodes from which success is kinematically impossible (y <= y_min(vy))."""
 
@@ -332,6 +340,10 @@ class TrainConfig:
         for name, v in f.items():
             if isinstance(v, float) and not math.isfinite(v):
                 bad(name, f"must be finite, got {v!r}")
+        for sec in SECTION_TYPES:
+            for fld in dataclasses.fields(getattr(self, sec)):
+                if fld.type in ("bool", bool) and not isinstance(getattr(getattr(self, sec), fld.name), bool):
+                    bad(fld.name, f"must be true or false, got {getattr(getattr(self, sec), fld.name)!r}")
         if f.preset not in PRESETS:
             bad("preset", f"must be one of {PRESETS}, got {f.preset!r}")
         for name in ("num_envs", "rollout_steps", "update_epochs", "minibatch_size", "success_window",
@@ -364,6 +376,8 @@ class TrainConfig:
                      "anneal_step", "checkpoint_minutes", "handover_min_s", "imitation_coef"):
             if f[name] < 0:
                 bad(name, f"must be >= 0, got {f[name]}")
+        if f.guide_shaping_kind not in ("potential", "penalty"):
+            bad("guide_shaping_kind", f"must be 'potential' or 'penalty', got {f.guide_shaping_kind!r}")
         if not f.guide_shaping_coef >= 0:
             bad("guide_shaping_coef", f"must be >= 0, got {f.guide_shaping_coef}")
         if not 0 <= f.full_flight_beta <= 1:

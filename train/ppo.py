@@ -410,7 +410,8 @@ class Trainer:
         lat = ref.lateral_state(obs, mass)
         vx_ref, vz_ref = ref.lateral_velocity_reference(lat, np.maximum(obs[:, 12], 1.0), ref.stage2)
         vy_ref, _ = ref.vy_reference(obs[:, 1])
-        err = np.sqrt((lat[:, 3] - vx_ref) ** 2 + (obs[:, 4] - vy_ref) ** 2 + (lat[:, 5] - vz_ref) ** 2)
+        err_vy = obs[:, 4] - vy_ref if self.cfg.reward.guide_shaping_vertical else 0.0
+        err = np.sqrt((lat[:, 3] - vx_ref) ** 2 + err_vy ** 2 + (lat[:, 5] - vz_ref) ** 2)
         return -self.cfg.reward.guide_shaping_coef * np.minimum(err, 50.0) / 10.0
 
     def gate_success(self) -> float | None:
@@ -478,11 +479,14 @@ class Trainer:
             elif self.guide is not None:              # a policy guide flying its prefix in this core
                 g = self.guide.act(obs)
                 cmd = np.where(flying[:, None], cmd, g)
-            phi = self.guide_potential() if self.shaping_ref is not None else None
+            shaping = cfg.reward.guide_shaping_kind if self.shaping_ref is not None else None
+            phi = self.guide_potential() if shaping == "potential" else None
             _, reward, terminated, truncated, info = core.step(cmd, use_baseline=use_baseline)
-            if phi is not None:                       # γ·Φ(s') − Φ(s), Φ = 0 once the episode has ended
+            if shaping == "potential":                # γ·Φ(s') − Φ(s), Φ = 0 once the episode has ended
                 phi_next = np.where(terminated, 0.0, self.guide_potential())
                 reward = reward + np.where(flying, cfg.ppo.gamma * phi_next - phi, 0.0)
+            elif shaping == "penalty":                # a cost per second off the guide's plan: Φ(s')·dt
+                reward = reward + np.where(flying, self.guide_potential() * dt, 0.0)
             if self.track_ref is not None:
                 reward = reward + np.where(flying, self._tracking_penalty(obs), 0.0)
             if (cfg.reward.success_bonus or cfg.reward.constraint_reward) and terminated.any():
