@@ -146,7 +146,7 @@ def main(argv: list[str] | None = None) -> list[dict] | None:
         print(f"run {a.run}: β {tr.beta:.3f}; {a.episodes} starts of seed {a.seed}; the guide flies the first T s")
         for r in rows:
             print(f"  guide {r['prefix_s']:>5.1f} s, then the policy: success {r['success_rate']:.3f}, "
-                  f"landed {r['landing_rate']:.3f}")
+                  f"landed {r['landing_rate']:.3f}, flight time median {np.median(r['time_s']):.1f} s")
         print("  within tolerance, share of the landings: " + " ".join(f"{n:>10}" for n in CONSTRAINED_NAMES))
         for r in rows:
             print(f"  guide {r['prefix_s']:>5.1f} s{'':>27}" + " ".join(f"{v:>10.3f}" for v in r["within"]))

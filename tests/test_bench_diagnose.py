@@ -63,6 +63,7 @@ def test_cli_prints_each_prefix_and_refuses_bad_input(run, capsys, tmp_path):
     assert [r["prefix_s"] for r in rows] == [0.0, 2.0]
     out = capsys.readouterr().out
     assert out.count("then the policy") == 2 and "within tolerance" in out and "pitch_rate" in out
+    assert out.count("flight time median") == 2
     for argv, msg in (([str(tmp_path)], "no checkpoint"), ([str(run), "--episodes", "0"], "--episodes"),
                       ([str(run), "--prefix-s", "-1"], "--prefix-s"), ([str(run), "--prefix-s", "nan"], "--prefix-s"),
                       ([str(run), "--beta", "2"], "--beta")):
