@@ -264,7 +264,9 @@ class RewardConfig:
     """How guide_shaping_coef's Φ enters the reward: "potential" (γ·Φ(s') − Φ(s), the best policy
     unchanged; an actor-critic whose critic has learnt V − Φ gets the same TD errors as without it) or
     "penalty" (Φ(s')·dt/1 s on each flown step: a cost per second of flight off the guide's plan, which
-    changes what the policy optimizes)."""
+    changes what the policy optimizes, and pays for ending the flight sooner) or "descent" (Φ(s')·Δh/100 m,
+    Δh the step's loss of altitude: a cost per metre of descent off the plan, the same whatever the flight
+    time, largest where the vehicle falls fastest and vanishing near the ground)."""
     guide_shaping_vertical: bool = _f(True, "reward", "fork")
     """Whether guide_shaping_coef's ‖v − v_ref‖ counts the vertical speed against the descent profile
     (True) or only the horizontal velocity against the lateral reference (False)."""
@@ -376,8 +378,8 @@ class TrainConfig:
                      "anneal_step", "checkpoint_minutes", "handover_min_s", "imitation_coef"):
             if f[name] < 0:
                 bad(name, f"must be >= 0, got {f[name]}")
-        if f.guide_shaping_kind not in ("potential", "penalty"):
-            bad("guide_shaping_kind", f"must be 'potential' or 'penalty', got {f.guide_shaping_kind!r}")
+        if f.guide_shaping_kind not in ("potential", "penalty", "descent"):
+            bad("guide_shaping_kind", f"must be 'potential', 'penalty' or 'descent', got {f.guide_shaping_kind!r}")
         if not f.guide_shaping_coef >= 0:
             bad("guide_shaping_coef", f"must be >= 0, got {f.guide_shaping_coef}")
         if not 0 <= f.full_flight_beta <= 1:

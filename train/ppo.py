@@ -481,12 +481,16 @@ class Trainer:
                 cmd = np.where(flying[:, None], cmd, g)
             shaping = cfg.reward.guide_shaping_kind if self.shaping_ref is not None else None
             phi = self.guide_potential() if shaping == "potential" else None
+            y_before = core.true_observation()[:, 1] if shaping == "descent" else None
             _, reward, terminated, truncated, info = core.step(cmd, use_baseline=use_baseline)
             if shaping == "potential":                # γ·Φ(s') − Φ(s), Φ = 0 once the episode has ended
                 phi_next = np.where(terminated, 0.0, self.guide_potential())
                 reward = reward + np.where(flying, cfg.ppo.gamma * phi_next - phi, 0.0)
             elif shaping == "penalty":                # a cost per second off the guide's plan: Φ(s')·dt
                 reward = reward + np.where(flying, self.guide_potential() * dt, 0.0)
+            elif shaping == "descent":                # a cost per metre of descent off the plan: Φ(s')·Δh/100 m
+                drop = np.maximum(y_before - core.true_observation()[:, 1], 0.0)
+                reward = reward + np.where(flying, self.guide_potential() * drop / 100.0, 0.0)
             if self.track_ref is not None:
                 reward = reward + np.where(flying, self._tracking_penalty(obs), 0.0)
             if (cfg.reward.success_bonus or cfg.reward.constraint_reward) and terminated.any():
