@@ -513,12 +513,12 @@ def test_guide_shaping_adds_gamma_phi_next_minus_phi_or_the_penalty_on_flown_ste
     seen.clear()
     heights = []
     original, true_obs = desc.guide_potential, desc.core.true_observation
-    monkeypatch.setattr(desc, "guide_potential", lambda: seen.append(original()) or seen[-1])
+    monkeypatch.setattr(desc, "guide_potential", lambda *a: seen.append(original(*a)) or seen[-1])
     monkeypatch.setattr(desc.core, "true_observation", lambda: heights.append(true_obs()[:, 1]) or true_obs())
     b3, _ = desc.rollout()
     np.testing.assert_array_equal(b0["action"], b3["action"])
-    # per step: the height before the step, then twice the height after it (the drop and the potential)
-    before, after = np.array(heights[0::3]), np.array(heights[2::3])
+    # per step: the height before the step, then the height after it
+    before, after = np.array(heights[0::2]), np.array(heights[1::2])
     expect = np.where(b3["valid"].astype(bool), np.array(seen) * np.maximum(before - after, 0.0) / 100.0, 0.0)
     np.testing.assert_allclose(b3["reward"] - b0["reward"], expect, rtol=1e-12, atol=1e-12)
     assert expect.min() < 0

@@ -252,14 +252,14 @@ class RewardConfig:
     in every constraint, 2.64 with all nine at their tolerance, zero only far outside (all nine beyond
     about 4.8 tolerances, or one beyond about 320)."""
     guide_shaping_coef: float = _f(0.0, "reward", "fork")
-    """c of a potential-based shaping term γ·Φ(s') − Φ(s) added to the reward of every step the exploration
-    policy flies, Φ(s) = −c·min(‖v − v_ref(s)‖, 50 m/s)/(10 m/s): v the centre of mass's velocity, v_ref
-    the braking-aware guide's reference at that state (the lateral speed it can still brake to zero over the
-    remaining distance, sim.guide, and the vertical descent profile; default gains, the plant's mass, the
-    noise-free observation) and Φ = 0 at an episode's end. Each step then pays for closing on the guide's
-    plan, where the landing reward comes only at touchdown; the shaping terms of an episode sum to
-    −Φ(first state) whatever the policy does, so the best policy is the unshaped one's (Ng, Harada and
-    Russell 1999). 0: off."""
+    """c of a dense term towards the braking guide's plan added to the reward of every step the exploration
+    policy flies (how: guide_shaping_kind), from Φ(s) = −c·min(‖v − v_ref(s)‖, 50 m/s)/(10 m/s): v the
+    centre of mass's velocity, v_ref the braking-aware guide's reference at that state (the lateral speed it
+    can still brake to zero over the remaining distance, sim.guide, and the vertical descent profile;
+    default gains, the plant's mass, the noise-free observation). Each step then pays for closing on the
+    guide's plan, where the landing reward comes only at touchdown. In the potential form (Φ = 0 at an
+    episode's end) the terms of an episode sum to −Φ(first state) whatever the policy does, so the best
+    policy is the unshaped one's (Ng, Harada and Russell 1999). 0: off."""
     guide_shaping_kind: str = _f("potential", "reward", "fork")
     """How guide_shaping_coef's Φ enters the reward: "potential" (γ·Φ(s') − Φ(s), the best policy
     unchanged; an actor-critic whose critic has learnt V − Φ gets the same TD errors as without it) or
@@ -343,9 +343,11 @@ class TrainConfig:
             if isinstance(v, float) and not math.isfinite(v):
                 bad(name, f"must be finite, got {v!r}")
         for sec in SECTION_TYPES:
-            for fld in dataclasses.fields(getattr(self, sec)):
-                if fld.type in ("bool", bool) and not isinstance(getattr(getattr(self, sec), fld.name), bool):
-                    bad(fld.name, f"must be true or false, got {getattr(getattr(self, sec), fld.name)!r}")
+            section = getattr(self, sec)
+            for fld in dataclasses.fields(section):
+                v = getattr(section, fld.name)
+                if fld.type in ("bool", bool) and not isinstance(v, bool):
+                    bad(fld.name, f"must be true or false, got {v!r}")
         if f.preset not in PRESETS:
             bad("preset", f"must be one of {PRESETS}, got {f.preset!r}")
         for name in ("num_envs", "rollout_steps", "update_epochs", "minibatch_size", "success_window",
@@ -374,14 +376,12 @@ class TrainConfig:
                 bad(name, f"must be > 0, got {f[name]}")
         for name in ("ent_coef", "vf_coef", "kl_coef_init", "smooth_coef", "f2_coef", "f2_min_altitude_m",
                      "f2_max_offset_m", "track_coef", "guide_horizon_max_s",
-                     "success_bonus", "constraint_reward",
+                     "success_bonus", "constraint_reward", "guide_shaping_coef",
                      "anneal_step", "checkpoint_minutes", "handover_min_s", "imitation_coef"):
             if f[name] < 0:
                 bad(name, f"must be >= 0, got {f[name]}")
         if f.guide_shaping_kind not in ("potential", "penalty", "descent"):
             bad("guide_shaping_kind", f"must be 'potential', 'penalty' or 'descent', got {f.guide_shaping_kind!r}")
-        if not f.guide_shaping_coef >= 0:
-            bad("guide_shaping_coef", f"must be >= 0, got {f.guide_shaping_coef}")
         if not 0 <= f.full_flight_beta <= 1:
             bad("full_flight_beta", f"must lie in [0, 1], got {f.full_flight_beta}")
         if not 0 <= f.high_wind_share <= 1:

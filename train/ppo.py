@@ -400,11 +400,13 @@ class Trainer:
         err = ((obs[:, 4] - vy_ref) ** 2 + (obs[:, 3] + obs[:, 0] / tau) ** 2 + (obs[:, 5] + obs[:, 2] / tau) ** 2)
         return -self.cfg.reward.track_coef * self.plant.timing.control_period_s * np.minimum(err / 100.0, 10.0)
 
-    def guide_potential(self) -> np.ndarray:
-        """Φ(s) of the guide shaping (RewardConfig.guide_shaping_coef), (N,), of the core's current states:
+    def guide_potential(self, obs: np.ndarray | None = None) -> np.ndarray:
+        """Φ(s) of the guide shaping (RewardConfig.guide_shaping_coef), (N,), of the core's current states
+        (obs: their noise-free observation, taken from the core when not given):
         −c·min(‖v_cm − v_ref‖, 50 m/s)/(10 m/s) with the braking guide's lateral and vertical reference."""
         ref, core = self.shaping_ref, self.core
-        obs = core.true_observation()
+        if obs is None:
+            obs = core.true_observation()
         mass = core.Y[13].copy()
         ref.mass_kg = mass                          # the reference's braking authority at the plant's mass
         lat = ref.lateral_state(obs, mass)
@@ -438,6 +440,7 @@ class Trainer:
         raw_inputs = []
         std = agent.actor_logstd.detach().exp().cpu()
         dt = self.plant.timing.control_period_s
+        shaping = cfg.reward.guide_shaping_kind if self.shaping_ref is not None else None
         for t in range(T):
             obs = core.observation()
             if cfg.curriculum.handover == "time_to_go" and cfg.curriculum.guide != "none":
@@ -479,7 +482,6 @@ class Trainer:
             elif self.guide is not None:              # a policy guide flying its prefix in this core
                 g = self.guide.act(obs)
                 cmd = np.where(flying[:, None], cmd, g)
-            shaping = cfg.reward.guide_shaping_kind if self.shaping_ref is not None else None
             phi = self.guide_potential() if shaping == "potential" else None
             y_before = core.true_observation()[:, 1] if shaping == "descent" else None
             _, reward, terminated, truncated, info = core.step(cmd, use_baseline=use_baseline)
@@ -489,8 +491,9 @@ class Trainer:
             elif shaping == "penalty":                # a cost per second off the guide's plan: Φ(s')·dt
                 reward = reward + np.where(flying, self.guide_potential() * dt, 0.0)
             elif shaping == "descent":                # a cost per metre of descent off the plan: Φ(s')·Δh/100 m
-                drop = np.maximum(y_before - core.true_observation()[:, 1], 0.0)
-                reward = reward + np.where(flying, self.guide_potential() * drop / 100.0, 0.0)
+                after = core.true_observation()
+                drop = np.maximum(y_before - after[:, 1], 0.0)
+                reward = reward + np.where(flying, self.guide_potential(after) * drop / 100.0, 0.0)
             if self.track_ref is not None:
                 reward = reward + np.where(flying, self._tracking_penalty(obs), 0.0)
             if (cfg.reward.success_bonus or cfg.reward.constraint_reward) and terminated.any():
