@@ -1120,3 +1120,48 @@ def test_the_frontier_gate_counts_only_the_long_handovers_and_resumes_bit_for_bi
     old = ckpt.load(tmp_path / "old.pt")
     assert old.window == saved and len(old.window_ttg) == len(saved) > 0 and all(t == 0.0 for t in old.window_ttg)
     assert not old.takeover_ttg.any()
+
+
+def test_upper_flight_segments_fly_from_the_start_are_cut_where_the_window_begins_and_stay_out_of_p(tmp_path):
+    """upper_flight_share: those episodes start fresh (step 0, the policy flying), end as a truncation (the
+    critic's value bootstrapped) once the planned time to go falls to τ̄(β), and count neither in the gate's
+    window nor in the episode statistics; the flags survive a checkpoint."""
+    from train import checkpoint as ckpt
+    from train.ppo import Trainer
+    from train.curriculum import handover_window_s
+    with pytest.raises(TrainConfigError, match="upper_flight_share"):
+        tiny(upper_flight_share=1.0)
+    with pytest.raises(TrainConfigError, match="upper_flight_share"):
+        tiny(upper_flight_share=0.5, handover="time")
+    cfg = tiny(guide="braking", upper_flight_share=0.5, num_envs=32, rollout_steps=80)
+    tr = Trainer(cfg)
+    tr.beta = 0.3                                   # τ̄ = 2 + 28·0.7 = 21.6 s; a flight starts at about 26.8 s to go
+    seg = tr.segment.copy()
+    assert 0 < seg.sum() < seg.size
+    assert (tr.core.steps[seg] == 0).all() and (tr.guide_steps[seg] == 0).all()
+    assert (tr.core.steps[~seg] > 0).any()           # the others start from the guide fleet's handovers
+    window0 = len(tr.window)
+    buf, log = tr.rollout()
+    w = handover_window_s(0.3, cfg)
+    ttg = tr.core.baseline.time_to_go
+    cut = 0
+    for e in np.flatnonzero(seg):
+        assert buf["valid"][:, e][0]                 # the policy flies its first step
+        ends = np.flatnonzero(buf["done"][:, e])
+        if not ends.size:
+            continue
+        t = ends[0]
+        assert (ttg(buf["altitude_m"][1:t + 1, e]) > w).all()   # not cut before ...
+        if buf["boot"][t, e] != 0:                   # ... and cut (a truncation) once at or below τ̄
+            cut += 1
+    assert cut > 0
+    ended_policy_episodes = len(log.success)
+    assert log.segments >= cut
+    assert len(tr.window) - window0 == ended_policy_episodes
+    ckpt.save(tr, tmp_path / "c.pt")
+    back = ckpt.load(tmp_path / "c.pt")
+    assert np.array_equal(back.segment, tr.segment)
+    blob = torch.load(tmp_path / "c.pt", weights_only=False)
+    del blob["arrays"]["trainer.segment"]           # a checkpoint from before the segments loads, none flagged
+    torch.save(blob, tmp_path / "old.pt")
+    assert not ckpt.load(tmp_path / "old.pt").segment.any()

@@ -70,6 +70,7 @@ def _arrays(tr: Trainer) -> dict[str, torch.Tensor]:
     out["trainer.window"] = torch.tensor(tr.window, dtype=torch.float64)
     out["trainer.window_ttg"] = torch.tensor(tr.window_ttg, dtype=torch.float64)
     out["trainer.takeover_ttg"] = torch.from_numpy(tr.takeover_ttg.copy())
+    out["trainer.segment"] = torch.from_numpy(tr.segment.copy())
     if tr.fleet is not None:
         for k, v in tr.fleet.queue.items():
             out[f"queue.{k}"] = torch.from_numpy(np.ascontiguousarray(v).copy())
@@ -206,6 +207,8 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
             arrays["trainer.window_ttg"] = torch.zeros_like(arrays["trainer.window"])
         if "trainer.takeover_ttg" not in arrays:
             arrays["trainer.takeover_ttg"] = torch.zeros_like(fresh["trainer.takeover_ttg"])
+        if "trainer.segment" not in arrays:               # a checkpoint from before the upper-flight segments
+            arrays["trainer.segment"] = torch.zeros_like(fresh["trainer.segment"])
         if "trainer.features_started" not in arrays:     # written only for policies with features before
             steps, guided = arrays.get("core.steps"), arrays.get("trainer.guide_steps")
             started = (steps >= guided) if steps is not None and guided is not None else torch.zeros_like(fresh["trainer.features_started"])
@@ -244,6 +247,7 @@ def load(path: str | Path, expect_preset: str | None = None, device: str = "cpu"
         tr.window = [float(v) for v in arrays["trainer.window"].tolist()]
         tr.window_ttg = [float(v) for v in arrays["trainer.window_ttg"].tolist()]
         tr.takeover_ttg = arrays["trainer.takeover_ttg"].numpy().copy()
+        tr.segment = arrays["trainer.segment"].numpy().copy()
         if len(tr.window_ttg) != len(tr.window):
             raise ValueError(f"trainer.window_ttg: {len(tr.window_ttg)} entries for {len(tr.window)} in trainer.window")
         tr.iteration, tr.global_step = int(meta["iteration"]), int(meta["global_step"])

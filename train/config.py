@@ -197,6 +197,12 @@ class CurriculumConfig:
     independently of full_flight_beta's), so a learner warm-started from a policy that already flies whole
     descents (rajs-train --init) keeps the early flight in its batch while the curriculum trains the end
     (without it the early flight drops out of the batch and is forgotten). 0: off."""
+    upper_flight_share: float = _f(0.0, "curriculum", "fork")
+    """For handover = "time_to_go": a share of the episodes the policy flies from the flight's first step only
+    until the guide's planned time to go falls to the handover window's τ̄(β); there the episode is cut (a
+    truncation, bootstrapped with the critic's value) and not counted in P or the episode statistics. The
+    policy so practises the upper flight the reverse curriculum has not reached yet, with the critic's value of
+    the states the curriculum already trains as the outcome. 0: off."""
     high_wind_share: float = _f(0.0, "curriculum", "fork")
     """Share of the training episodes whose mean wind speed is re-drawn from U(high_wind_min_mps, the
     plant's maximum), heading kept: more practice where the unobserved wind costs precision.
@@ -392,6 +398,10 @@ class TrainConfig:
             bad("full_flight_share", f"must lie in [0, 1), got {f.full_flight_share}")
         if f.full_flight_share > 0 and f.handover != "time_to_go":
             bad("full_flight_share", "needs handover = 'time_to_go'")
+        if not 0 <= f.upper_flight_share < 1:
+            bad("upper_flight_share", f"must lie in [0, 1), got {f.upper_flight_share}")
+        if f.upper_flight_share > 0 and (f.handover != "time_to_go" or f.guide == "none"):
+            bad("upper_flight_share", "needs handover = 'time_to_go' and a guide")
         if not 0 <= f.success_threshold <= 1:
             bad("success_threshold", f"must lie in [0, 1], got {f.success_threshold}")
         if not 0 <= f.gate_frontier_share <= 1:

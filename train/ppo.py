@@ -306,6 +306,7 @@ class EpisodeLog:
     guided_s: list = field(default_factory=list)
     reasons: list = field(default_factory=list)
     guide_only: int = 0
+    segments: int = 0          # upper-flight segments ended (not episodes: not in the lists above)
 
 
 class Trainer:
@@ -364,6 +365,7 @@ class Trainer:
         self.res_corr = CorrectionState(np.zeros((n, ACTION_DIM))) if self.res_incremental else None
         self.guide_steps = np.zeros(n, dtype=np.int64)     # the step at which the policy takes over
         self.handover_tau = np.full(n, np.inf)
+        self.segment = np.zeros(n, dtype=bool)           # an upper-flight segment (curriculum.upper_flight_share)
         self.fleet = (GuideFleet(cfg, self.plant, self.rng, self.beta, self.guide_file, self.plant_seed,
                                  imitation_dim=self.obs_dim) if self.use_fleet else None)
         self._start_episodes(np.arange(n))
@@ -498,6 +500,10 @@ class Trainer:
                 reward = reward + np.where(flying, self._tracking_penalty(obs), 0.0)
             if (cfg.reward.success_bonus or cfg.reward.constraint_reward) and terminated.any():
                 reward = reward + self._landing_shaping(np.flatnonzero(terminated))
+            if self.segment.any():                    # an upper-flight segment ends where the handover window begins
+                ttg = core.baseline.time_to_go(core.observation()[:, 1])
+                truncated = truncated | (self.segment & flying & ~terminated & ~truncated
+                                         & (ttg <= handover_window_s(self.beta, cfg)))
             ended = terminated | truncated
             boot = np.zeros(n)
             if truncated.any():
@@ -546,6 +552,8 @@ class Trainer:
         res = core.episode_results(idx)
         flown = (self.guide_steps[idx] != NOT_YET) & (core.steps[idx] > self.guide_steps[idx])   # policy flew a step
         log.guide_only += int((~flown).sum())
+        log.segments += int(self.segment[idx].sum())
+        flown &= ~self.segment[idx]                      # upper-flight segments: neither in P nor in the statistics
         for k in np.flatnonzero(flown):
             log.success.append(float(res["success"][k]))
             log.reward.append(float(reward[idx[k]]))
@@ -579,6 +587,17 @@ class Trainer:
         else:
             self.guide_steps[idx] = sample_guide_steps(self.rng, idx.size, self.beta, cfg,
                                                        self.plant.timing.control_period_s)
+        self.segment[idx] = False
+        seg = idx[:0]
+        if cfg.curriculum.upper_flight_share > 0:     # drawn only when set: runs without it unchanged
+            seg = idx[self.rng.uniform(0.0, 1.0, idx.size) < cfg.curriculum.upper_flight_share]
+            if seg.size:                              # a fresh flight, the policy from its first step
+                ids = np.arange(self.next_episode, self.next_episode + seg.size)
+                self.next_episode += seg.size
+                self.core.reset(self.plant_seed, ids, env_indices=seg)
+                redraw_wind(self.core, seg, cfg, self.plant, self.rng)
+                self.guide_steps[seg] = 0
+                self.segment[seg] = True
         if self.guide is not None:
             self.guide.reset(idx)
         if self.res_corr is not None:
@@ -590,6 +609,8 @@ class Trainer:
                 for k, v in inner.items():
                     state[k][idx] = v
                 self.res_guide.set_state(state)
+            if seg.size:                             # a segment's flight is fresh: so is its inner guide
+                self.res_guide.reset(seg)
 
     def f2_term(self, x_prev: torch.Tensor, x: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
         """The F2 loss of consecutive policy inputs (normalized, as in the batch): mean|μ(x̂_t) − μ(x_{t−1})|
