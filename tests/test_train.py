@@ -1141,7 +1141,15 @@ def test_upper_flight_segments_fly_from_the_start_are_cut_where_the_window_begin
     assert (tr.core.steps[seg] == 0).all() and (tr.guide_steps[seg] == 0).all()
     assert (tr.core.steps[~seg] > 0).any()           # the others start from the guide fleet's handovers
     window0 = len(tr.window)
+    seg_steps = []                                  # segment steps the policy flies, counted at each plant step
+    step = tr.core.step
+    def counting_step(*a, **k):
+        seg_steps.append(int((tr.segment & (tr.core.steps >= tr.guide_steps)).sum()))
+        return step(*a, **k)
+    tr.core.step = counting_step
     buf, log = tr.rollout()
+    # the running normalizer's moments leave the segments' inputs out
+    assert sum(seg_steps) > 0 and tr.pending[2] == int(buf["valid"].sum()) - sum(seg_steps)
     w = handover_window_s(0.3, cfg)
     ttg = tr.core.baseline.time_to_go
     cut = 0

@@ -202,7 +202,9 @@ class CurriculumConfig:
     until the guide's planned time to go falls to the handover window's τ̄(β); there the episode is cut (a
     truncation, bootstrapped with the critic's value) and not counted in P or the episode statistics. The
     policy so practises the upper flight the reverse curriculum has not reached yet, with the critic's value of
-    the states the curriculum already trains as the outcome. 0: off."""
+    the states the curriculum already trains as the outcome. Their inputs do not enter the running
+    normalizer's moments (normalizer = "running"): the upper flight's scale would move what the policy learnt
+    near the pad under it. 0: off."""
     high_wind_share: float = _f(0.0, "curriculum", "fork")
     """Share of the training episodes whose mean wind speed is re-drawn from U(high_wind_min_mps, the
     plant's maximum), heading kept: more practice where the unobserved wind costs precision.

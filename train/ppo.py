@@ -518,7 +518,10 @@ class Trainer:
             buf["reward"][t], buf["done"][t], buf["boot"][t] = reward, ended, boot
             buf["valid"][t], buf["altitude_m"][t] = flying, obs[:, 1]
             buf["offset_m"][t] = np.hypot(obs[:, 0], obs[:, 2])         # horizontal distance from the pad
-            raw_inputs.append(x_raw[flying])
+            # The running normalizer's moments leave the upper-flight segments out: their scale would shift
+            # what the policy has learnt near the pad under it (the tracking normalizer compensates it).
+            moments_of = flying & ~self.segment if cfg.network.normalizer == "running" else flying
+            raw_inputs.append(x_raw[moments_of])
             if ended.any():
                 self._finish(np.flatnonzero(ended), log, reward)
         obs = core.observation()
