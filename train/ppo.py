@@ -569,11 +569,15 @@ class Trainer:
         self.window_ttg.extend(float(t) for t in self.takeover_ttg[idx][flown])
         self.window_ttg = self.window_ttg[-cfg.curriculum.success_window:]
         if self.fleet is None:
-            ids = np.arange(self.next_episode, self.next_episode + idx.size)
-            self.next_episode += idx.size
-            core.reset(self.plant_seed, ids, env_indices=idx)
-            redraw_wind(core, idx, self.cfg, self.plant, self.rng)
+            self._fresh_flights(idx)
         self._start_episodes(idx)
+
+    def _fresh_flights(self, idx: np.ndarray) -> None:
+        """New initial states in environments idx, from the training core's own episode ids."""
+        ids = np.arange(self.next_episode, self.next_episode + idx.size)
+        self.next_episode += idx.size
+        self.core.reset(self.plant_seed, ids, env_indices=idx)
+        redraw_wind(self.core, idx, self.cfg, self.plant, self.rng)
 
     def _start_episodes(self, idx: np.ndarray) -> None:
         """Draw the guide horizon (or the time-to-go handover τ) of the episodes starting in idx."""
@@ -595,10 +599,7 @@ class Trainer:
         if cfg.curriculum.upper_flight_share > 0:     # drawn only when set: runs without it unchanged
             seg = idx[self.rng.uniform(0.0, 1.0, idx.size) < cfg.curriculum.upper_flight_share]
             if seg.size:                              # a fresh flight, the policy from its first step
-                ids = np.arange(self.next_episode, self.next_episode + seg.size)
-                self.next_episode += seg.size
-                self.core.reset(self.plant_seed, ids, env_indices=seg)
-                redraw_wind(self.core, seg, cfg, self.plant, self.rng)
+                self._fresh_flights(seg)
                 self.guide_steps[seg] = 0
                 self.segment[seg] = True
         if self.guide is not None:
