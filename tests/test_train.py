@@ -1173,3 +1173,19 @@ def test_upper_flight_segments_fly_from_the_start_are_cut_where_the_window_begin
     del blob["arrays"]["trainer.segment"]           # a checkpoint from before the segments loads, none flagged
     torch.save(blob, tmp_path / "old.pt")
     assert not ckpt.load(tmp_path / "old.pt").segment.any()
+
+
+def test_the_critic_warm_up_leaves_the_policy_alone_with_the_smoothness_and_f2_losses_on():
+    # every loss on the policy waits for the warm-up's end, the smoothness and F2 terms with the surrogate:
+    # they would reshape a warm-started policy (an imitation copy) before the critic knows its returns
+    cfg = tiny(critic_warmup_steps=3000, smooth_coef=0.25, f2_coef=5.0)
+    tr = Trainer(cfg)
+    actor0 = [q.detach().clone() for q in [*tr.agent.actor_mean.parameters(), tr.agent.actor_logstd]]
+    critic0 = [q.detach().clone() for q in tr.agent.critic.parameters()]
+    tr.iterate()                                      # the guide fleet's steps count: about 2,100 plant steps
+    assert 0 < tr.global_step <= cfg.ppo.critic_warmup_steps
+    assert all(torch.equal(a, b) for a, b in zip(actor0, [*tr.agent.actor_mean.parameters(), tr.agent.actor_logstd]))
+    assert not all(torch.equal(a, b) for a, b in zip(critic0, tr.agent.critic.parameters()))
+    while tr.global_step <= cfg.ppo.critic_warmup_steps:
+        tr.iterate()                                  # the update past the warm-up moves the actor
+    assert not all(torch.equal(a, b) for a, b in zip(actor0, tr.agent.actor_mean.parameters()))

@@ -113,9 +113,10 @@ class PPOConfig:
     max_grad_norm: float = _f(0.5, "ppo", "fork")
     """Global gradient-norm clip."""
     critic_warmup_steps: int = _f(0, "ppo", "fork")
-    """For the first critic_warmup_steps plant steps only the value network learns (the policy loss is left
-    out of the update): a policy that starts competent (a residual policy starts as its guide) is not moved
-    by the advantages of an untrained critic."""
+    """For the first critic_warmup_steps plant steps only the value network learns (every loss on the policy,
+    the surrogate, the entropy bonus, the smoothness and F2 terms and the imitation loss, is left out of the
+    update): a policy that starts competent (a residual policy starts as its guide) is not moved by the
+    advantages of an untrained critic."""
 
 
 @dataclass(frozen=True)

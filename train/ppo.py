@@ -673,10 +673,10 @@ class Trainer:
                "entropy": gaussian_entropy(logstd), "smoothness": zero, "temporal": zero, "kl": zero}
         actor = self.global_step > cfg.ppo.critic_warmup_steps      # critic_warmup_steps: only the critic learns
         loss = ((out["policy"] - cfg.ppo.ent_coef * out["entropy"]) if actor else 0.0) + cfg.ppo.vf_coef * out["value"]
-        if cfg.smoothness.smooth_coef > 0:          # ε·‖Δa‖² on the mean increment (what the exported policy applies)
+        if cfg.smoothness.smooth_coef > 0 and actor:   # ε·‖Δa‖² on the mean increment (what the exported policy applies)
             out["smoothness"] = smoothness_loss(mean)
             loss = loss + cfg.smoothness.smooth_coef * out["smoothness"]
-        if cfg.smoothness.f2_coef > 0:              # λ·mean|μ(x̂_t) − μ(x_{t−1})| over consecutive policy steps, gated
+        if cfg.smoothness.f2_coef > 0 and actor:    # λ·mean|μ(x̂_t) − μ(x_{t−1})| over consecutive policy steps, gated
             has_prev = b["pair"][i]
             w = b["gate"][i][has_prev] if b["gate"] is not None else None
             acting = has_prev if w is None else w > 0               # the pairs the loss acts on
