@@ -1,27 +1,24 @@
 """Feasibility: DAgger imitation of the braking guide into the recipe's policy network, then fly it alone."""
 import os, sys, time, json
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "..", ".."))
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "..", ".."); sys.path.insert(0, ROOT)
 import numpy as np, torch
 from train import recipe as R
-from train.ppo import Trainer, TRAIN_SEED_OFFSET
-from train.curriculum import make_guide, redraw_wind
-from train.features import FeatureState
+from train.ppo import Trainer
 from train.controller import PolicyController
-from sim.core import RocketCore
 from sim.config import PlantConfig
 from sim.evaluate import run_episodes
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from dagger import dagger_round
 
 rounds = int(os.environ.get("BC_ROUNDS", 4))
 n = int(os.environ.get("BC_N", 512))
 epochs = int(os.environ.get("BC_EPOCHS", 20))
-rec = R.load(os.path.join(sys.path[0], "recipes", "ppo-rajs-braking.toml"))
+rec = R.load(os.path.join(ROOT, "recipes", "ppo-rajs-braking.toml"))
 cfg = R.config(rec, "rajs", 0)
 torch.set_num_threads(1)
 tr = Trainer(cfg)
-plant, k = tr.plant, cfg.network.action_k
 rng = np.random.default_rng(123)
-dt = plant.timing.control_period_s
 X, Y = [], []
 opt = torch.optim.Adam(tr.agent.actor_mean.parameters(), lr=1e-3)
 next_id = 0
@@ -29,32 +26,7 @@ t_start = time.time()
 plant_steps = 0
 for r in range(rounds):
     p_guide = 1.0 if r == 0 else 0.5 ** r
-    core = RocketCore(plant, n)
-    ids = np.arange(next_id, next_id + n); next_id += n
-    core.reset(TRAIN_SEED_OFFSET + 5000, ids)
-    redraw_wind(core, np.arange(n), cfg, plant, rng)
-    guide = make_guide(cfg, plant, None, n); guide.reset(None)
-    feats = FeatureState(cfg.network.features, n, dt)
-    by_guide = rng.uniform(size=n) < p_guide
-    target_eps = n * 2
-    started = n
-    while True:
-        obs = core.observation()
-        run = ~core.done
-        if not run.any():
-            break
-        x = np.concatenate([obs, core.applied, feats.step(obs).astype(np.float64)], axis=1)
-        guide.handover(None, core.applied)
-        g = guide.act(obs)
-        y = np.clip((g - core.applied) / k, -1, 1)
-        X.append(x[run].astype(np.float32)); Y.append(y[run].astype(np.float32))
-        with torch.inference_mode():
-            xn = np.clip((x - tr.obs_rms.mean) / tr.obs_rms.std, -cfg.network.obs_clip, cfg.network.obs_clip)
-            mu = tr.agent.actor_mean(torch.as_tensor(xn, dtype=torch.float32)).double().numpy()
-        cmd_pol = np.clip(core.applied + k * np.clip(mu, -1, 1), -1, 1)
-        cmd = np.where(by_guide[:, None], g, cmd_pol)
-        core.step(cmd)
-        plant_steps += int(run.sum())
+    plant_steps += dagger_round(tr, n, next_id, p_guide, rng, X, Y); next_id += n
     Xa, Ya = np.concatenate(X), np.concatenate(Y)
     if r == 0:
         tr.obs_rms.mean = Xa.mean(0).astype(np.float64); tr.obs_rms.var = Xa.var(0).astype(np.float64); tr.obs_rms.count = len(Xa)

@@ -7,12 +7,11 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "..", ".."); sys.path.insert(0, ROOT)
 import numpy as np, torch
 from train import recipe as R
-from train.ppo import Trainer, TRAIN_SEED_OFFSET
-from train.curriculum import make_guide, redraw_wind
-from train.features import FeatureState
+from train.ppo import Trainer
 from train.controller import PolicyController
 import train.policy as pf
-from sim.core import RocketCore
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from dagger import dagger_round
 from sim.config import PlantConfig
 from sim.evaluate import run_episodes
 
@@ -27,8 +26,6 @@ cfg = R.config(rec, "rajs", 0).replace(
     guide_shaping_coef=float(E("SHAPE", 2.0)), smooth_coef=float(E("SMOOTH", 0.25)), f2_coef=float(E("F2", 5.0)), kl_mode=E("KLMODE", "early_stop"), features=tuple(E("FEATS", "position_integral,disturbance_estimate").split(",")))
 torch.set_num_threads(2)
 tr = Trainer(cfg)
-plant, k = tr.plant, cfg.network.action_k
-dt = plant.timing.control_period_s
 rng = np.random.default_rng(123)
 X, Y = [], []
 opt = torch.optim.Adam(tr.agent.actor_mean.parameters(), lr=1e-3)
@@ -52,27 +49,7 @@ if E("BC_LOAD"):
     rounds = 0; evaluate("loaded")
 for r in range(rounds):
     p_guide = 1.0 if r == 0 else 0.5 ** r
-    core = RocketCore(plant, n)
-    ids = np.arange(next_id, next_id + n); next_id += n
-    core.reset(TRAIN_SEED_OFFSET + 5000, ids)
-    redraw_wind(core, np.arange(n), cfg, plant, rng)
-    guide = make_guide(cfg, plant, None, n); guide.reset(None)
-    feats = FeatureState(cfg.network.features, n, dt)
-    by_guide = rng.uniform(size=n) < p_guide
-    while True:
-        obs = core.observation(); run = ~core.done
-        if not run.any():
-            break
-        x = np.concatenate([obs, core.applied, feats.step(obs).astype(np.float64)], axis=1)
-        guide.handover(None, core.applied)
-        g = guide.act(obs)
-        y = np.clip((g - core.applied) / k, -1, 1)
-        X.append(x[run].astype(np.float32)); Y.append(y[run].astype(np.float32))
-        with torch.inference_mode():
-            xn = np.clip((x - tr.obs_rms.mean) / tr.obs_rms.std, -cfg.network.obs_clip, cfg.network.obs_clip)
-            mu = tr.agent.actor_mean(torch.as_tensor(xn, dtype=torch.float32)).double().numpy()
-        cmd = np.where(by_guide[:, None], g, np.clip(core.applied + k * np.clip(mu, -1, 1), -1, 1))
-        core.step(cmd); plant_steps += int(run.sum())
+    plant_steps += dagger_round(tr, n, next_id, p_guide, rng, X, Y); next_id += n
     Xa, Ya = np.concatenate(X), np.concatenate(Y)
     xn = torch.as_tensor(np.clip((Xa - tr.obs_rms.mean) / tr.obs_rms.std, -cfg.network.obs_clip, cfg.network.obs_clip), dtype=torch.float32)
     if r >= int(E("BC_LR_DROP_ROUND", 99)):
