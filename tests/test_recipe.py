@@ -24,7 +24,7 @@ from train.ppo import Trainer
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "recipes" / "smoke.toml"
 SHIPPED = ROOT / "recipes" / "ppo-rajs-s.toml"
-STAGES = ("rajs", "rajs-fork", "pick", "cascade", "mean")
+STAGES = ("rajs", "rajs-fork", "pick", "cascade", "mean", "copy", "copy-rl")
 TIME_COLUMNS = ("time/rollout_s", "time/update_s", "time/wall_s", "charts/SPS")
 
 
@@ -36,7 +36,7 @@ def _rows(run: Path) -> list[dict]:
 def _outputs(out: Path) -> dict[str, bytes]:
     """Every policy file a recipe folder holds, by path relative to it."""
     return {str(p.relative_to(out)): p.read_bytes() for p in sorted(out.rglob("*.pt"))
-            if "inputs" not in p.parts and p.name != "checkpoint.pt"}
+            if "inputs" not in p.parts and p.name not in ("checkpoint.pt", "imitate-state.pt")}
 
 
 @pytest.fixture(scope="module")
@@ -73,6 +73,18 @@ def test_the_smoke_recipe_runs_every_stage_kind_with_provenance(smoke_run: Path)
     for cfg in smoke_run.glob("*/config.json"):
         text = cfg.read_text()
         assert str(smoke_run) not in text and str(ROOT) not in text, cfg
+    # the imitate stage: a policy per DAgger round, its schedule recorded, a checkpoint the next stage warm-starts
+    # from (its global step: the plant steps the copy flew)
+    copy = pf.load(smoke_run / "copy" / "policy.pt").spec.provenance
+    rounds = list(csv.DictReader(open(smoke_run / "copy" / "metrics.csv")))
+    assert [r["round"] for r in rounds] == ["0", "1", "2"] and [r["learning_rate"] for r in rounds] == ["0.001", "0.001", "0.0002"]
+    assert [float(r["guide_share"]) for r in rounds] == [1.0, 0.5, 0.25]
+    assert copy["stage"] == "copy" and copy["imitate"]["rounds"] == 3 and copy["plant_steps"] == int(rounds[-1]["plant_steps"])
+    assert [p.name for p in sorted((smoke_run / "copy" / "policies").glob("*.pt"))] == [
+        f"policy-{int(r['plant_steps']):012d}.pt" for r in rounds]
+    rl = json.loads((smoke_run / "copy-rl" / "config.json").read_text())["initialized_from"]
+    assert rl["stage"] == "copy" and rl["global_step"] == copy["plant_steps"]
+    assert rl["checkpoint_sha256"] == hashlib.sha256((smoke_run / "copy" / "checkpoint.pt").read_bytes()).hexdigest()
     # each stage is a run folder rajs-train --resume accepts (the recipe's guide is inside the folder)
     assert json.loads((smoke_run / "cascade" / "config.json").read_text())["train_config"]["curriculum"]["guide_policy"] == "guide.pt"
 
@@ -111,6 +123,39 @@ def test_resume_after_a_kill_mid_stage_gives_the_uninterrupted_results(smoke_run
     for stage in ("rajs", "rajs-fork", "cascade"):
         assert _rows(out / stage) == _rows(smoke_run / stage), stage
     assert _outputs(out) == _outputs(smoke_run)
+
+
+@pytest.mark.parametrize("how", ["kill", "sigterm"])
+def test_an_imitate_stage_killed_mid_round_resumes_at_that_round_and_gives_the_same_copy(smoke_run, tmp_path, monkeypatch, how) -> None:
+    import train.imitate as imitate
+    out = tmp_path / "c"
+    real = imitate.collect
+    calls = {"n": 0}
+
+    def collect(tr, n, first_id, share, rng, stop=lambda: False):
+        calls["n"] += 1
+        if calls["n"] == 2:                  # round 1, after round 0 was kept
+            if how == "sigterm":
+                os.kill(os.getpid(), signal.SIGTERM)
+            else:
+                raise RuntimeError("killed")
+        return real(tr, n, first_id, share, rng, stop)
+
+    monkeypatch.setattr(imitate, "collect", collect)
+    args = ["--recipe", str(SMOKE), "--seed", "0", "--out", str(out), "--no-progress"]
+    if how == "sigterm":
+        assert train_main(args) == 128 + signal.SIGTERM
+    else:
+        with pytest.raises(RuntimeError, match="killed"):
+            train_main(args)
+    monkeypatch.setattr(imitate, "collect", real)
+    assert not (out / "copy" / "policy.pt").exists()
+    assert len(list((out / "copy" / "policies").glob("*.pt"))) == 1      # round 0 kept
+    assert train_main(["--resume", str(out), "--no-progress"]) == 0
+    assert _outputs(out) == _outputs(smoke_run)
+    keep = ("round", "guide_share", "plant_steps", "samples", "losses/imitation", "learning_rate")
+    rows = lambda f: [{k: r[k] for k in keep} for r in csv.DictReader(open(f))]
+    assert rows(out / "copy" / "metrics.csv") == rows(smoke_run / "copy" / "metrics.csv")
 
 
 def test_checkpoint_policies_land_at_the_same_plant_steps_on_a_slow_machine(smoke_run, tmp_path, monkeypatch) -> None:
@@ -189,6 +234,12 @@ BAD = [
      ("cascade", "guide", "policies/nowhere.pt")),
     ("hash mismatch", ('guide = "pick"', 'guide = { file = "policies/untrained.pt", sha256 = "' + "0" * 64 + '" }'),
      ("cascade", "guide", "sha256", "policies/untrained.pt")),
+    ("an imitate stage without a preset", ('kind = "imitate"\npreset = "ppo-rajs"', 'kind = "imitate"'), ("copy", "preset")),
+    ("an unknown imitate field", ("rounds = 3", "roundz = 3"), ("copy", "imitate.roundz")),
+    ("an invalid imitate value", ("rounds = 3", "rounds = 0"), ("copy", "imitate.rounds")),
+    ("steps for an imitate stage", ('kind = "imitate"\npreset = "ppo-rajs"', 'kind = "imitate"\npreset = "ppo-rajs"\nsteps = 5'),
+     ("copy", "steps", "unknown key")),
+    ("init from a select stage", ('init = "copy"', 'init = "pick"'), ("copy-rl", "init", "train or imitate")),
     ("absolute file", ('guide = "pick"', 'guide = { file = "/etc/passwd", sha256 = "' + "0" * 64 + '" }'),
      ("cascade", "guide", "absolute")),
 ]

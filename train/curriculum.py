@@ -99,6 +99,12 @@ def redraw_wind(core: RocketCore, idx: np.ndarray, cfg: TrainConfig, plant: Plan
     core.set_wind_speed(pick, rng.uniform(lo, w.speed_max_mps, pick.size))
 
 
+def guide_targets(command: np.ndarray, applied: np.ndarray, incremental: bool, k: float) -> np.ndarray:
+    """The network outputs that reproduce the guide's commands: clip((g − a)/k, −1, 1) for an incremental
+    policy whose command state is a, clip(g, −1, 1) for an absolute one."""
+    return np.clip((command - applied) / k, -1.0, 1.0) if incremental else np.clip(command, -1.0, 1.0)
+
+
 class ImitationBuffer:
     """The guide fleet's own steps as (input, target) pairs for the imitation loss (curriculum.imitation_coef).
 
@@ -124,7 +130,7 @@ class ImitationBuffer:
     def record(self, obs: np.ndarray, applied: np.ndarray, command: np.ndarray) -> None:
         """One control period of the fleet: its inputs and the outputs that give the guide's commands."""
         x = policy_input(obs, applied, self.features, self.incremental)
-        y = np.clip((command - applied) / self.k, -1.0, 1.0) if self.incremental else np.clip(command, -1.0, 1.0)
+        y = guide_targets(command, applied, self.incremental, self.k)
         cap = self.x.shape[0]
         rows = (self.cursor[0] + np.arange(x.shape[0])) % cap
         self.x[rows], self.y[rows] = x, y

@@ -12,7 +12,7 @@ A recipe is a TOML file (stdlib `tomllib`, no code): an ordered list of stages, 
 
     [[stage]]
     name = "rajs"                    # the stage's run folder, DIR/rajs/
-    kind = "train"                   # "train", "select" or "average"
+    kind = "train"                   # "train", "imitate", "select" or "average"
     preset = "ppo-rajs"              # train: the preset the stage starts from (or `fork`, below)
     steps = 143_728_896              # train: ends at the first iteration at or past this global plant step
     checkpoint_steps = 5_000_000     # train: checkpoint (and checkpoint policy) cadence in plant steps
@@ -34,6 +34,14 @@ A recipe is a TOML file (stdlib `tomllib`, no code): an ordered list of stages, 
     full_flight_beta = 0.17
 
     [[stage]]
+    name = "copy"
+    kind = "imitate"                 # DAgger copy of the stage's guide into its network (train/imitate.py):
+    preset = "ppo-rajs"              # preset, guide and [stage.*] overrides as a train stage's; no steps:
+    [stage.imitate]                  # the schedule is an ImitateConfig (rounds, starts_per_round, ...)
+    rounds = 12                      # a later train stage may `init` from it (or `fork` it), a select or
+                                     # average stage take its round policies
+
+    [[stage]]
     name = "pick"
     kind = "select"                  # the best of the last `last` checkpoint policies of stage `from`
     from = "rajs-b"                  # on `episodes` episodes of `validation_seed`
@@ -47,8 +55,8 @@ A recipe is a TOML file (stdlib `tomllib`, no code): an ordered list of stages, 
     from = "rajs-b"
     last = 15
 
-Every stage's output is DIR/<stage>/policy.pt (a train stage's final policy, the selected or the averaged
-one), whose provenance records the recipe and its sha256, the stage, the seed, the plant steps and the
+Every stage's output is DIR/<stage>/policy.pt (a train stage's final policy, an imitate stage's copy, the
+selected or the averaged one), whose provenance records the recipe and its sha256, the stage, the seed, the plant steps and the
 sha256 of its guide and init. Files a recipe names are relative to the folder above the recipe's folder
 (the repository root for recipes/*.toml) and are checked against their sha256, then copied into
 DIR/inputs/, so that a recipe folder resumes on any machine and from any checkout. Everything is checked
@@ -71,14 +79,17 @@ from typing import Any
 from . import checkpoint as ckpt
 from . import policy as pf
 from .config import FORK_FIELDS, SECTIONS, TrainConfig, TrainConfigError, fields_where, preset, PRESETS
+from .imitate import STATE as IMITATE_STATE, ImitateConfig, ImitateConfigError
 
 RECIPE, STATE, INPUTS = "recipe.toml", "recipe.json", "inputs"
-KINDS = ("train", "select", "average")
+KINDS = ("train", "imitate", "select", "average")
+RUNS = ("train", "imitate")            # the kinds that make a trainer checkpoint (init, fork, select, average)
 TOP_KEYS = {"name", "description", "evaluation_seeds", "stage"}
 OVERRIDE_SECTIONS = tuple(s for s in SECTIONS if s != "run")
 STAGE_KEYS = {
     "train": {"name", "kind", "preset", "fork", "init", "guide", "steps", "checkpoint_steps", "published",
               *OVERRIDE_SECTIONS},
+    "imitate": {"name", "kind", "preset", "guide", "published", "imitate", *OVERRIDE_SECTIONS},
     "select": {"name", "kind", "from", "last", "validation_seed", "episodes", "published"},
     "average": {"name", "kind", "from", "last", "published"},
 }
@@ -114,6 +125,7 @@ class Stage:
     validation_seed: int = 1
     episodes: int = 0
     published: FileRef | None = None
+    imitate: ImitateConfig | None = None  # imitate: the DAgger schedule ([stage.imitate])
 
 
 @dataclass(frozen=True)
@@ -199,8 +211,8 @@ def _stage(path: Path, k: int, raw: Any, before: list[str], kinds: dict[str, str
         if src is None:
             raise RecipeError(f"{at}: from: required (the train stage whose checkpoint policies it uses)")
         src = _ref(f"{at}: from", src, before)
-        if not isinstance(src, str) or kinds[src] != "train":
-            raise RecipeError(f"{at}: from: must name an earlier train stage, got {raw.get('from')!r}")
+        if not isinstance(src, str) or kinds[src] not in RUNS:
+            raise RecipeError(f"{at}: from: must name an earlier train or imitate stage, got {raw.get('from')!r}")
         last = _int(f"{at}: last", raw.get("last"))
         if kind == "average":
             return Stage(name, kind, source=src, last=last, published=published)
@@ -211,7 +223,18 @@ def _stage(path: Path, k: int, raw: Any, before: list[str], kinds: dict[str, str
                               f"{list(evaluation_seeds)}: selection must not see the held-out starts")
         return Stage(name, kind, source=src, last=last, validation_seed=seed,
                      episodes=_int(f"{at}: episodes", raw.get("episodes")), published=published)
-    # train
+    imitate = None
+    if kind == "imitate":
+        if "preset" not in raw:
+            raise RecipeError(f"{at}: preset: an imitate stage names the preset of the run it copies the guide for")
+        table = raw.get("imitate", {})
+        if not isinstance(table, dict):
+            raise RecipeError(f"{at}: imitate: must be a table ([stage.imitate])")
+        try:
+            imitate = ImitateConfig.from_dict(table)
+        except (ImitateConfigError, TypeError) as e:
+            raise RecipeError(f"{at}: {e}") from None
+    # train, imitate
     if ("preset" in raw) == ("fork" in raw):
         raise RecipeError(f"{at}: preset: a train stage names exactly one of preset (a new run) or fork "
                           f"(continuing an earlier stage)")
@@ -220,15 +243,15 @@ def _stage(path: Path, k: int, raw: Any, before: list[str], kinds: dict[str, str
     fork = init = guide = None
     if "fork" in raw:
         fork = _ref(f"{at}: fork", raw["fork"], before)
-        if not isinstance(fork, str) or kinds[fork] != "train":
-            raise RecipeError(f"{at}: fork: must name an earlier train stage, got {raw['fork']!r}")
+        if not isinstance(fork, str) or kinds[fork] not in RUNS:
+            raise RecipeError(f"{at}: fork: must name an earlier train or imitate stage, got {raw['fork']!r}")
         for key in ("init", "guide"):
             if key in raw:
                 raise RecipeError(f"{at}: {key}: a fork keeps its source's networks and guide")
     if "init" in raw:
         init = _ref(f"{at}: init", raw["init"], before)
-        if not isinstance(init, str) or kinds[init] != "train":
-            raise RecipeError(f"{at}: init: must name an earlier train stage, got {raw['init']!r}")
+        if not isinstance(init, str) or kinds[init] not in RUNS:
+            raise RecipeError(f"{at}: init: must name an earlier train or imitate stage, got {raw['init']!r}")
     if "guide" in raw:
         guide = _ref(f"{at}: guide", raw["guide"], before)
     overrides: dict[str, Any] = {}
@@ -251,6 +274,9 @@ def _stage(path: Path, k: int, raw: Any, before: list[str], kinds: dict[str, str
                 raise RecipeError(f"{at}: {section}.{key}: a fork keeps what shapes the run's state; "
                                   f"only fields of change class 'fork' or 'runtime' may change")
             overrides[key] = tuple(value) if key == "hidden" and isinstance(value, list) else value
+    if kind == "imitate":
+        return Stage(name, kind, preset=raw["preset"], guide=guide, overrides=overrides, published=published,
+                     imitate=imitate)
     return Stage(name, kind, preset=raw.get("preset"), fork=fork, init=init, guide=guide,
                  steps=_int(f"{at}: steps", raw.get("steps")),
                  checkpoint_steps=_int(f"{at}: checkpoint_steps", raw.get("checkpoint_steps")),
@@ -286,15 +312,15 @@ def load(path: str | Path) -> Recipe:
         stages.append(st)
         kinds[st.name] = st.kind
     recipe = Recipe(path, name, str(raw.get("description", "")), tuple(seeds), tuple(stages), sha256_bytes(data))
-    for st in stages:        # every train stage's configuration must be valid
-        if st.kind == "train":
+    for st in stages:        # every train and imitate stage's configuration must be valid
+        if st.kind in RUNS:
             config(recipe, st.name, 0)
     return recipe
 
 
 # ------------------------------------------------------------------------------------ configuration
 def config(recipe: Recipe, name: str, seed: int) -> TrainConfig:
-    """The TrainConfig a train stage runs with (a fork: its source's with the stage's overrides)."""
+    """The TrainConfig a train or imitate stage runs with (a fork: its source's with the stage's overrides)."""
     st = recipe.stage(name)
     at = f"{recipe.path}: stage {name}"
     try:
@@ -304,7 +330,9 @@ def config(recipe: Recipe, name: str, seed: int) -> TrainConfig:
         extra: dict[str, Any] = dict(guide="policy", guide_policy="guide.pt") if st.guide is not None else {}
         if st.preset == "ppo-rajs-s" and st.guide is None:
             raise RecipeError(f"{at}: guide: preset 'ppo-rajs-s' needs a guide policy")
-        return preset(st.preset, seed=seed, checkpoint_steps=st.checkpoint_steps, **{**st.overrides, **extra})
+        if st.checkpoint_steps:
+            extra["checkpoint_steps"] = st.checkpoint_steps
+        return preset(st.preset, seed=seed, **{**st.overrides, **extra})
     except TrainConfigError as e:
         raise RecipeError(f"{at}: {e}") from None
     except TypeError as e:
@@ -387,11 +415,12 @@ def plan(recipe: Recipe, seed: int, out: Path, from_stage: str | None, until: st
     for name in run:
         outputs[name] = out / name / "policy.pt"
         st = recipe.stage(name)
-        if st.kind == "train":
+        if st.kind in RUNS:
             checkpoints[name] = out / name / ckpt_name()
     # a train stage that has its own checkpoint already (a resumed recipe) continues from it: the files it
-    # started from (its guide, its fork's or warm start's checkpoint) are no longer needed
-    begun = {n for n, ck in checkpoints.items() if ck.is_file()}
+    # started from (its guide, its fork's or warm start's checkpoint) are no longer needed (an imitate
+    # stage: once it has finished a round; it keeps its guide in its folder)
+    begun = {n for n, ck in checkpoints.items() if ck.is_file() or (ck.parent / IMITATE_STATE).is_file()}
     pending_refs: list[tuple[str, str, str | FileRef]] = []
     for name in run:
         st = recipe.stage(name)
@@ -541,6 +570,35 @@ def _run_train(p: Plan, name: str, progress: bool, device: str) -> int:
     return cli.train_loop(trainer, folder, st.steps, progress=progress)
 
 
+def _run_imitate(p: Plan, name: str, device: str) -> int:
+    from . import cli
+    from . import imitate
+    from .ppo import Trainer
+    st = p.recipe.stage(name)
+    folder = p.folder(name)
+    cfg = config(p.recipe, name, p.seed)
+    if folder.exists() and not (folder / IMITATE_STATE).is_file():   # killed before its first round ended
+        shutil.rmtree(folder)
+    prov = _provenance(p, name)
+    if not folder.exists():
+        folder.mkdir(parents=True)
+        guide = _guide_file(p, name)
+        if guide is not None:
+            prov["guide_sha256"] = cli._copy_guide(guide, folder)
+    elif (folder / cli.GUIDE).is_file():
+        prov["guide_sha256"] = ckpt.sha256(folder / cli.GUIDE)
+    trainer = Trainer(cfg, device=device, base_dir=folder)
+    trainer.provenance = {**prov, "imitate": dataclasses.asdict(st.imitate)}
+    try:
+        imitate.check_trainer(trainer)
+    except ValueError as e:
+        raise RecipeError(f"{p.recipe.path}: stage {name}: {e}") from None
+    extra = {"recipe": {"file": os.path.relpath(p.out / RECIPE, folder), "sha256": p.recipe.sha256,
+                        "stage": name, "seed": p.seed}, "imitate": dataclasses.asdict(st.imitate)}
+    cli.write_config(folder, trainer, 0, ["rajs-train", "--resume", ".."], extra)
+    return imitate.run(trainer, st.imitate, folder, p.seed, name)
+
+
 def _with_provenance(policy: pf.Policy, provenance: dict) -> pf.Policy:
     return dataclasses.replace(policy, spec=dataclasses.replace(policy.spec, provenance=provenance))
 
@@ -599,6 +657,14 @@ def execute(p: Plan, progress: bool = True, device: str = "cpu") -> int:
             print(f"rajs-train: recipe {p.recipe.name}: stage {name} (train, to {st.steps:,} plant steps)",
                   flush=True)
             rc = _run_train(p, name, progress, device)
+            if rc != 0:
+                return rc
+        elif st.kind == "imitate":
+            if (folder / "policy.pt").is_file() and (folder / ckpt_name()).is_file():
+                continue
+            print(f"rajs-train: recipe {p.recipe.name}: stage {name} (imitate, {st.imitate.rounds} DAgger rounds "
+                  f"of {st.imitate.starts_per_round} starts)", flush=True)
+            rc = _run_imitate(p, name, device)
             if rc != 0:
                 return rc
         elif not (folder / "policy.pt").is_file():
