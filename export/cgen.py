@@ -149,6 +149,8 @@ def _feature_context(step: StepInfo) -> dict[str, Any]:
     dt = np.float32(step.dt_s)
     for name in step.features:
         f = F.FEATURES[name]
+        if not f.exportable:
+            raise ValueError(f"input feature {name!r} has no C implementation (train/features.py)")
         feats.append({"name": name, "doc": f.doc, "s": s_off, "in": in_off, "state": ", ".join(f.state) or "none"})
         s_off += len(f.state)
         in_off += len(f.outputs)

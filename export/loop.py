@@ -320,6 +320,10 @@ def _golden_graph(path: str, mtime_ns: int):
     policy = pf.load(path)
     if policy.spec.action_mode.residual:
         raise LoopError(f"golden:{path}: a residual policy has no golden reference yet (its guide has no C)")
+    from train.features import not_exportable
+    if not_exportable(policy.spec.features):
+        raise LoopError(f"golden:{path}: input feature {not_exportable(policy.spec.features)[0]!r} has no C "
+                        "implementation, so no golden reference")
     return G.read_model(onnx_export.to_onnx(policy, dynamo=False)), policy.spec
 
 

@@ -205,3 +205,57 @@ def test_a_version_2_policy_exports_and_flies_with_c_pil_golden_and_torch_alike(
     assert torch_stats["termination"] == gold["termination"] and torch_stats["success_rate"] == gold["success_rate"]
     if shutil.which("qemu-aarch64") and shutil.which("aarch64-linux-gnu-gcc"):
         assert stats(f"pil:{tmp_path / 'c'}", 4) == stats(f"golden:{tmp_path / 'v2.pt'}", 4)
+
+
+def test_guide_state_is_the_guide_s_own_state_while_the_guide_flies():
+    """Stepped on the observations and the guide's own applied commands, the feature's state is the guide's,
+    step for step (the guide flies 60 steps of 4 starts), and its values are that state scaled."""
+    from sim.guide import BrakingGuide
+    plant = PlantConfig()
+    core = RocketCore(plant, 4)
+    core.reset(3, np.arange(4))
+    guide = BrakingGuide(plant, 4)
+    fs = F.FeatureState(("guide_state",), 4, plant.timing.control_period_s, plant)
+    applied = np.tile([0.0, 0.0, 0.0, -1.0], (4, 1))
+    moved = False
+    for _ in range(60):
+        obs = core.observation()
+        v = fs.step(obs, applied=applied)
+        cmd = guide.act(obs)
+        assert np.array_equal(fs.state["guide_state"][:, 3], guide.tilt_x)
+        assert np.array_equal(fs.state["guide_state"][:, 5], guide.mass_kg)
+        assert np.array_equal(v[:, 3], guide.tilt_x / 0.5) and np.array_equal(v[:, 0], guide.int_vy / 20.0)
+        moved |= bool((np.abs(guide.tilt_x) > 1e-3).any())
+        applied = cmd
+        core.step(cmd)
+    assert moved and (v[:, 5] < 1.0).all() and (v[:, 5] > 0.0).all()
+
+
+def test_guide_state_resets_to_the_guide_s_start_and_looks_ahead_without_moving():
+    plant = PlantConfig()
+    fs = F.FeatureState(("guide_state",), 2, 0.1, plant)
+    o = np.vstack([_obs(x=300.0, y=2000.0, vx=-20.0, vy=-150.0, pitch=90.0, n=20.0)] * 2)
+    a = np.tile([0.0, 0.0, 0.0, 0.5], (2, 1))
+    start = fs.state["guide_state"].copy()
+    assert start[0, 5] == plant.initial.mass_kg[0] and start[0, 9] == -1.0
+    look = fs.step(o, commit=False, applied=a)
+    assert np.array_equal(fs.state["guide_state"], start)
+    np.testing.assert_array_equal(fs.step(o, applied=a), look)
+    assert not np.array_equal(fs.state["guide_state"], start)
+    fs.reset(np.array([1]))
+    assert np.array_equal(fs.state["guide_state"][1], start[1]) and not np.array_equal(fs.state["guide_state"][0], start[0])
+    with pytest.raises(ValueError, match="applied command"):
+        fs.step(o)
+
+
+def test_a_policy_with_a_feature_the_c_lacks_is_refused_by_the_exporter_naming_it(tmp_path, capsys):
+    from export.cli import main as export_main
+    spec = P.PolicySpec(hidden=(8,), action_mode=P.ActionMode("incremental", 0.4, (0, 0, 0, -1.0)),
+                        features=("near_field", "guide_state"))
+    P.save(P.untrained(spec, 0), tmp_path / "g.pt")
+    out = tmp_path / "c"
+    assert export_main(["c", "--policy", str(tmp_path / "g.pt"), "-o", str(out)]) == 2
+    assert "guide_state" in capsys.readouterr().err and not out.exists()
+    ctl = PolicyController(P.load(tmp_path / "g.pt"), 3)        # the torch controller flies it
+    o = np.vstack([_obs(x=5.0, y=500.0, vy=-50.0, pitch=90.0, n=9.0)] * 3)
+    assert ctl.act(o).shape == (3, 4) and ctl.features.state["guide_state"][0, 5] < PlantConfig().initial.mass_kg[0]

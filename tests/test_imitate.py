@@ -90,3 +90,23 @@ def test_runs_the_copy_cannot_be_made_for_are_refused(kw, field) -> None:
     tr = Trainer(preset("ppo-rajs", **{**TINY, **kw}))
     with pytest.raises(ValueError, match=field):
         imitate.check_trainer(tr)
+
+
+def test_a_copy_with_the_guide_state_input_sees_the_labelling_guide_s_state() -> None:
+    """On a guide-flown start, the guide_state columns are the flying guide's own state: a guide replayed on
+    the recorded observations and commands has the same tilt commands and mass estimate, step for step."""
+    from sim.guide import BrakingGuide
+    tr = Trainer(preset("ppo-rajs", **{**TINY, "features": ("guide_state",)}))
+    x, y, steps = imitate.collect(tr, 1, imitate.FIRST_EPISODE, 1.0, np.random.default_rng(0))
+    assert x.shape[1] == 13 + 4 + 7 and steps > 100
+    g = BrakingGuide(tr.plant, 1)
+    tilt, share = [], []
+    dry, m0 = tr.plant.vehicle.dry_mass_kg, tr.plant.initial.mass_kg[0]
+    for row in x.astype(np.float64):
+        g.last_action = row[None, 13:17].copy()
+        g.act(row[None, :13])
+        tilt.append(g.tilt_x[0] / 0.5)
+        share.append((g.mass_kg[0] - dry) / (m0 - dry))
+    np.testing.assert_allclose(x[:, 20], tilt, atol=1e-4)
+    np.testing.assert_allclose(x[:, 22], share, atol=1e-4)
+    assert np.ptp(x[:, 20]) > 0.05 and share[-1] < 0.5

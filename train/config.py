@@ -159,7 +159,7 @@ class NetworkConfig:
     or of the residual correction's increment."""
     features: tuple[str, ...] = _f((), "network", "network")
     """Input features the policy's step function computes and appends to the network input
-    (train/features.py: "position_integral", "disturbance_estimate", "near_field"); () for none."""
+    (train/features.py: "position_integral", "disturbance_estimate", "near_field", "guide_state"); () for none."""
 
 
 @dataclass(frozen=True)
@@ -455,6 +455,9 @@ class TrainConfig:
             check(f.features)
         except FeatureError as e:
             bad("features", str(e))
+        if "guide_state" in f.features and f.action_mode not in ("incremental", "absolute"):
+            bad("features", f"guide_state needs the network's own command (action_mode 'incremental' or 'absolute'), "
+                            f"not {f.action_mode!r}")
         if f.action_k > 2:
             bad("action_k", f"must lie in (0, 2], got {f.action_k}")
 

@@ -82,7 +82,8 @@ class PolicyController:
         self.k = float(am.k)
         self.reset_action = np.asarray(am.reset_action, dtype=np.float64)
         self.applied = np.tile(self.reset_action, (num_envs, 1))
-        self.features = FeatureState(policy.spec.features, num_envs, _control_period_s(policy.spec))
+        self.features = FeatureState(policy.spec.features, num_envs, _control_period_s(policy.spec),
+                                     plant=_nominal_plant(policy.spec) if 'guide_state' in policy.spec.features else None)
         self.guide = residual_guide(policy.spec, num_envs) if am.residual else None
         self.correction = np.zeros((num_envs, 4)) if am.correction_state else None   # residual_incremental
 
@@ -136,20 +137,26 @@ class PolicyController:
         if self.guide is not None:
             g = self.guide.act(obs)
             if self.correction is not None:          # c' = clip(c + k·Δc), a = clip(g + c')
-                y = self.network(obs, np.concatenate([g, self.correction], axis=1), self.features.step(obs))
+                y = self.network(obs, np.concatenate([g, self.correction], axis=1), self.features.step(obs, applied=self.applied))
                 self.correction = np.clip(self.correction + self.k * y, -1.0, 1.0)
                 cmd = np.clip(g + self.correction, -1.0, 1.0)
             else:
-                cmd = np.clip(g + self.k * self.network(obs, g, self.features.step(obs)), -1.0, 1.0)
+                cmd = np.clip(g + self.k * self.network(obs, g, self.features.step(obs, applied=self.applied)), -1.0, 1.0)
             self.applied = cmd
             return cmd
-        y = self.network(obs, self.applied, self.features.step(obs))
+        y = self.network(obs, self.applied, self.features.step(obs, applied=self.applied))
         if self.incremental:
             cmd = np.clip(self.applied + self.k * y, -1.0, 1.0)
         else:
             cmd = np.clip(y, -1.0, 1.0)
         self.applied = cmd
         return cmd
+
+
+def _nominal_plant(spec: pf.PolicySpec):
+    """The plant the policy file records (the controller's model of it), or the default plant."""
+    from sim.config import PlantConfig
+    return PlantConfig.from_dict(spec.plant_config) if spec.plant_config else PlantConfig()
 
 
 def residual_guide(spec: pf.PolicySpec, n: int, plant=None):

@@ -122,7 +122,7 @@ class ImitationBuffer:
         self.x = np.zeros((cap, obs_dim), dtype=np.float32)
         self.y = np.zeros((cap, ACTION_DIM), dtype=np.float32)
         self.cursor = np.zeros(2, dtype=np.int64)          # [next row to write, rows filled]
-        self.features = FeatureState(cfg.network.features, n, plant.timing.control_period_s)
+        self.features = FeatureState(cfg.network.features, n, plant.timing.control_period_s, plant)
 
     def __len__(self) -> int:
         return int(self.cursor[1])

@@ -18,6 +18,13 @@ bit against it. State is reset at the start of an episode and at a guide-to-poli
   flight, clip(o·(1/s), −1, 1) for x, y, z (s = 25, 100, 25 m) and vx, vy, vz (s = 5, 20, 5 m/s). An input
   normalizer fitted on whole flights (altitude std about 500 m) squeezes the last metres into a few
   hundredths of a unit; these channels resolve them while the observation keeps the whole flight in range.
+- `guide_state` (7 values, 11 floats of state): the braking-aware guide's own state (sim/guide.py with its
+  default gains and the policy's nominal plant), stepped on the observation and the applied command as if
+  the guide flew: its vertical and lateral velocity-error integrals /20 (m), its slew-limited tilt commands
+  /0.5 (rad), its mass estimate as the share of the propellant left, and its latched engine-switch flag.
+  What the guide remembers and the observation does not show; a DAgger copy of the guide needs it
+  (docs/experiments/28-guide-state-oracle.md). Float64, computed by the guide's own code: it has no C yet,
+  and the exporter refuses a policy with it, naming the feature.
 """
 
 from __future__ import annotations
@@ -42,6 +49,7 @@ class Feature:
     state: tuple[str, ...]        # names of the floats of state
     doc: str
     scale: float                  # a typical magnitude of its values (an untrained policy's normalizer)
+    exportable: bool = True       # the generated C implements it (export/templates/policy.c.j2)
 
 
 FEATURES: dict[str, Feature] = {
@@ -52,11 +60,24 @@ FEATURES: dict[str, Feature] = {
                                     "low-pass horizontal specific force the thrust does not explain (m/s²)", 1.0),
     "near_field": Feature("near_field", ("near_x", "near_y", "near_z", "near_vx", "near_vy", "near_vz"), (),
                           "position and velocity at the last seconds' scale, clip(o/s, -1, 1)", 0.5),
+    "guide_state": Feature("guide_state", ("guide_int_vy", "guide_int_vx", "guide_int_vz", "guide_tilt_x",
+                                           "guide_tilt_z", "guide_propellant_share", "guide_stage2"),
+                           ("int_vy", "int_vx", "int_vz", "tilt_x", "tilt_z", "mass_kg",
+                            "last_thr_pitch", "last_thr_yaw", "last_thr_roll", "last_throttle", "stage2"),
+                           "the braking guide's integrators, tilt commands, propellant share and engine switch",
+                           0.5, exportable=False),
 }
+GUIDE_STATE_SCALE = (20.0, 20.0, 20.0, 0.5, 0.5)
+"""guide_state: the divisors of its first five values (integrals in m, tilt commands in rad)."""
 
 
 class FeatureError(ValueError):
     """An unknown feature name; the message names it."""
+
+
+def not_exportable(features: tuple[str, ...]) -> tuple[str, ...]:
+    """The features among these that the generated C does not implement."""
+    return tuple(f for f in features if not FEATURES[f].exportable)
 
 
 def check(features: tuple[str, ...] | list[str]) -> tuple[str, ...]:
@@ -81,16 +102,47 @@ def n_outputs(features: tuple[str, ...]) -> int:
 class FeatureState:
     """Batched float32 state of a tuple of features over n environments."""
 
-    def __init__(self, features: tuple[str, ...], n: int, dt_s: float) -> None:
+    def __init__(self, features: tuple[str, ...], n: int, dt_s: float, plant=None) -> None:
+        """plant: the nominal PlantConfig a model-based feature (guide_state) uses; None: the default plant."""
         self.features = check(features)
         self.dt = F32(dt_s)
         self.inv_dt = F32(1.0) / self.dt
-        self.state = {f: np.zeros((n, len(FEATURES[f].state)), dtype=F32) for f in self.features}
+        self.state = {f: np.zeros((n, len(FEATURES[f].state)), dtype=np.float64 if f == "guide_state" else F32)
+                      for f in self.features}
+        self._reset_rows = {f: np.zeros(len(FEATURES[f].state), dtype=self.state[f].dtype) for f in self.features}
+        self._guide = None
+        if "guide_state" in self.features:
+            from sim.config import PlantConfig
+            from sim.guide import BrakingGuide
+            self._guide = BrakingGuide(plant if plant is not None else PlantConfig(), 1)
+            self._guide.dt = float(dt_s)
+            self._reset_rows["guide_state"] = self._pack(self._guide)[0]
+            self.reset()
+
+    @staticmethod
+    def _pack(g) -> np.ndarray:
+        return np.concatenate([np.stack([g.int_vy, g.int_vx, g.int_vz, g.tilt_x, g.tilt_z, g.mass_kg], axis=1),
+                               g.last_action, g.stage2[:, None].astype(np.float64)], axis=1)
+
+    def _guide_step(self, s: np.ndarray, obs: np.ndarray, applied: np.ndarray | None) -> np.ndarray:
+        """Step the guide's state s (N, 11) in place on float64 observations; its values (N, 7)."""
+        if applied is None:
+            raise ValueError("guide_state: the feature needs the applied command (FeatureState.step(..., applied=))")
+        g = self._guide
+        g.set_state({"int_vy": s[:, 0], "int_vx": s[:, 1], "int_vz": s[:, 2], "tilt_x": s[:, 3], "tilt_z": s[:, 4],
+                     "mass_kg": s[:, 5], "last_action": np.asarray(applied, dtype=np.float64),
+                     "stage2": s[:, 10] > 0.5})
+        g.act(np.asarray(obs, dtype=np.float64))
+        s[:] = self._pack(g)
+        dry = g.config.vehicle.dry_mass_kg
+        m0 = g.config.initial.mass_kg[0]
+        head = s[:, 0:5] / np.asarray(GUIDE_STATE_SCALE)
+        return np.concatenate([head, ((s[:, 5] - dry) / (m0 - dry))[:, None], s[:, 10:11]], axis=1)
 
     def reset(self, env_indices: np.ndarray | None = None) -> None:
         idx = slice(None) if env_indices is None else env_indices
-        for s in self.state.values():
-            s[idx] = F32(0.0)
+        for f, s in self.state.items():
+            s[idx] = self._reset_rows[f]
 
     def compact(self, keep: np.ndarray) -> None:
         self.state = {f: s[keep] for f, s in self.state.items()}
@@ -99,13 +151,16 @@ class FeatureState:
         """The state arrays by feature name (for checkpoints)."""
         return self.state
 
-    def step(self, obs: np.ndarray, commit: bool = True) -> np.ndarray:
-        """(N, n_outputs) float32 values for (N, 13) observations; commit=False leaves the state as it was."""
+    def step(self, obs: np.ndarray, commit: bool = True, applied: np.ndarray | None = None) -> np.ndarray:
+        """(N, n_outputs) values for (N, 13) observations (float32; float64 where guide_state is among them);
+        commit=False leaves the state as it was; applied: the (N, 4) command in effect (guide_state needs it)."""
         o = np.asarray(obs).astype(F32)
         out = []
         for f in self.features:
             s = self.state[f] if commit else self.state[f].copy()
-            if f == "position_integral":
+            if f == "guide_state":
+                out.append(self._guide_step(s, obs, applied))
+            elif f == "position_integral":
                 for k, col in ((0, 0), (1, 2)):
                     v = s[:, k] + self.dt * o[:, col]
                     s[:, k] = np.minimum(np.maximum(v, -POSITION_INTEGRAL_MAX), POSITION_INTEGRAL_MAX)
@@ -136,5 +191,5 @@ def policy_input(obs: np.ndarray, applied: np.ndarray, features: FeatureState, i
     as it is (the value bootstraps look ahead without stepping it)."""
     x = np.concatenate([obs, applied], axis=1) if incremental else obs
     if features.features:
-        x = np.concatenate([x, features.step(obs, commit).astype(np.float64)], axis=1)
+        x = np.concatenate([x, features.step(obs, commit, applied).astype(np.float64)], axis=1)
     return x

@@ -136,7 +136,7 @@ def collect(tr: Trainer, n: int, first_id: int, guide_share: float, rng: np.rand
     redraw_wind(core, np.arange(n), cfg, plant, rng)
     guide = make_guide(cfg, plant, tr.guide_file, n)
     guide.reset(None)
-    feats = FeatureState(cfg.network.features, n, plant.timing.control_period_s)
+    feats = FeatureState(cfg.network.features, n, plant.timing.control_period_s, plant)
     by_guide = rng.uniform(size=n) < guide_share
     command = core.applied.copy()                       # the controller's own command state
     xs, ys, steps = [], [], 0

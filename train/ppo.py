@@ -255,7 +255,7 @@ def guide_flight_inputs(cfg: TrainConfig, plant: PlantConfig, guide_file: Path |
     core = RocketCore(plant, n)
     core.reset(plant_seed, np.arange(2**41, 2**41 + n))
     guide = make_guide(cfg, plant, guide_file, n)
-    features = FeatureState(cfg.network.features, n, plant.timing.control_period_s)
+    features = FeatureState(cfg.network.features, n, plant.timing.control_period_s, plant)
     incremental = cfg.network.action_mode == "incremental"
     alive = np.ones(n, dtype=bool)
     while alive.any():
@@ -357,7 +357,7 @@ class Trainer:
         # Episode ids of the training core's own fresh episodes live above the guide fleet's.
         self.next_episode = 2**40 + n
         # The policy's input features (train/features.py), reset when the policy takes over an episode.
-        self.features = FeatureState(cfg.network.features, n, self.plant.timing.control_period_s)
+        self.features = FeatureState(cfg.network.features, n, self.plant.timing.control_period_s, self.plant)
         self.features_started = np.zeros(n, dtype=bool)
         self.takeover_ttg = np.zeros(n)                  # planned time to go at the policy's first step (s)
         # residual: the guide inside the policy, one per environment, with its own state (train/controller.py)

@@ -2,7 +2,8 @@
 the guide's own state? The recipe's imitate stage (recipes/ppo-rajs-braking-dagger.toml, stage copy), its
 rounds exactly (train.imitate.collect and fit), but the network's input widened by the guide's state before
 each step's act: the three velocity-error integrals, the two slew-limited tilt commands, the mass estimate and
-the latched engine switch (ORACLE=all), or a part of them (ORACLE=integrators, tilt, mass). The guide flies
+the latched engine switch (ORACLE=all), or a part of them (ORACLE=integrators, tilt, mass), or nothing (ORACLE=none: the control,
+the same pipeline with the exportable input only). The guide flies
 alongside every network-flown start for its state only. Each round's copy is flown alone (the guide alongside
 again, for its state) on EVAL starts of validation seed 1 with the plant's own wind draw.
 
@@ -29,7 +30,7 @@ dry, m0 = tr.plant.vehicle.dry_mass_kg, tr.plant.initial.mass_kg[0]
 COLS = {"integrators": lambda g: [g.int_vy / 20, g.int_vx / 20, g.int_vz / 20],
         "tilt": lambda g: [g.tilt_x / 0.5, g.tilt_z / 0.5],
         "mass": lambda g: [(g.mass_kg - dry) / (m0 - dry), g.stage2.astype(float)]}
-parts = list(COLS) if which == "all" else which.split(",")
+parts = list(COLS) if which == "all" else [] if which == "none" else which.split(",")
 extra_dim = sum(len(COLS[p](types.SimpleNamespace(int_vy=0, int_vx=0, int_vz=0, tilt_x=0, tilt_z=0, mass_kg=0,
                                                    stage2=np.zeros(1)))) for p in parts)
 net = mlp((tr.obs_dim + extra_dim, *cfg.network.hidden, 4), 0.01)
