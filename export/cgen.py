@@ -140,6 +140,19 @@ def _elementwise(P: str, op: object, idx: int, n: int, tensors: list[dict[str, A
     raise TypeError(op)
 
 
+def c_unsupported(spec) -> str | None:
+    """Why a policy file's spec (train.policy.PolicySpec) has no C step function, or None when it has one: a
+    residual policy (its guide has no C) or an input feature the C does not implement."""
+    from train.features import not_exportable
+    if spec.action_mode.residual:
+        return (f"a residual policy (action mode 'residual', guide {spec.action_mode.guide!r}) has no C step "
+                "function yet: the exporter does not generate its guide in C")
+    missing = not_exportable(spec.features)
+    if missing:
+        return f"input feature {missing[0]!r} has no C implementation: the exporter cannot generate its step function"
+    return None
+
+
 def _feature_context(step: StepInfo) -> dict[str, Any]:
     """The template's view of the step function's input features: each one's state and input offsets and
     its float32 constants as C literals (train/features.py is the specification)."""

@@ -147,15 +147,9 @@ def cmd_c(a: argparse.Namespace) -> int:
         if a.policy:
             from export import onnx_export
             policy = load(a.policy)
-            if policy.spec.action_mode.residual:
-                return _fail(f"--policy: {a.policy}: a residual policy (action mode 'residual', guide "
-                             f"{policy.spec.action_mode.guide!r}) has no C step function yet: the exporter does not "
-                             "generate its guide in C (the network alone: rajs-export onnx)")
-            from train.features import not_exportable
-            if not_exportable(policy.spec.features):
-                return _fail(f"--policy: {a.policy}: input feature {not_exportable(policy.spec.features)[0]!r} has no C "
-                             "implementation: the exporter cannot generate its step function (the network alone: "
-                             "rajs-export onnx)")
+            why = cgen.c_unsupported(policy.spec)
+            if why:
+                return _fail(f"--policy: {a.policy}: {why} (the network alone: rajs-export onnx)")
             g = G.read_model(onnx_export.to_onnx(policy, dynamo=not a.legacy_onnx))
             source = {"policy": {"name": Path(a.policy).name, "sha256": hashlib.sha256(
                 Path(a.policy).read_bytes()).hexdigest()}}

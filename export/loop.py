@@ -315,15 +315,12 @@ class GoldenLoop(_ReturnCodes):
 
 @functools.lru_cache(maxsize=8)
 def _golden_graph(path: str, mtime_ns: int):
-    from export import graph as G, onnx_export
+    from export import cgen, graph as G, onnx_export
     from train import policy as pf
     policy = pf.load(path)
-    if policy.spec.action_mode.residual:
-        raise LoopError(f"golden:{path}: a residual policy has no golden reference yet (its guide has no C)")
-    from train.features import not_exportable
-    if not_exportable(policy.spec.features):
-        raise LoopError(f"golden:{path}: input feature {not_exportable(policy.spec.features)[0]!r} has no C "
-                        "implementation, so no golden reference")
+    why = cgen.c_unsupported(policy.spec)
+    if why:
+        raise LoopError(f"golden:{path}: no golden reference: {why}")
     return G.read_model(onnx_export.to_onnx(policy, dynamo=False)), policy.spec
 
 

@@ -256,6 +256,8 @@ def test_a_policy_with_a_feature_the_c_lacks_is_refused_by_the_exporter_naming_i
     out = tmp_path / "c"
     assert export_main(["c", "--policy", str(tmp_path / "g.pt"), "-o", str(out)]) == 2
     assert "guide_state" in capsys.readouterr().err and not out.exists()
+    assert eval_main(["--policy", f"golden:{tmp_path / 'g.pt'}", "--episodes", "2", "--seed", "0", "--no-progress"]) == 2
+    assert "guide_state" in capsys.readouterr().err
     ctl = PolicyController(P.load(tmp_path / "g.pt"), 3)        # the torch controller flies it
     o = np.vstack([_obs(x=5.0, y=500.0, vy=-50.0, pitch=90.0, n=9.0)] * 3)
     assert ctl.act(o).shape == (3, 4) and ctl.features.state["guide_state"][0, 5] < PlantConfig().initial.mass_kg[0]

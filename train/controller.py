@@ -162,13 +162,10 @@ def _nominal_plant(spec: pf.PolicySpec):
 def residual_guide(spec: pf.PolicySpec, n: int, plant=None):
     """The classical controller inside a residual policy's step function, for n environments, with the
     gains the file records; `plant` (a PlantConfig) in place of the file's plant (the trainer's)."""
-    from sim.config import PlantConfig
     from sim.guide import BrakingGuide
     if spec.action_mode.guide != "braking":
         raise ValueError(f"action_mode.guide: unknown residual guide {spec.action_mode.guide!r}")
-    if plant is None:
-        plant = PlantConfig.from_dict(spec.plant_config) if spec.plant_config else PlantConfig()
-    return BrakingGuide(plant, n, gains=spec.action_mode.gains())
+    return BrakingGuide(plant if plant is not None else _nominal_plant(spec), n, gains=spec.action_mode.gains())
 
 
 def policy_factory(path: str, plant_config: dict | None = None):

@@ -63,7 +63,7 @@ FEATURES: dict[str, Feature] = {
     "guide_state": Feature("guide_state", ("guide_int_vy", "guide_int_vx", "guide_int_vz", "guide_tilt_x",
                                            "guide_tilt_z", "guide_propellant_share", "guide_stage2"),
                            ("int_vy", "int_vx", "int_vz", "tilt_x", "tilt_z", "mass_kg",
-                            "last_thr_pitch", "last_thr_yaw", "last_thr_roll", "last_throttle", "stage2"),
+                            "last_pitch", "last_yaw", "last_roll", "last_throttle", "stage2"),
                            "the braking guide's integrators, tilt commands, propellant share and engine switch",
                            0.5, exportable=False),
 }
@@ -100,7 +100,7 @@ def n_outputs(features: tuple[str, ...]) -> int:
 
 
 class FeatureState:
-    """Batched float32 state of a tuple of features over n environments."""
+    """Batched state of a tuple of features over n environments (float32; guide_state's float64)."""
 
     def __init__(self, features: tuple[str, ...], n: int, dt_s: float, plant=None) -> None:
         """plant: the nominal PlantConfig a model-based feature (guide_state) uses; None: the default plant."""
