@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import re
 from dataclasses import dataclass
@@ -33,6 +34,7 @@ class StepInfo:
     cmd_names: tuple[str, ...] = ("pitch_gimbal", "yaw_gimbal", "roll_gimbal", "throttle")
     features: tuple[str, ...] = ()    # input features (train/features.py), computed in the step function
     dt_s: float = 0.1                 # the control period the features integrate over
+    plant_config: dict | None = None  # the policy's nominal plant (PlantConfig.to_dict), for guide_state's model
 
     @property
     def in_dim(self) -> int:
@@ -167,11 +169,37 @@ def _feature_context(step: StepInfo) -> dict[str, Any]:
         feats.append({"name": name, "doc": f.doc, "s": s_off, "in": in_off, "state": ", ".join(f.state) or "none"})
         s_off += len(f.state)
         in_off += len(f.outputs)
-    return {"features": feats, "feat_state_dim": s_off,
-            "f_dt": ta.c_literal(float(dt)), "f_inv_dt": ta.c_literal(float(np.float32(1.0) / dt)),
-            "f_imax": ta.c_literal(float(F.POSITION_INTEGRAL_MAX)), "f_alpha": ta.c_literal(float(F.DISTURBANCE_ALPHA)),
-            "f_deg": ta.c_literal(float(F.DEG_TO_RAD)),
-            "f_near": [(col, ta.c_literal(float(g))) for col, g in F.NEAR_FIELD_GAIN]}
+    ctx = {"features": feats, "feat_state_dim": s_off,
+           "f_dt": ta.c_literal(float(dt)), "f_inv_dt": ta.c_literal(float(np.float32(1.0) / dt)),
+           "f_imax": ta.c_literal(float(F.POSITION_INTEGRAL_MAX)), "f_alpha": ta.c_literal(float(F.DISTURBANCE_ALPHA)),
+           "f_deg": ta.c_literal(float(F.DEG_TO_RAD)),
+           "f_near": [(col, ta.c_literal(float(g))) for col, g in F.NEAR_FIELD_GAIN], "gs": None, "feat_reset": []}
+    if "guide_state" in step.features:
+        ctx["gs"] = _guide_state_context(step)
+        at = next(f["s"] for f in feats if f["name"] == "guide_state")
+        m0 = ctx["gs"]["m0_kg"]
+        ctx["feat_reset"] = [(at + F.GUIDE_STATE_NAMES.index("mass_kg"), m0)]
+    return ctx
+
+
+def _guide_state_context(step: StepInfo) -> dict[str, Any]:
+    """guide_state's float32 constants and tables as C literals (train/features.py guide_state_model)."""
+    from sim.config import PlantConfig
+    from train import features as F
+    plant = PlantConfig.from_dict(step.plant_config) if step.plant_config else None
+    m = F.guide_state_model(plant, step.dt_s)
+    lit = lambda v: ta.c_literal(float(v))              # noqa: E731
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(m):
+        v = getattr(m, f.name)
+        if isinstance(v, np.ndarray):
+            out[f.name] = ", ".join(lit(x) for x in v) if v.size < 16 else _floats(v)
+        elif not isinstance(v, bool):
+            out[f.name] = lit(v)
+    out.update(aero=m.aero, n_mach=len(m.mach), n_density=len(m.density), isa_step_m=f"{F.ISA_STEP_M:g}",
+               tiny=lit(np.float32(1e-9)), half_pi=lit(np.float32(0.5 * np.pi)),
+               scale_int=lit(F.GUIDE_STATE_SCALE[0]), scale_tilt=lit(F.GUIDE_STATE_SCALE[3]))
+    return out
 
 
 def render(graph: Graph, prefix: str = "rajs_policy", model: ModelInfo | None = None,

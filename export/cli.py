@@ -168,7 +168,7 @@ def cmd_c(a: argparse.Namespace) -> int:
         am = policy.spec.action_mode
         from train.controller import _control_period_s
         step = cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover, features=policy.spec.features,
-                             dt_s=_control_period_s(policy.spec))
+                             dt_s=_control_period_s(policy.spec), plant_config=policy.spec.plant_config)
     try:
         files = cgen.render(g, prefix, _model_info(a.policy, policy, g, prefix), step)
     except ValueError as e:

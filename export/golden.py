@@ -113,13 +113,14 @@ class Controller:
 
     def __init__(self, graph: Graph, incremental: bool, k: float, reset_action: np.ndarray,
                  n: int, obs_dim: int = 13, handover_mode: str = "guide_command",
-                 features: tuple[str, ...] = (), dt_s: float = 0.1) -> None:
+                 features: tuple[str, ...] = (), dt_s: float = 0.1, plant=None) -> None:
         from train.features import FeatureState
         self.graph, self.incremental, self.obs_dim, self.handover_mode = graph, incremental, obs_dim, handover_mode
         self.k = np.float32(k)
         self.reset_action = np.asarray(reset_action, dtype=np.float32)
         self.applied = np.tile(self.reset_action, (n, 1))
-        self.features = FeatureState(features, n, dt_s)       # the one specification (train/features.py)
+        # the one specification (train/features.py); plant: the policy's nominal PlantConfig (guide_state's model)
+        self.features = FeatureState(features, n, dt_s, plant)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         if mask is None:
@@ -157,7 +158,7 @@ class Controller:
             self.features.reset(np.flatnonzero(~valid))
             before = {f: s.copy() for f, s in self.features.state.items()}
             with np.errstate(invalid="ignore", over="ignore"):
-                values = self.features.step(obs)
+                values = self.features.step(obs, applied=self.applied)
             keep = ~(ok & valid)
             for f, s in self.features.state.items():
                 s[keep] = before[f][keep]

@@ -139,7 +139,8 @@ def _v2_policy(path: Path, features: tuple[str, ...] = BOTH) -> P.Policy:
     return pol
 
 
-@pytest.mark.parametrize("feats", [ALL, ("near_field",)], ids=["all", "stateless-only"])
+@pytest.mark.parametrize("feats", [ALL, ("near_field",), (*ALL, "guide_state")],
+                         ids=["all", "stateless-only", "with-guide-state"])
 def test_c_step_function_equals_the_golden_bit_for_bit_with_features(tmp_path, feats):
     pol = _v2_policy(tmp_path / "v2.pt", feats)
     g = G.read_model(onnx_export.to_onnx(pol, dynamo=False))
@@ -152,7 +153,7 @@ def test_c_step_function_equals_the_golden_bit_for_bit_with_features(tmp_path, f
     ref = golden.Controller(g, am.incremental, am.k, np.array(am.reset_action), n, features=feats, dt_s=0.1)
     core = RocketCore(PlantConfig(), n)
     obs = core.reset(4, np.arange(n))
-    steps = 0
+    steps, guide_moved = 0, False
     while not core.done.all() and steps < 400:
         o32 = obs.astype(np.float32)
         cmd_c, rc_c = lib.step(states, o32, np.ones(n, bool))
@@ -165,30 +166,41 @@ def test_c_step_function_equals_the_golden_bit_for_bit_with_features(tmp_path, f
             assert np.array_equal(feat_c.view(np.uint32), feat_g.view(np.uint32)), f"feature state differs at step {steps}"
         else:                                   # no feature state: the C state has no feat member at all
             assert not hasattr(states[0], "feat")
+        if "guide_state" in feats:          # its integrators, tilt commands and mass estimate all move
+            gs = ref.features.state["guide_state"]
+            guide_moved |= bool((np.abs(gs[:, 1]) > 0.1).any() and (np.abs(gs[:, 3]) > 1e-3).any()
+                                and (gs[:, 5] < 0.99 * F.guide_state_model().m0_kg).any())
         obs, *_ = core.step(cmd_g.astype(np.float64))
         steps += 1
     assert steps > 50
+    assert guide_moved or "guide_state" not in feats
     if "position_integral" in feats:
         assert np.abs(feat_g[:, :2]).max() > 1.0      # the integrals really moved
-        # a handover resets the features in both
+        # a handover resets the features in both, to the reset values (guide_state's mass estimate: m0)
         lib.handover(states, np.zeros((n, 4), np.float32))
         ref.handover(np.zeros((n, 4), np.float32))
-        assert (np.array([list(states[i].feat) for i in range(n)]) == 0).all()
-        assert all((s == 0).all() for s in ref.features.state.values())
+        feat_c = np.array([list(states[i].feat) for i in range(n)], np.float32)
+        feat_g = np.concatenate([ref.features.state[f] for f in feats], axis=1)
+        assert np.array_equal(feat_c.view(np.uint32), feat_g.view(np.uint32))
+        assert all((s == 0).all() for f, s in ref.features.state.items() if f != "guide_state")
 
 
-def test_a_version_2_policy_exports_and_flies_with_c_pil_golden_and_torch_alike(tmp_path):
+
+@pytest.mark.parametrize("feats", [ALL, (*ALL, "guide_state")], ids=["all", "with-guide-state"])
+def test_a_version_2_policy_exports_and_flies_with_c_pil_golden_and_torch_alike(tmp_path, feats):
     from export.cli import main as export_main
-    _v2_policy(tmp_path / "v2.pt", ALL)
+    _v2_policy(tmp_path / "v2.pt", feats)
     assert export_main(["c", "--policy", str(tmp_path / "v2.pt"), "-o", str(tmp_path / "c"), "--vectors", "10"]) == 0
     header = (tmp_path / "c" / "rajs_policy.h").read_text()
-    assert "RAJS_POLICY_FEAT_STATE_DIM 7" in header and "float feat[RAJS_POLICY_FEAT_STATE_DIM]" in header
+    dim = sum(len(F.FEATURES[f].state) for f in feats)
+    assert f"RAJS_POLICY_FEAT_STATE_DIM {dim}" in header and "float feat[RAJS_POLICY_FEAT_STATE_DIM]" in header
     manifest = json.loads((tmp_path / "c" / "rajs_policy_manifest.json").read_text())
-    assert manifest["features"] == list(ALL)
+    assert manifest["features"] == list(feats)
     if shutil.which("qemu-aarch64") and shutil.which("aarch64-linux-gnu-gcc"):
         # the step function's A53 cost is counted beside the forward's: the features cost something, not much
+        # (this network's forward is about 3,100 instructions; the shipped one's 55k)
         e = manifest["estimate_a53"]
-        assert e["qemu_insns"] + 20 < e["step_insns"] < 1.2 * e["qemu_insns"]
+        assert 20 < e["step_insns"] - e["qemu_insns"] < (1500 if "guide_state" in feats else 600)
 
     def stats(policy: str, n: int) -> dict:
         out = tmp_path / f"{abs(hash(policy))}-{n}.json"
@@ -208,27 +220,96 @@ def test_a_version_2_policy_exports_and_flies_with_c_pil_golden_and_torch_alike(
 
 
 def test_guide_state_is_the_guide_s_own_state_while_the_guide_flies():
-    """Stepped on the observations and the guide's own applied commands, the feature's state is the guide's,
-    step for step (the guide flies 60 steps of 4 starts), and its values are that state scaled."""
+    """Stepped on the observations and the guide's own applied commands, the feature's float32 state follows
+    the guide's float64 state within float32 rounding and the density table, step for step (the guide flies
+    whole flights of 6 starts), and its values are that state scaled."""
     from sim.guide import BrakingGuide
     plant = PlantConfig()
-    core = RocketCore(plant, 4)
-    core.reset(3, np.arange(4))
-    guide = BrakingGuide(plant, 4)
-    fs = F.FeatureState(("guide_state",), 4, plant.timing.control_period_s, plant)
-    applied = np.tile([0.0, 0.0, 0.0, -1.0], (4, 1))
-    moved = False
-    for _ in range(60):
+    n = 6
+    core = RocketCore(plant, n)
+    core.reset(3, np.arange(n))
+    guide = BrakingGuide(plant, n)
+    fs = F.FeatureState(("guide_state",), n, plant.timing.control_period_s, plant)
+    applied = np.tile([0.0, 0.0, 0.0, -1.0], (n, 1))
+    moved, steps = False, 0
+    while not core.done.all():
         obs = core.observation()
         v = fs.step(obs, applied=applied)
         cmd = guide.act(obs)
-        assert np.array_equal(fs.state["guide_state"][:, 3], guide.tilt_x)
-        assert np.array_equal(fs.state["guide_state"][:, 5], guide.mass_kg)
-        assert np.array_equal(v[:, 3], guide.tilt_x / 0.5) and np.array_equal(v[:, 0], guide.int_vy / 20.0)
+        s, live = fs.state["guide_state"], ~core.done
+        want = np.stack([guide.int_vy, guide.int_vx, guide.int_vz, guide.tilt_x, guide.tilt_z, guide.mass_kg], axis=1)
+        np.testing.assert_allclose(s[live, :3], want[live, :3], atol=1e-3)        # m
+        np.testing.assert_allclose(s[live, 3:5], want[live, 3:5], atol=1e-4)      # rad
+        np.testing.assert_allclose(s[live, 5], want[live, 5], rtol=1e-5)          # kg
+        assert np.array_equal(s[:, 6] > 0.5, guide.stage2)
+        assert np.array_equal(v[:, 3], s[:, 3] / f32(0.5)) and np.array_equal(v[:, 0], s[:, 0] / f32(20.0))
         moved |= bool((np.abs(guide.tilt_x) > 1e-3).any())
         applied = cmd
         core.step(cmd)
-    assert moved and (v[:, 5] < 1.0).all() and (v[:, 5] > 0.0).all()
+        steps += 1
+    assert moved and steps > 200 and guide.stage2.all() and (v[:, 5] < 1.0).all() and (v[:, 5] > 0.0).all()
+
+
+def test_guide_state_s_float32_laws_by_hand():
+    """One step from the reset state on a hand-built observation: the engine switch, the mass estimate, the
+    vertical integral from the descent profile's speed, and the slewed tilt command."""
+    m = F.guide_state_model()
+    fs = F.FeatureState(("guide_state",), 1, 0.1)
+    # high up, three engines, throttle at its top (applied 1): the mass falls by 3·T_max·dt/(Isp·g0)
+    o = _obs(x=400.0, y=1500.0, vx=0.0, vy=-150.0, pitch=90.0, n=20.0)
+    v = fs.step(o, applied=np.array([[0.0, 0.0, 0.0, 1.0]]))
+    s = fs.state["guide_state"][0]
+    assert s[6] == 0.0 and v[0, 6] == 0.0
+    assert s[5] == f32(m.m0_kg - f32(f32(f32(3.0) * f32(1.0)) * m.thrust_max_n) * m.mdot_dt)
+    vy_ref = -np.sqrt(m.v_sw2 + m.two_a1 * (f32(1500.0) - m.y_sw))
+    assert s[0] == f32((vy_ref - f32(-150.0)) * m.dt)
+    # 400 m out at rest: the reference asks for speed towards the pad, so the tilt command moves towards it
+    # by at most one slew step, and the integrators are bounded
+    assert -m.slew <= s[3] < 0 and s[3] == -m.slew
+    for _ in range(400):
+        fs.step(o, applied=np.array([[0.0, 0.0, 0.0, -1.0]]))
+    assert abs(fs.state["guide_state"][0, 1]) == m.int_max and fs.state["guide_state"][0, 5] >= m.dry_kg
+    # the switch latches once vy reaches v_sw
+    fs.step(_obs(y=300.0, vy=-50.0, pitch=90.0, n=10.0), applied=np.array([[0.0, 0.0, 0.0, 0.0]]))
+    fs.step(_obs(y=300.0, vy=-80.0, pitch=90.0, n=10.0), applied=np.array([[0.0, 0.0, 0.0, 0.0]]))
+    assert fs.state["guide_state"][0, 6] == 1.0
+
+
+def test_the_c_square_root_is_ieee_s(tmp_path):
+    """guide_state's libm-free square root equals IEEE 754's (numpy's) on 200,000 bit patterns spread over
+    every exponent, subnormals, zeros and infinities included."""
+    pol = _v2_policy(tmp_path / "g.pt", ("guide_state",))
+    g = G.read_model(onnx_export.to_onnx(pol, dynamo=False))
+    am = pol.spec.action_mode
+    files = cgen.render(g, "rajs_policy", step=cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover,
+                                                             features=("guide_state",), dt_s=0.1))
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    rng = np.random.default_rng(0)
+    bits = np.concatenate([rng.integers(0, 0x7F800001, 200_000, dtype=np.uint32),
+                           np.array([0, 1, 2, 0x7FFFFF, 0x800000, 0x7F7FFFFF, 0x7F800000], np.uint32)])
+    bits.tofile(tmp_path / "in.bin")
+    (tmp_path / "main.c").write_text("""#include <stdio.h>
+#include "rajs_policy.c"
+int main(int argc, char **argv) {
+    FILE *fi = fopen(argv[1], "rb"), *fo = fopen(argv[2], "wb");
+    union { float f; uint32_t u; } b;
+    while (fread(&b.u, 4, 1, fi) == 1) { b.f = rajs_policy_gs_sqrt(b.f); fwrite(&b.u, 4, 1, fo); }
+    fclose(fi); fclose(fo); return 0;
+}
+""")
+    want = np.sqrt(bits.view(np.float32)).view(np.uint32)
+    builds = [("host, integer square root", ["gcc"], [])]
+    if shutil.which("qemu-aarch64") and shutil.which("aarch64-linux-gnu-gcc"):
+        builds += [("aarch64 fsqrt", ["aarch64-linux-gnu-gcc", "-static"], []),
+                   ("aarch64 integer", ["aarch64-linux-gnu-gcc", "-static"], ["-DRAJS_POLICY_SOFT_SQRT"])]
+    for name, cc, flags in builds:
+        exe = tmp_path / "sq"
+        cbuild.run([*cc, "-O2", *flags, "-I", str(tmp_path), str(tmp_path / "main.c"), "-o", str(exe)])
+        cbuild.run([*(cbuild.qemu_cmd() if "aarch64" in name else []), str(exe), str(tmp_path / "in.bin"),
+                    str(tmp_path / "out.bin")])
+        got = np.fromfile(tmp_path / "out.bin", dtype=np.uint32)
+        assert np.array_equal(got, want), f"{name}: {int((got != want).sum())} square roots differ"
 
 
 def test_guide_state_resets_to_the_guide_s_start_and_looks_ahead_without_moving():
@@ -237,7 +318,7 @@ def test_guide_state_resets_to_the_guide_s_start_and_looks_ahead_without_moving(
     o = np.vstack([_obs(x=300.0, y=2000.0, vx=-20.0, vy=-150.0, pitch=90.0, n=20.0)] * 2)
     a = np.tile([0.0, 0.0, 0.0, 0.5], (2, 1))
     start = fs.state["guide_state"].copy()
-    assert start[0, 5] == plant.initial.mass_kg[0] and start[0, 9] == -1.0
+    assert start[0, 5] == f32(plant.initial.mass_kg[0]) and (start[0, [0, 1, 2, 3, 4, 6]] == 0).all()
     look = fs.step(o, commit=False, applied=a)
     assert np.array_equal(fs.state["guide_state"], start)
     np.testing.assert_array_equal(fs.step(o, applied=a), look)
@@ -248,8 +329,11 @@ def test_guide_state_resets_to_the_guide_s_start_and_looks_ahead_without_moving(
         fs.step(o)
 
 
-def test_a_policy_with_a_feature_the_c_lacks_is_refused_by_the_exporter_naming_it(tmp_path, capsys):
+def test_a_policy_with_a_feature_the_c_lacks_is_refused_by_the_exporter_naming_it(tmp_path, capsys, monkeypatch):
+    """Every feature has its C today: one is marked as lacking it (Feature.exportable False) for the test."""
+    import dataclasses
     from export.cli import main as export_main
+    monkeypatch.setitem(F.FEATURES, "guide_state", dataclasses.replace(F.FEATURES["guide_state"], exportable=False))
     spec = P.PolicySpec(hidden=(8,), action_mode=P.ActionMode("incremental", 0.4, (0, 0, 0, -1.0)),
                         features=("near_field", "guide_state"))
     P.save(P.untrained(spec, 0), tmp_path / "g.pt")

@@ -18,13 +18,15 @@ bit against it. State is reset at the start of an episode and at a guide-to-poli
   flight, clip(o·(1/s), −1, 1) for x, y, z (s = 25, 100, 25 m) and vx, vy, vz (s = 5, 20, 5 m/s). An input
   normalizer fitted on whole flights (altitude std about 500 m) squeezes the last metres into a few
   hundredths of a unit; these channels resolve them while the observation keeps the whole flight in range.
-- `guide_state` (7 values, 11 floats of state): the braking-aware guide's own state (sim/guide.py with its
+- `guide_state` (7 values, 7 floats of state): the braking-aware guide's own state (sim/guide.py with its
   default gains and the policy's nominal plant), stepped on the observation and the applied command as if
   the guide flew: its vertical and lateral velocity-error integrals /20 (m), its slew-limited tilt commands
   /0.5 (rad), its mass estimate as the share of the propellant left, and its latched engine-switch flag.
   What the guide remembers and the observation does not show; a DAgger copy of the guide needs it
-  (docs/experiments/28-guide-state-oracle.md). Float64, computed by the guide's own code: it has no C yet,
-  and the exporter refuses a policy with it, naming the feature.
+  (docs/experiments/28-guide-state-oracle.md). `guide_state_step` is the guide's update written out in
+  float32 (the ISA density tabulated every 100 m, the C_Nα table interpolated by hand, square roots only):
+  within float32 rounding of the guide's own float64 state. A handover resets it like every feature: the
+  mass estimate restarts at the nominal initial mass, so it is meant for policies that fly whole flights.
 """
 
 from __future__ import annotations
@@ -62,10 +64,9 @@ FEATURES: dict[str, Feature] = {
                           "position and velocity at the last seconds' scale, clip(o/s, -1, 1)", 0.5),
     "guide_state": Feature("guide_state", ("guide_int_vy", "guide_int_vx", "guide_int_vz", "guide_tilt_x",
                                            "guide_tilt_z", "guide_propellant_share", "guide_stage2"),
-                           ("int_vy", "int_vx", "int_vz", "tilt_x", "tilt_z", "mass_kg",
-                            "last_pitch", "last_yaw", "last_roll", "last_throttle", "stage2"),
+                           ("int_vy", "int_vx", "int_vz", "tilt_x", "tilt_z", "mass_kg", "stage2"),
                            "the braking guide's integrators, tilt commands, propellant share and engine switch",
-                           0.5, exportable=False),
+                           0.5),
 }
 GUIDE_STATE_SCALE = (20.0, 20.0, 20.0, 0.5, 0.5)
 """guide_state: the divisors of its first five values (integrals in m, tilt commands in rad)."""
@@ -100,44 +101,20 @@ def n_outputs(features: tuple[str, ...]) -> int:
 
 
 class FeatureState:
-    """Batched state of a tuple of features over n environments (float32; guide_state's float64)."""
+    """Batched float32 state of a tuple of features over n environments."""
 
     def __init__(self, features: tuple[str, ...], n: int, dt_s: float, plant=None) -> None:
         """plant: the nominal PlantConfig a model-based feature (guide_state) uses; None: the default plant."""
         self.features = check(features)
         self.dt = F32(dt_s)
         self.inv_dt = F32(1.0) / self.dt
-        self.state = {f: np.zeros((n, len(FEATURES[f].state)), dtype=np.float64 if f == "guide_state" else F32)
-                      for f in self.features}
-        self._reset_rows = {f: np.zeros(len(FEATURES[f].state), dtype=self.state[f].dtype) for f in self.features}
-        self._guide = None
+        self.state = {f: np.zeros((n, len(FEATURES[f].state)), dtype=F32) for f in self.features}
+        self._reset_rows = {f: np.zeros(len(FEATURES[f].state), dtype=F32) for f in self.features}
+        self.guide_model = None
         if "guide_state" in self.features:
-            from sim.config import PlantConfig
-            from sim.guide import BrakingGuide
-            self._guide = BrakingGuide(plant if plant is not None else PlantConfig(), 1)
-            self._guide.dt = float(dt_s)
-            self._reset_rows["guide_state"] = self._pack(self._guide)[0]
+            self.guide_model = guide_state_model(plant, dt_s)
+            self._reset_rows["guide_state"][GUIDE_STATE_NAMES.index("mass_kg")] = self.guide_model.m0_kg
             self.reset()
-
-    @staticmethod
-    def _pack(g) -> np.ndarray:
-        return np.concatenate([np.stack([g.int_vy, g.int_vx, g.int_vz, g.tilt_x, g.tilt_z, g.mass_kg], axis=1),
-                               g.last_action, g.stage2[:, None].astype(np.float64)], axis=1)
-
-    def _guide_step(self, s: np.ndarray, obs: np.ndarray, applied: np.ndarray | None) -> np.ndarray:
-        """Step the guide's state s (N, 11) in place on float64 observations; its values (N, 7)."""
-        if applied is None:
-            raise ValueError("guide_state: the feature needs the applied command (FeatureState.step(..., applied=))")
-        g = self._guide
-        g.set_state({"int_vy": s[:, 0], "int_vx": s[:, 1], "int_vz": s[:, 2], "tilt_x": s[:, 3], "tilt_z": s[:, 4],
-                     "mass_kg": s[:, 5], "last_action": np.asarray(applied, dtype=np.float64),
-                     "stage2": s[:, 10] > 0.5})
-        g.act(np.asarray(obs, dtype=np.float64))
-        s[:] = self._pack(g)
-        dry = g.config.vehicle.dry_mass_kg
-        m0 = g.config.initial.mass_kg[0]
-        head = s[:, 0:5] / np.asarray(GUIDE_STATE_SCALE)
-        return np.concatenate([head, ((s[:, 5] - dry) / (m0 - dry))[:, None], s[:, 10:11]], axis=1)
 
     def reset(self, env_indices: np.ndarray | None = None) -> None:
         idx = slice(None) if env_indices is None else env_indices
@@ -152,14 +129,17 @@ class FeatureState:
         return self.state
 
     def step(self, obs: np.ndarray, commit: bool = True, applied: np.ndarray | None = None) -> np.ndarray:
-        """(N, n_outputs) values for (N, 13) observations (float32; float64 where guide_state is among them);
+        """(N, n_outputs) float32 values for (N, 13) observations;
         commit=False leaves the state as it was; applied: the (N, 4) command in effect (guide_state needs it)."""
         o = np.asarray(obs).astype(F32)
         out = []
         for f in self.features:
             s = self.state[f] if commit else self.state[f].copy()
             if f == "guide_state":
-                out.append(self._guide_step(s, obs, applied))
+                if applied is None:
+                    raise ValueError("guide_state: the feature needs the applied command "
+                                     "(FeatureState.step(..., applied=))")
+                out.append(guide_state_step(self.guide_model, s, o, np.asarray(applied).astype(F32)))
             elif f == "position_integral":
                 for k, col in ((0, 0), (1, 2)):
                     v = s[:, k] + self.dt * o[:, col]
@@ -183,6 +163,203 @@ class FeatureState:
         if not out:
             return np.zeros((o.shape[0], 0), dtype=F32)
         return np.concatenate(out, axis=1)
+
+
+
+# --- guide_state: the braking guide's state update in float32 -------------------------------------------
+ISA_STEP_M = 100.0
+"""guide_state's density table: the ISA density every ISA_STEP_M metres from the ground to 11 km, linearly
+interpolated (relative error below 2e-5), in place of the power law a C library computes differently."""
+GUIDE_STATE_NAMES = ("int_vy", "int_vx", "int_vz", "tilt_x", "tilt_z", "mass_kg", "stage2")
+
+
+@dataclass(frozen=True)
+class GuideStateModel:
+    """The float32 constants of guide_state's update, from a plant (the policy's nominal plant) and the
+    braking guide's default gains (sim/guide.py GuideGains), folded in float64 and rounded once. The C
+    (export/templates/policy.c.j2) is generated from these values."""
+
+    dt: np.float32
+    v_sw: np.float32             # engine switch speed (m/s, negative)
+    floor: np.float32            # throttle floor
+    half_span: np.float32        # (1 − floor)/2
+    thrust_max_n: np.float32
+    mdot_dt: np.float32          # dt/(Isp·g0): kg per N of thrust per control period
+    dry_kg: np.float32
+    m0_kg: np.float32
+    inv_propellant: np.float32   # 1/(m0 − dry)
+    v_td: np.float32             # |touchdown vy| (m/s)
+    v_gate: np.float32
+    k_gate: np.float32           # (v_gate − v_td)/gate altitude (1/s)
+    h_gate: np.float32
+    y_sw: np.float32             # altitude of the planned engine switch (m)
+    v_gate2: np.float32
+    v_sw2: np.float32
+    two_a1: np.float32
+    two_a2: np.float32
+    inv_a1: np.float32
+    inv_a2: np.float32
+    t_final_gate: np.float32     # planned time from the gate to touchdown (s)
+    y_low_span: np.float32       # y_sw − h_gate
+    tau_fraction: np.float32
+    tau_min: np.float32
+    cg_dry_mass: np.float32      # cg_dry·dry mass (kg·m)
+    cg_propellant: np.float32
+    half_area: np.float32        # S/2 (m²)
+    aero: bool
+    mach: np.ndarray             # C_Nα table's Mach points
+    mach_step: np.ndarray        # their differences
+    cna: np.ndarray              # C_Nα (1/rad)
+    cna_step: np.ndarray
+    isa_inv_step: np.float32
+    density: np.ndarray          # ISA density at 0, ISA_STEP_M, … 11 km (kg/m³)
+    density_step: np.ndarray
+    sound_k: np.float32          # γ·R·T0: sound speed² at the ground (m²/s²)
+    lapse_k: np.float32          # L/T0 (1/m)
+    tan_tilt_max: np.float32
+    braking_share: np.float32
+    braking_min: np.float32
+    kv1: np.float32
+    kv2: np.float32
+    ki: np.float32
+    two_crossflow: np.float32    # 2·C_cross (with the planform/reference area ratio)
+    tilt_min: np.float32         # rad
+    tilt_span: np.float32        # rad
+    narrow_m: np.float32
+    slew: np.float32             # rad per control period
+    int_max: np.float32          # the guide's integrator bound (m)
+
+
+def guide_state_model(plant=None, dt_s: float | None = None) -> GuideStateModel:
+    """guide_state's constants for a PlantConfig (None: the default plant) and control period."""
+    import math as _m
+    from sim import atmosphere as A
+    from sim.config import G0_MPS2, PlantConfig
+    from sim.guide import GuideGains
+    p = plant if plant is not None else PlantConfig()
+    g, e, v, aero = GuideGains(), p.engine, p.vehicle, p.aero
+    dt = float(dt_s if dt_s is not None else p.timing.control_period_s)
+    v_gate, v_td = abs(g.gate_vy_mps), abs(g.touchdown_vy_mps)
+    k_gate = (v_gate - v_td) / g.gate_altitude_m
+    y_sw = g.gate_altitude_m + (e.switch_vy_mps ** 2 - g.gate_vy_mps ** 2) / (2 * g.a2_ref_mps2)
+    # Below the gate the guide's τ is τ_min whatever its time to go (τ_f·t_final ≤ τ_min): the spec then
+    # leaves out the gate segment's logarithm.
+    t_final_gate = _m.log(v_gate / v_td) / k_gate
+    if g.tau_fraction * t_final_gate > g.tau_min_s:
+        raise FeatureError("guide_state: the guide's τ below the gate would need its time to go there")
+    ref_area = _m.pi * v.diameter_m ** 2 / 4
+    crossflow = aero.crossflow_drag_coeff * v.length_m * v.diameter_m / ref_area
+    mach = np.asarray(aero.mach_table, F32)
+    cna = np.asarray(aero.normal_slope_table, F32)
+    heights = np.arange(0.0, 11000.0 + ISA_STEP_M / 2, ISA_STEP_M)
+    density = A.isa(heights)[0].astype(F32)
+    deg = _m.pi / 180.0
+    f = F32
+    return GuideStateModel(
+        dt=f(dt), v_sw=f(e.switch_vy_mps), floor=f(e.throttle_floor), half_span=f((1 - e.throttle_floor) * 0.5),
+        thrust_max_n=f(e.max_thrust_per_engine_n), mdot_dt=f(dt / (e.isp_s * G0_MPS2)), dry_kg=f(v.dry_mass_kg),
+        m0_kg=f(p.initial.mass_kg[0]), inv_propellant=f(1.0 / (p.initial.mass_kg[0] - v.dry_mass_kg)),
+        v_td=f(v_td), v_gate=f(v_gate), k_gate=f(k_gate), h_gate=f(g.gate_altitude_m), y_sw=f(y_sw),
+        v_gate2=f(v_gate ** 2), v_sw2=f(e.switch_vy_mps ** 2), two_a1=f(2 * g.a1_ref_mps2), two_a2=f(2 * g.a2_ref_mps2),
+        inv_a1=f(1 / g.a1_ref_mps2), inv_a2=f(1 / g.a2_ref_mps2), t_final_gate=f(t_final_gate),
+        y_low_span=f(y_sw - g.gate_altitude_m), tau_fraction=f(g.tau_fraction), tau_min=f(g.tau_min_s),
+        cg_dry_mass=f(v.cg_dry_m * v.dry_mass_kg), cg_propellant=f(v.cg_propellant_m), half_area=f(0.5 * ref_area),
+        aero=bool(aero.enabled), mach=mach, mach_step=mach[1:] - mach[:-1], cna=cna, cna_step=cna[1:] - cna[:-1],
+        isa_inv_step=f(1.0 / ISA_STEP_M), density=density, density_step=density[1:] - density[:-1],
+        sound_k=f(A.GAMMA_AIR * A.GAS_CONSTANT_JPKGK * A.SEA_LEVEL_TEMPERATURE_K),
+        lapse_k=f(A.LAPSE_RATE_KPM / A.SEA_LEVEL_TEMPERATURE_K), tan_tilt_max=f(_m.tan(g.tilt_max_deg * deg)),
+        braking_share=f(g.braking_share), braking_min=f(g.braking_min_mps2), kv1=f(g.kv_lateral),
+        kv2=f(g.kv_lateral_stage2), ki=f(g.ki_lateral), two_crossflow=f(2 * crossflow),
+        tilt_min=f(g.tilt_min_deg * deg), tilt_span=f((g.tilt_max_deg - g.tilt_min_deg) * deg),
+        narrow_m=f(g.tilt_narrow_m), slew=f(g.tilt_rate_dps * deg * dt), int_max=f(20.0))
+
+
+def _clip(v, lo, hi):
+    return np.minimum(np.maximum(v, lo), hi)
+
+
+def _mach_interp(m: GuideStateModel, mach: np.ndarray) -> np.ndarray:
+    """C_Nα at Mach numbers: clamped to the table, segment j = the count of inner points ≤ Mach, linear."""
+    x = _clip(mach, m.mach[0], m.mach[-1])
+    j = (x[:, None] >= m.mach[None, 1:-1]).sum(axis=1)
+    t = (x - m.mach[j]) / m.mach_step[j]
+    return m.cna[j] + t * m.cna_step[j]
+
+
+def _air(m: GuideStateModel, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(density, speed of sound) at altitude y: the table's linear interpolation, and sqrt(γRT0·θ)."""
+    h = _clip(y, F32(0.0), F32(11000.0))
+    u = h * m.isa_inv_step
+    i = np.minimum(u.astype(np.int32), len(m.density) - 2)
+    t = u - i.astype(F32)
+    rho = m.density[i] + t * m.density_step[i]
+    sound = np.sqrt(m.sound_k * (F32(1.0) - m.lapse_k * h))
+    return rho, sound
+
+
+def _load_per_mass(m: GuideStateModel, rho, sound, vx, vy, vz, mass):
+    """(C_Nα, q·S/m) at a ground speed (the wind is unobserved): the normal force's loss per radian of tilt."""
+    speed = np.sqrt(vx * vx + vy * vy + vz * vz) + F32(1e-9)
+    cna = _mach_interp(m, speed / sound)
+    if not m.aero:
+        return cna, np.zeros_like(speed)
+    return cna, m.half_area * rho * speed * speed / mass
+
+
+def guide_state_step(m: GuideStateModel, s: np.ndarray, o: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Step guide_state's float32 state s (N, 7) in place on float32 observations o (N, 13) and the applied
+    command a (N, 4), as sim/guide.py's BrakingGuide.act steps its own (the same laws, in float32, the
+    density tabulated); returns its values (N, 7)."""
+    x, y, z, vx, vy, vz = (o[:, k] for k in range(6))
+    zero, one = F32(0.0), F32(1.0)
+    stage2 = (s[:, 6] > F32(0.5)) | (vy >= m.v_sw)
+    s[:, 6] = np.where(stage2, one, zero)
+    n_eng = np.where(stage2, one, F32(3.0))
+    # mass estimate from the applied throttle: ṁ = −T/(Isp·g0)
+    thr = m.floor + m.half_span * (a[:, 3] + one)
+    mass = np.maximum(s[:, 5] - n_eng * thr * m.thrust_max_n * m.mdot_dt, m.dry_kg)
+    s[:, 5] = mass
+    # vertical: the descent profile's speed at this altitude, the integral of its error
+    h = np.maximum(y, zero)
+    high = np.sqrt(m.v_sw2 + m.two_a1 * np.maximum(h - m.y_sw, zero))
+    low = np.sqrt(m.v_gate2 + m.two_a2 * np.maximum(h - m.h_gate, zero))
+    final = m.v_td + m.k_gate * h
+    vy_ref = -np.where(h > m.y_sw, high, np.where(h > m.h_gate, low, final))
+    s[:, 0] = _clip(s[:, 0] + (vy_ref - vy) * m.dt, -m.int_max, m.int_max)
+    # lateral: the centre of mass's state, the braking-aware velocity reference, the PI loop's integrals
+    x_cg = (m.cg_dry_mass + m.cg_propellant * (mass - m.dry_kg)) / mass
+    xc = x + x_cg * (F32(0.5 * np.pi) - o[:, 6] * DEG_TO_RAD)
+    zc = z - x_cg * (o[:, 7] * DEG_TO_RAD)
+    vxc = vx - x_cg * (o[:, 9] * DEG_TO_RAD)
+    vzc = vz - x_cg * (o[:, 10] * DEG_TO_RAD)
+    v_low = np.sqrt(m.v_gate2 + m.two_a2 * _clip(h - m.h_gate, zero, m.y_low_span))
+    ttg = m.t_final_gate + (v_low - m.v_gate) * m.inv_a2 + (high + m.v_sw) * m.inv_a1
+    ttg = np.where(h > m.h_gate, ttg, zero)
+    tau = np.maximum(m.tau_fraction * ttg, m.tau_min)
+    n_axial = np.maximum(o[:, 12], one)
+    rho, sound = _air(m, y)
+    cna1, qsm1 = _load_per_mass(m, rho, sound, vxc, vy, vzc, mass)
+    a_b = np.maximum(m.braking_share * (np.maximum(n_axial - cna1 * qsm1, zero) * m.tan_tilt_max), m.braking_min)
+    r = np.sqrt(xc * xc + zc * zc)
+    speed_ref = np.minimum(r / tau, np.sqrt(F32(2.0) * a_b * r))
+    scale = speed_ref / np.maximum(r, F32(1e-9))
+    ex = -xc * scale - vxc
+    ez = -zc * scale - vzc
+    s[:, 1] = _clip(s[:, 1] + ex * m.dt, -m.int_max, m.int_max)
+    s[:, 2] = _clip(s[:, 2] + ez * m.dt, -m.int_max, m.int_max)
+    kv = np.where(stage2, m.kv2, m.kv1)
+    ax = kv * ex + m.ki * s[:, 1]
+    az = kv * ez + m.ki * s[:, 2]
+    # the tilt commands: the demanded acceleration over the lateral acceleration per radian, limited and slewed
+    cna0, qsm0 = _load_per_mass(m, rho, sound, vx, vy, vz, mass)
+    k_eff = np.maximum(n_axial - cna0 * qsm0, F32(2.0))
+    tilt_aero = k_eff / (m.two_crossflow * qsm0 + F32(1e-9))
+    tilt_max = m.tilt_min + m.tilt_span * _clip(y / m.narrow_m, zero, one)
+    tilt_max = np.minimum(tilt_max, np.maximum(tilt_aero, m.tilt_min))
+    for col, acc in ((3, ax), (4, az)):
+        s[:, col] = _clip(_clip(acc / k_eff, -tilt_max, tilt_max), s[:, col] - m.slew, s[:, col] + m.slew)
+    scale = [F32(v) for v in GUIDE_STATE_SCALE]
+    return np.stack([s[:, k] / scale[k] for k in range(5)] + [(mass - m.dry_kg) * m.inv_propellant, s[:, 6]], axis=1)
 
 
 def policy_input(obs: np.ndarray, applied: np.ndarray, features: FeatureState, incremental: bool,
