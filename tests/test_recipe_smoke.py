@@ -1,0 +1,105 @@
+"""A smoke run of the from-scratch guide-copy recipe itself: recipes/ppo-rajs-braking-copy.toml with every size
+shrunk (plant steps, DAgger rounds and starts, episodes, environments, network width) and everything else as
+committed (its stages, features, normalizer, guide, curriculum, PPO and reward settings), run end to end; its
+policy exports to C and the C flies as its golden. So the recipe a user runs cannot break without the suite
+seeing it."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from evaluation.cli import main as eval_main
+from export.cli import main as export_main
+from train import policy as pf
+from train.cli import main as train_main
+
+ROOT = Path(__file__).resolve().parents[1]
+RECIPES = ("ppo-rajs-braking-copy.toml",)
+
+# (section, key) -> the value a smoke run uses; a key the recipe leaves out keeps the preset's value unless
+# the section is listed in ADD (sizes that must shrink even where the recipe does not set them).
+SHRINK = {
+    (None, "steps"): 600, (None, "checkpoint_steps"): 300, (None, "episodes"): 4, (None, "last"): 2,
+    ("ppo", "critic_warmup_steps"): 128, ("imitate", "rounds"): 2, ("imitate", "starts_per_round"): 4,
+    ("imitate", "first_epochs"): 2, ("imitate", "epochs"): 1, ("imitate", "minibatch_size"): 256,
+    ("imitate", "late_from_round"): 1,
+}
+ADD = {
+    "ppo": {"num_envs": 16, "rollout_steps": 8, "minibatch_size": 32, "update_epochs": 1},
+    "network": {"hidden": [16, 16]},
+    "curriculum": {"fleet_envs": 8},
+    "runtime": {"torch_threads": 1},
+}
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"no TOML form for {v!r}")
+
+
+def shrunk(recipe: Path) -> str:
+    """The recipe's TOML with every size shrunk to a smoke run's (SHRINK, ADD); all else unchanged."""
+    raw = tomllib.loads(recipe.read_text())
+    lines = [f"{k} = {_toml_value(v)}" for k, v in raw.items() if k != "stage"]
+    for stage in raw["stage"]:
+        lines += ["", "[[stage]]"]
+        tables = {k: dict(v) for k, v in stage.items() if isinstance(v, dict)}
+        for k, v in stage.items():
+            if not isinstance(v, dict):
+                lines.append(f"{k} = {_toml_value(SHRINK.get((None, k), v))}")
+        if stage["kind"] in ("train", "imitate"):
+            for section, values in ADD.items():
+                if section == "ppo" and stage["kind"] == "imitate" and "ppo" not in tables:
+                    tables["ppo"] = {"num_envs": 16}
+                    continue
+                tables.setdefault(section, {}).update(values)
+        for section, values in tables.items():
+            lines.append(f"[stage.{section}]")
+            lines += [f"{k} = {_toml_value(SHRINK.get((section, k), v))}" for k, v in values.items()]
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("name", RECIPES)
+def test_the_recipe_itself_runs_end_to_end_at_smoke_size_and_its_policy_flies_in_c(name, tmp_path) -> None:
+    committed = tomllib.loads((ROOT / "recipes" / name).read_text())
+    (tmp_path / "recipes").mkdir()
+    small = tmp_path / "recipes" / name
+    small.write_text(shrunk(ROOT / "recipes" / name))
+    # the shrunk recipe is the committed one but for sizes: the same stages, kinds, features and guide
+    again = tomllib.loads(small.read_text())
+    assert [(s["name"], s["kind"]) for s in again["stage"]] == [(s["name"], s["kind"]) for s in committed["stage"]]
+    for a, b in zip(again["stage"], committed["stage"]):
+        for section in ("network", "curriculum", "reward"):
+            for k, v in b.get(section, {}).items():
+                assert a[section][k] == SHRINK.get((section, k), v), (a["name"], section, k)
+    out = tmp_path / "run"
+    assert train_main(["--recipe", str(small), "--seed", "0", "--out", str(out), "--no-progress"]) == 0
+    for stage in committed["stage"]:
+        assert (out / stage["name"] / "policy.pt").is_file(), stage["name"]
+    final = pf.load(out / committed["stage"][-1]["name"] / "policy.pt")
+    features = committed["stage"][-1].get("network", {}).get("features") or next(
+        s["network"]["features"] for s in reversed(committed["stage"]) if "network" in s)
+    assert list(final.spec.features) == list(features)
+    assert final.spec.provenance["recipe_sha256"] and final.spec.provenance["stage"] == committed["stage"][-1]["name"]
+
+    # the recipe's policy exports to C, and the C flies the golden's flights (statistics equal field for field)
+    cdir = tmp_path / "c"
+    assert export_main(["c", "--policy", str(out / committed["stage"][-1]["name"] / "policy.pt"), "-o", str(cdir)]) == 0
+    stats = {}
+    for kind in ("c", "golden"):
+        js = tmp_path / f"{kind}.json"
+        target = f"c:{cdir}" if kind == "c" else f"golden:{out / committed['stage'][-1]['name'] / 'policy.pt'}"
+        assert eval_main(["--policy", target, "--episodes", "4", "--seed", "3", "--no-progress", "--json", str(js)]) == 0
+        stats[kind] = {k: v for k, v in json.loads(js.read_text()).items() if k not in ("policy", "c_return_codes")}
+    assert stats["c"] == stats["golden"]
