@@ -1,8 +1,8 @@
-"""A smoke run of the from-scratch guide-copy recipe itself: recipes/ppo-rajs-braking-copy.toml with every size
-shrunk (plant steps, DAgger rounds and starts, episodes, environments, network width) and everything else as
-committed (its stages, features, normalizer, guide, curriculum, PPO and reward settings), run end to end; its
-policy exports to C and the C flies as its golden. So the recipe a user runs cannot break without the suite
-seeing it."""
+"""A smoke run of the from-scratch guide-copy recipes themselves (recipes/ppo-rajs-braking-copy.toml and its
+randomized-plant twin) with every size shrunk (plant steps, DAgger rounds and starts, episodes, environments,
+network width) and everything else as committed (stages, features, normalizer, guide, curriculum, training
+plant, PPO and reward settings), run end to end; the policy exports to C and the C flies as its golden. So the
+recipe a user runs cannot break without the suite seeing it."""
 
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from train import policy as pf
 from train.cli import main as train_main
 
 ROOT = Path(__file__).resolve().parents[1]
-RECIPES = ("ppo-rajs-braking-copy.toml",)
+RECIPES = ("ppo-rajs-braking-copy.toml", "ppo-rajs-braking-copy-robust.toml")
 
 # (section, key) -> the value a smoke run uses; a key the recipe leaves out keeps the preset's value unless
 # the section is listed in ADD (sizes that must shrink even where the recipe does not set them).
@@ -65,9 +65,18 @@ def shrunk(recipe: Path) -> str:
                     continue
                 tables.setdefault(section, {}).update(values)
         for section, values in tables.items():
-            lines.append(f"[stage.{section}]")
-            lines += [f"{k} = {_toml_value(SHRINK.get((section, k), v))}" for k, v in values.items()]
+            lines += _table(f"stage.{section}", section, values)
     return "\n".join(lines) + "\n"
+
+
+def _table(name: str, section: str, values: dict) -> list[str]:
+    """A TOML table's lines, its scalar keys first (shrunk where SHRINK names them), then its sub-tables."""
+    out = [f"[{name}]"] + [f"{k} = {_toml_value(SHRINK.get((section, k), v))}"
+                           for k, v in values.items() if not isinstance(v, dict)]
+    for k, v in values.items():
+        if isinstance(v, dict):
+            out += _table(f"{name}.{k}", section, v)
+    return out
 
 
 @pytest.mark.parametrize("name", RECIPES)
