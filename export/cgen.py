@@ -41,6 +41,15 @@ class StepInfo:
         from train.features import n_outputs
         return self.obs_dim + (self.cmd_dim if self.incremental else 0) + n_outputs(self.features)
 
+    @classmethod
+    def from_spec(cls, spec) -> "StepInfo":
+        """The step function a policy file's PolicySpec describes: its action mode, input features, control
+        period and nominal plant."""
+        from train.controller import _control_period_s
+        am = spec.action_mode
+        return cls(am.incremental, am.k, am.reset_action, am.handover, features=spec.features,
+                   dt_s=_control_period_s(spec), plant_config=spec.plant_config)
+
 
 @dataclass(frozen=True)
 class ModelInfo:

@@ -165,10 +165,7 @@ def cmd_c(a: argparse.Namespace) -> int:
     source["graph"] = {"sha256": G.canonical_sha256(g), "producer": g.producer, "opset": g.opset}
     step = None
     if policy is not None:
-        am = policy.spec.action_mode
-        from train.controller import _control_period_s
-        step = cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover, features=policy.spec.features,
-                             dt_s=_control_period_s(policy.spec), plant_config=policy.spec.plant_config)
+        step = cgen.StepInfo.from_spec(policy.spec)
     try:
         files = cgen.render(g, prefix, _model_info(a.policy, policy, g, prefix), step)
     except ValueError as e:

@@ -122,6 +122,14 @@ class Controller:
         # the one specification (train/features.py); plant: the policy's nominal PlantConfig (guide_state's model)
         self.features = FeatureState(features, n, dt_s, plant)
 
+    @classmethod
+    def from_spec(cls, graph: Graph, spec, n: int) -> "Controller":
+        """The golden of the step function a policy file's PolicySpec describes, for n controllers."""
+        from train.controller import _control_period_s, _nominal_plant
+        am = spec.action_mode
+        return cls(graph, am.incremental, am.k, np.array(am.reset_action), n, handover_mode=am.handover,
+                   features=spec.features, dt_s=_control_period_s(spec), plant=_nominal_plant(spec))
+
     def reset(self, mask: np.ndarray | None = None) -> None:
         if mask is None:
             self.applied[:] = self.reset_action

@@ -290,11 +290,7 @@ class GoldenLoop(_ReturnCodes):
 
     def __init__(self, graph, spec, n: int) -> None:
         from export import golden
-        from train.controller import _control_period_s, _nominal_plant
-        am = spec.action_mode
-        self.ref = golden.Controller(graph, am.incremental, am.k, np.array(am.reset_action), n,
-                                     handover_mode=am.handover, features=spec.features,
-                                     dt_s=_control_period_s(spec), plant=_nominal_plant(spec))
+        self.ref = golden.Controller.from_spec(graph, spec, n)
 
     def reset(self, env_indices: np.ndarray | None = None) -> None:
         mask = None

@@ -26,14 +26,18 @@ rajs-eval --policy baseline-ff --episodes "$EPISODES" --seed 0 --json runs/basel
 
 banner "evaluate the PPO-RAJS policy (policies/ppo-rajs.pt, the cascade's first stage; recipes/ppo-rajs-s.toml) -> runs/ppo_rajs.json"
 rajs-eval --policy policies/ppo-rajs.pt --episodes "$EPISODES" --seed 0 --json runs/ppo_rajs.json --no-progress --workers 2
-banner "evaluate the shipped PPO-RAJS-S policy (policies/ppo-rajs-s.pt, the exporter's default) -> runs/ppo_rajs_s.json"
+banner "evaluate the PPO-RAJS-S policy (policies/ppo-rajs-s.pt, the paper's method as a ten-stage cascade) -> runs/ppo_rajs_s.json"
 rajs-eval --policy policies/ppo-rajs-s.pt --episodes "$EPISODES" --seed 0 --json runs/ppo_rajs_s.json --no-progress --workers 2
+banner "evaluate the braking-aware guide alone (the classical peer) -> runs/guide.json"
+rajs-eval --policy guide --episodes "$EPISODES" --seed 0 --json runs/guide.json --no-progress --workers 2
+banner "evaluate the shipped policy (policies/shipped.pt: the guide copy + PPO, recipes/ppo-rajs-braking-copy-ppo.toml; the exporter's default) -> runs/shipped.json"
+rajs-eval --policy policies/shipped.pt --episodes "$EPISODES" --seed 0 --json runs/shipped.json --no-progress --workers 2
 
-banner "export the shipped policy (policies/ppo-rajs-s.pt) to ONNX -> runs/ppo-rajs-s.onnx"
-rajs-export onnx --policy policies/ppo-rajs-s.pt -o runs/ppo-rajs-s.onnx
-banner "export the same policy to C with the Cortex-A53 budget check -> runs/c/"
+banner "export the shipped policy (policies/shipped.pt) to ONNX -> runs/shipped.onnx"
+rajs-export onnx --policy policies/shipped.pt -o runs/shipped.onnx
+banner "export the same policy to C (its input features in the step function) with the Cortex-A53 budget check -> runs/c/"
 rm -rf runs/c
-rajs-export c --policy policies/ppo-rajs-s.pt -o runs/c
+rajs-export c --policy policies/shipped.pt -o runs/c
 
 banner "cross-build runs/c/ (the C just exported) for aarch64 and run its self-test and bench smoke test under qemu"
 rm -rf runs/embedded_c_build
@@ -45,7 +49,7 @@ cmake --build runs/embedded_c_build -j2 >/dev/null
 banner "fly the C just exported in the plant: on this host (c:runs/c), its aarch64 build under qemu over a pipe (pil:runs/c), and the torch golden reference it is verified against (golden:), 100 episodes each"
 rajs-eval --policy c:runs/c --episodes 100 --seed 0 --json runs/c_loop.json --no-progress
 rajs-eval --policy pil:runs/c --episodes 100 --seed 0 --json runs/pil_loop.json --no-progress
-rajs-eval --policy golden:policies/ppo-rajs-s.pt --episodes 100 --seed 0 --json runs/golden_loop.json --no-progress
+rajs-eval --policy golden:policies/shipped.pt --episodes 100 --seed 0 --json runs/golden_loop.json --no-progress
 
 banner "summary"
 python - <<'EOF'
@@ -55,7 +59,9 @@ runs = [("PID baseline, wind U(0, 15) m/s", "runs/baseline.json", "8 %"),
         ("PID baseline, wind off", "runs/baseline_no_wind.json", "-"),
         ("baseline + nominal-aero feed-forward, told the wind", "runs/baseline_ff.json", "-"),
         ("PPO-RAJS (the cascade's first stage)", "runs/ppo_rajs.json", "-"),
-        ("PPO-RAJS-S, shipped and exported", "runs/ppo_rajs_s.json", "97.4 %")]
+        ("PPO-RAJS-S (the ten-stage cascade)", "runs/ppo_rajs_s.json", "97.4 %"),
+        ("braking-aware guide alone", "runs/guide.json", "-"),
+        ("guide copy + PPO, shipped and exported", "runs/shipped.json", "97.4 % (RAJS)")]
 print(f"{'controller':<52} {'success':>8} {'landing':>8} {'mean F2':>8}   paper's success")
 for name, path, paper in runs:
     s = json.load(open(path))
@@ -76,20 +82,24 @@ landing: touchdown at any speed (the base reached the ground), whether or not th
 satisfaction (per constraint, within landings): the fraction of landings within that Table I tolerance.
 p99 error (per constraint, within landings): the 99th percentile of |state - target| at touchdown, in
   the constraint's unit (vy: the touchdown speed |vy|).
-The exported network is the shipped PPO-RAJS-S policy (policies/ppo-rajs-s.pt): runs/c is the C that
-  flies it, checked bit for bit against its torch golden reference in the loop above.
+The exported network is the shipped policy (policies/shipped.pt, an alias of
+  policies/ppo-rajs-braking-copy-ppo-s0.pt): runs/c is the C that flies it, its input features (position
+  integral, disturbance estimate, near-field terms, the braking guide's own state) computed in the step
+  function, checked bit for bit against its torch golden reference in the loop above.
+shipped policy: a DAgger copy of the braking-aware guide with the guide's state as input, then 30 M plant
+  steps of PPO on whole flights from it; one command from scratch, about 25 minutes of a 2-core machine:
+  rajs-train --recipe recipes/ppo-rajs-braking-copy-ppo.toml --seed 0 --out RUN. 96.9 % of 10,000 held-out
+  starts (training seeds 0 / 1 / 2: 96.94 / 97.11 / 96.91 %; paper 97.4 %); mean F2 ten times
+  PPO-RAJS-S's (docs/experiments/29-guide-state-in-c.md, 30-longer-and-robust-ppo.md).
+braking-aware guide: the classical peer (sim/guide.py), 94.9 % alone on the same starts.
 PPO-RAJS-S: a cascade (PPO-RAJS with the PID guide; PPO-RAJS-S generation 1 with that policy as guide;
   generation 2 with generation 1 as guide and half its training episodes in 10-15 m/s of wind;
   generation 4, generation 2 with a loss on the step-to-step change of its increments within 300 m of
-  the pad), 424.4 M plant steps; the shipped file is the mean network of generation 4's 15 checkpoints
-  (python -m train.average): 95.9 % of 10,000 held-out starts (paper 97.4 %) at mean F2 0.46x
-  PPO-RAJS's, p99 touchdown speed 0.79 m/s; what still fails is the strongest wind (about 88 % at
-  12.5-15 m/s) and the largest offsets (generation 4's best single checkpoint,
-  policies/ppo-rajs-s-gen4.pt: 94.3 % at F2 0.43x). One command reruns it:
-  rajs-train --recipe recipes/ppo-rajs-s.toml --seed 0 --out RUN (docs/training.md, "Reproduce a result");
-  reruns are not bit-identical across machines: its last stage rerun twice gave 96.7 % and 95.4 %.
+  the pad), 424.4 M plant steps; the file is the mean network of generation 4's 15 checkpoints
+  (python -m train.average): 95.9 % of 10,000 held-out starts at mean F2 0.46x PPO-RAJS's;
+  rajs-train --recipe recipes/ppo-rajs-s.toml --seed 0 --out RUN (docs/training.md, "Reproduce a result").
 PPO-RAJS: the cascade's first stage and guide (about 30 %).
 Files: statistics runs/baseline.json, runs/baseline_no_wind.json, runs/baseline_ff.json, runs/ppo_rajs.json, runs/ppo_rajs_s.json,
-  runs/c_loop.json, runs/pil_loop.json, runs/golden_loop.json;
-  ONNX runs/ppo-rajs-s.onnx; C runs/c/ (with rajs_policy_manifest.json); build runs/embedded_c_build/.""")
+  runs/guide.json, runs/shipped.json, runs/c_loop.json, runs/pil_loop.json, runs/golden_loop.json;
+  ONNX runs/shipped.onnx; C runs/c/ (with rajs_policy_manifest.json); build runs/embedded_c_build/.""")
 EOF

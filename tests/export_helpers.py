@@ -14,7 +14,8 @@ from export import cbuild, cgen, golden
 from export.graph import Graph
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_POLICY = REPO / "policies" / "ppo-rajs-s.pt"      # the exporter's default: the shipped PPO-RAJS-S policy
+DEFAULT_POLICY = REPO / "policies" / "shipped.pt"     # the shipped policy (an alias, policies/releases.json): the exporter's default
+V1_POLICY = REPO / "policies" / "ppo-rajs-s.pt"       # a version-1 file (no input features): PPO-RAJS-S
 GENERATED = REPO / "embedded_c" / "generated"
 
 

@@ -26,8 +26,7 @@ def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
     pol = P.load(DEFAULT_POLICY)
     model = onnx_export.to_onnx(pol, dynamo=True)
     g = G.read_model(model)
-    am = pol.spec.action_mode
-    step = cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover)
+    step = cgen.StepInfo.from_spec(pol.spec)
     src = tmp / "src"
     src.mkdir()
     for k, v in cgen.render(g, PREFIX, step=step).items():
@@ -35,10 +34,14 @@ def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
     mean, std = pol.obs_mean.numpy(), pol.obs_std.numpy()
     x = vectors.inputs(g.in_dim, 100_000, seed=99, mean=mean, std=std, nonfinite=600)
     edge = vectors.clip_edges(mean, std, pol.spec.obs_clip, 2_000, seed=7)
-    # Observations from baseline-controller flights, each with a random applied command appended.
+    # Observations from baseline-controller flights, each with a random applied command appended (and
+    # input-feature values drawn from the normalizer's statistics, for a policy with features).
     obs = baseline_observations()
     rng = np.random.default_rng(5)
-    flights = np.concatenate([obs, rng.uniform(-1, 1, (len(obs), 4)).astype(np.float32)], axis=1)
+    n_feat = g.in_dim - obs.shape[1] - 4
+    feat = (mean[-n_feat:] + std[-n_feat:] * rng.normal(size=(len(obs), n_feat))).astype(np.float32) if n_feat else \
+        np.zeros((len(obs), 0), np.float32)
+    flights = np.concatenate([obs, rng.uniform(-1, 1, (len(obs), 4)).astype(np.float32), feat], axis=1)
     x = np.concatenate([flights[:20_000], x, edge])
     gy, grc = golden.forward(g, x)
     return {"tmp": tmp, "policy": pol, "model": model, "graph": g, "src": src, "x": x, "gy": gy, "grc": grc,
@@ -47,7 +50,7 @@ def setup(tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 def test_host_cffi_100k_bit_exact(setup: dict) -> None:
     lib = cbuild.HostLib(cbuild.build_shared(setup["src"], PREFIX, setup["tmp"] / "h" / "lib.so",
-                                             cbuild.host_gcc("-O2", *cbuild.STRICT)), PREFIX, 17, 4)
+                                             cbuild.host_gcc("-O2", *cbuild.STRICT)), PREFIX, setup["graph"].in_dim, 4)
     y, rc = lib.forward_batch(setup["x"])
     assert len(y) >= 100_000 and setup["n_flight"] > 1000
     assert (rc == setup["grc"]).all()
@@ -72,7 +75,7 @@ def _assert_host_build_bit_exact(cc: cbuild.Compiler, setup: dict, rows: int | N
     rows = rows or len(setup["x"])
     require_tools(cc.cmd[0])
     so = cbuild.build_shared(setup["src"], PREFIX, setup["tmp"] / cc.name.replace(" ", "_") / "lib.so", cc)
-    y, rc = cbuild.HostLib(so, PREFIX, 17, 4).forward_batch(setup["x"][:rows])
+    y, rc = cbuild.HostLib(so, PREFIX, setup["graph"].in_dim, 4).forward_batch(setup["x"][:rows])
     assert (rc == setup["grc"][:rows]).all()
     assert_bits_equal(y, setup["gy"][:rows], cc.name)
 
@@ -214,13 +217,12 @@ def test_clang_fp_contract_fast_is_a_documented_limit(setup: dict) -> None:
 def test_nan_inf_at_run_time(cc: cbuild.Compiler | None, setup: dict, tmp_path: Path) -> None:
     g = setup["graph"]
     pol = setup["policy"]
-    am = pol.spec.action_mode
     if cc is not None:
         require_tools(cc.cmd[0])
-    lib = host_lib(g, tmp_path, cc=cc, step=cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover))
+    lib = host_lib(g, tmp_path, cc=cc, step=cgen.StepInfo.from_spec(pol.spec))
     base = pol.obs_mean.numpy().copy()
     for bad in (np.nan, np.inf, -np.inf):
-        for j in (0, 16):
+        for j in (0, g.in_dim - 1):
             x = base.copy()
             x[j] = bad
             y, rc = lib.forward(x)

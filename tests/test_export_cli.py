@@ -19,6 +19,11 @@ from export import budget, cli
 from tests.export_helpers import DEFAULT_POLICY, GENERATED, REPO, mlp_model, require_tools
 
 
+def _in_dim() -> int:
+    from train import policy as P
+    return P.load(DEFAULT_POLICY).spec.layer_sizes[0]
+
+
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
     out = tmp_path_factory.mktemp("export") / "gen"
@@ -31,7 +36,7 @@ def test_reexport_reproduces_committed_code_byte_for_byte(exported: tuple[Path, 
     assert rc == 0
     for name in ("rajs_policy.h", "rajs_policy.c", "rajs_policy_testvec.h"):
         assert (out / name).read_bytes() == (GENERATED / name).read_bytes(), (
-            f"{name} differs from embedded_c/generated: re-run `rajs-export c --policy policies/ppo-rajs-s.pt "
+            f"{name} differs from embedded_c/generated: re-run `rajs-export c --policy policies/shipped.pt "
             f"-o embedded_c/generated` and commit")
 
 
@@ -67,7 +72,7 @@ def test_manifest_graph_hash_is_the_networks_not_the_exporters(tmp_path: Path) -
 
 def test_header_documents_interface_without_paths(exported: tuple[Path, int]) -> None:
     h = (exported[0] / "rajs_policy.h").read_text()
-    for needle in ("RAJS_POLICY_IN_DIM 17", "RAJS_POLICY_OUT_DIM 4", "Call period: 0.1 s", "y, up (altitude), m",
+    for needle in (f"RAJS_POLICY_IN_DIM {_in_dim()}", "RAJS_POLICY_OUT_DIM 4", "Call period: 0.1 s", "y, up (altitude), m",
                    "rajs-export 0.1.0", "policy file sha256", "rajs_policy_step", "RAJS_POLICY_ERR_NONFINITE_INPUT"):
         assert needle in h, needle
     assert str(REPO) not in h and "/tmp" not in h
@@ -75,7 +80,7 @@ def test_header_documents_interface_without_paths(exported: tuple[Path, int]) ->
 
 def test_manifest(exported: tuple[Path, int], capsys: pytest.CaptureFixture[str]) -> None:
     m = json.loads((exported[0] / "rajs_policy_manifest.json").read_text())
-    assert m["sizes"]["macs"] == 17 * 256 + 256 * 256 + 256 * 4 and m["test_vectors"] == 1000
+    assert m["sizes"]["macs"] == _in_dim() * 256 + 256 * 256 + 256 * 4 and m["test_vectors"] == 1000
     assert m["source"]["graph"]["opset"] >= 17 and len(m["source"]["policy"]["sha256"]) == 64
 
 
@@ -94,7 +99,7 @@ def test_onnx_command(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
     onnx.checker.check_model(onnx.load(f))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["p.onnx"]
     assert cli.main(["c", "--onnx", str(f), "-o", str(tmp_path / "c"), "--prefix", "lander", "--vectors", "20"]) == 0
-    assert (tmp_path / "c" / "lander.h").is_file() and "LANDER_IN_DIM 17" in (tmp_path / "c" / "lander.h").read_text()
+    assert (tmp_path / "c" / "lander.h").is_file() and f"LANDER_IN_DIM {_in_dim()}" in (tmp_path / "c" / "lander.h").read_text()
     out = capsys.readouterr().out
     require_tools("aarch64-linux-gnu-gcc", "aarch64-linux-gnu-size", "llvm-mca", "qemu-aarch64")
     # --onnx has no step function: its stack is printed without a "None B (step)"; cycles are whole numbers.

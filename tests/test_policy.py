@@ -38,7 +38,9 @@ def test_same_seed_same_bits_other_seed_differs() -> None:
 def test_committed_default_policy() -> None:
     pol = P.load(DEFAULT_POLICY)
     s = pol.spec
-    assert s.layer_sizes == (17, 256, 256, 4) and s.activation == "tanh"
+    from train.features import n_outputs
+    assert s.features, "the shipped policy computes input features in its step function"
+    assert s.layer_sizes == (13 + 4 + n_outputs(s.features), 256, 256, 4) and s.activation == "tanh"
     assert s.action_mode.mode == "incremental" and s.action_mode.k == pytest.approx(0.4)
     assert not torch.allclose(pol.obs_mean, torch.zeros_like(pol.obs_mean))      # non-trivial normalizer
     assert not torch.allclose(pol.obs_std, torch.ones_like(pol.obs_std))
