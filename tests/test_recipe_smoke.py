@@ -1,5 +1,6 @@
-"""A smoke run of the from-scratch guide-copy recipes themselves (recipes/ppo-rajs-braking-copy.toml and its
-randomized-plant twin) with every size shrunk (plant steps, DAgger rounds and starts, episodes, environments,
+"""A smoke run of the from-scratch guide-copy recipes themselves (recipes/ppo-rajs-braking-copy*.toml: the copy,
+its randomized-plant twin, the copy + PPO at 30 M and 60 M steps (the shipped policy's) and on the randomized
+plant) with every size shrunk (plant steps, DAgger rounds and starts, episodes, environments,
 network width) and everything else as committed (stages, features, normalizer, guide, curriculum, training
 plant, PPO and reward settings), run end to end; the policy exports to C and the C flies as its golden. So the
 recipe a user runs cannot break without the suite seeing it."""
@@ -18,7 +19,8 @@ from train import policy as pf
 from train.cli import main as train_main
 
 ROOT = Path(__file__).resolve().parents[1]
-RECIPES = ("ppo-rajs-braking-copy.toml", "ppo-rajs-braking-copy-robust.toml", "ppo-rajs-braking-copy-ppo.toml")
+RECIPES = ("ppo-rajs-braking-copy.toml", "ppo-rajs-braking-copy-robust.toml", "ppo-rajs-braking-copy-ppo.toml",
+           "ppo-rajs-braking-copy-ppo-60m.toml", "ppo-rajs-braking-copy-ppo-robust.toml")
 
 # (section, key) -> the value a smoke run uses; a key the recipe leaves out keeps the preset's value unless
 # the section is listed in ADD (sizes that must shrink even where the recipe does not set them).
