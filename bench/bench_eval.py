@@ -1,6 +1,6 @@
 """Evaluation throughput: episodes per second of `rajs-eval` at 1 and K workers, and where the time goes.
 
-    python bench/bench_eval.py --policy policies/ppo-rajs-s.pt --episodes 10000 --workers 1 2 [--peer baseline] [--repeat 5]
+    python bench/bench_eval.py --policy policies/shipped.pt --episodes 10000 --workers 1 2 [--peer baseline] [--repeat 5]
 
 For each worker count it runs the same sharded evaluation rajs-eval runs (evaluation.shard over evaluation.resolve)
 and reports episodes/s and the projected wall clock for 10^6 episodes. A single-process pass
@@ -53,7 +53,7 @@ class Timed:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", default="policies/ppo-rajs-s.pt")
+    p.add_argument("--policy", default="policies/shipped.pt")
     p.add_argument("--episodes", type=int, default=10000)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--batch-size", type=int, default=4096)

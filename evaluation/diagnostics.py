@@ -14,7 +14,7 @@ def diagnostic_args(description: str, episodes: int, argv: list[str] | None = No
     Returns (args, plant config, controller factory); a --policy that names nothing exits 2 with a
     one-line error naming it."""
     ap = argparse.ArgumentParser(description=description)
-    ap.add_argument("--policy", default="policies/ppo-rajs-s.pt", help="any rajs-eval --policy (default: the shipped policy)")
+    ap.add_argument("--policy", default="policies/shipped.pt", help="any rajs-eval --policy (default: the shipped policy)")
     ap.add_argument("--episodes", type=int, default=episodes, help=f"episodes (default {episodes})")
     ap.add_argument("--seed", type=int, default=1, help="episode seed (default 1)")
     a = ap.parse_args(argv)
