@@ -16,13 +16,16 @@
   flight: median, 1–99 % band and five sample flights;
 - success_vs_wind.png: success against the mean wind, 0–25 m/s, flown on episodes whose wind is drawn
   U(0, 25) (the plant draws U(0, 15): the right of the figure is outside the training envelope), its
-  bins also as success_vs_wind.json.
+  bins also as success_vs_wind.json;
+- flight_summary.json: the numbers behind the dispersion, propellant and time-history figures (3σ ellipses,
+  touchdown radius, propellant medians, per-flight largest tilt and q·α).
 
 The last four fly their own `figure_episodes` episodes of the same seed (ids 0..), recorded step by step.
 """
 
 from __future__ import annotations
 
+import json
 import os
 
 import numpy as np
@@ -161,6 +164,32 @@ def record_flights(config: PlantConfig, factory: PolicyFactory, episodes: int, s
     return res
 
 
+def band_ellipses(res: dict, config: PlantConfig) -> list[dict]:
+    """Per wind band (WIND_BANDS_MPS, the last open-ended): its landings, the 3σ ellipse of those within
+    NEAR_FACTOR tolerances of the pad (centre (z, x), semi-axes and their directions; None under 3 such
+    landings) and how many landed beyond. A few gross misses (tens of metres away) would otherwise set the
+    covariance alone."""
+    landed = res["landed"]
+    x, z = res["terminal_obs"][:, 0], res["terminal_obs"][:, 2]
+    speed = np.hypot(res["wind_mps"][:, 0], res["wind_mps"][:, 1])
+    radius = NEAR_FACTOR * max(config.terminal.x_m, config.terminal.z_m)
+    edges = (*WIND_BANDS_MPS[:-1], np.inf)
+    out = []
+    for lo, hi in zip(edges, edges[1:]):
+        m = landed & (speed >= lo) & (speed < hi)
+        near = m & (np.hypot(x, z) <= radius)
+        band = {"wind_mps": [float(lo), float(hi) if np.isfinite(hi) else None], "landings": int(m.sum()),
+                "beyond_m": radius, "beyond": int(m.sum() - near.sum()), "ellipse": None}
+        if near.sum() >= 3:
+            pts = np.stack([z[near], x[near]])
+            w, v = np.linalg.eigh(np.cov(pts))
+            band["ellipse"] = {"centre_zx_m": pts.mean(axis=1).tolist(),
+                               "semi_axes_3sigma_m": (3.0 * np.sqrt(np.maximum(w, 0.0))).tolist(),
+                               "axes": v.T.tolist()}
+        out.append(band)
+    return out
+
+
 def touchdown_dispersion(res: dict, config: PlantConfig, title: str, path: str) -> None:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.8, 6.4))
@@ -171,23 +200,18 @@ def touchdown_dispersion(res: dict, config: PlantConfig, title: str, path: str) 
     ax.add_patch(plt.Rectangle((-tol_z, -tol_x), 2 * tol_z, 2 * tol_x, fill=False, ec="k", lw=1.2,
                                label=f"tolerance ±{tol_x:g} m"))
     t = np.linspace(0, 2 * np.pi, 200)
-    edges = (*WIND_BANDS_MPS[:-1], np.inf)
-    for (lo, hi), color in zip(zip(edges, edges[1:]), ("tab:blue", "tab:orange", "tab:red")):
-        m = landed & (speed >= lo) & (speed < hi)
-        name = f"wind {lo:g}-{hi:g} m/s" if np.isfinite(hi) else f"wind ≥ {lo:g} m/s"
+    for band, color in zip(band_ellipses(res, config), ("tab:blue", "tab:orange", "tab:red")):
+        lo, hi = band["wind_mps"]
+        m = landed & (speed >= lo) & (speed < (np.inf if hi is None else hi))
+        name = f"wind {lo:g}-{hi:g} m/s" if hi is not None else f"wind ≥ {lo:g} m/s"
         axes_txt = ""
-        # The ellipse of the landings near the pad: a few gross misses (tens of metres away) would otherwise
-        # set the covariance alone; they are counted in the legend.
-        near = m & (np.hypot(x, z) <= NEAR_FACTOR * max(tol_x, tol_z))
-        far = int(m.sum() - near.sum())
-        if near.sum() >= 3:
-            pts = np.stack([z[near], x[near]])
-            mean, cov = pts.mean(axis=1), np.cov(pts)
-            w, v = np.linalg.eigh(cov)
-            semi = 3.0 * np.sqrt(np.maximum(w, 0.0))
+        e = band["ellipse"]
+        if e is not None:
+            semi, v, mean = np.array(e["semi_axes_3sigma_m"]), np.array(e["axes"]).T, e["centre_zx_m"]
             ell = v @ (semi[:, None] * np.stack([np.cos(t), np.sin(t)]))
             ax.plot(mean[0] + ell[0], mean[1] + ell[1], color=color, lw=1.5)
-            axes_txt = f", 3σ {semi[1]:.1f} × {semi[0]:.1f} m" + (f"; {far} beyond {NEAR_FACTOR * max(tol_x, tol_z):g} m" if far else "")
+            axes_txt = f", 3σ {semi[1]:.1f} × {semi[0]:.1f} m" + (
+                f"; {band['beyond']} beyond {band['beyond_m']:g} m" if band["beyond"] else "")
         ax.scatter(z[m], x[m], s=5, alpha=0.5, color=color, label=f"{name} ({m.sum()} landings{axes_txt})")
     ax.set_xlabel("touchdown z [m]")
     ax.set_ylabel("touchdown x [m]")
@@ -201,6 +225,42 @@ def touchdown_dispersion(res: dict, config: PlantConfig, title: str, path: str) 
                  f"{NEAR_FACTOR * max(tol_x, tol_z):g} m)", fontsize=10)
     fig.tight_layout()
     _save(fig, path)
+
+
+def flight_summary(res: dict, config: PlantConfig) -> dict:
+    """The figures' numbers for a report (flight_summary.json): the touchdown ellipses per wind band and
+    the touchdown radius quantiles, propellant used and left (median, landings) and fuel exhaustions, and
+    per flight the largest thrust tilt and q·α (median and p99 over the flights) and the touchdown
+    throttle (median)."""
+    landed = res["landed"]
+    n = int(landed.size)
+
+    def q(v: np.ndarray, p: float) -> float | None:
+        v = v[np.isfinite(v)]
+        return float(np.percentile(v, p)) if v.size else None
+
+    r = np.hypot(res["terminal_obs"][:, 0], res["terminal_obs"][:, 2])[landed]
+    used = (res["initial_mass_kg"] - res["terminal_mass_kg"]) / 1000.0
+    left = (res["terminal_mass_kg"] - config.vehicle.dry_mass_kg) / 1000.0
+    out: dict = {"episodes": n, "landings": int(landed.sum()), "wind_bands": band_ellipses(res, config),
+                 "touchdown_radius_m": {"median": q(r, 50), "p99": q(r, 99)},
+                 "propellant_t": {"used_median": q(used[landed], 50), "left_median": q(left[landed], 50),
+                                  "fuel_exhausted": int((res["reason"] == 2).sum())}}
+    series = res.get("series") or {}
+    with np.errstate(all="ignore"):
+        for key, scale, name in (("thrust_tilt_deg", 1.0, "max_thrust_tilt_deg"),
+                                 ("q_alpha_pa_deg", 1e-3, "max_q_alpha_kpa_deg")):
+            if key in series and series[key].size:
+                peak = np.nanmax(np.where(np.isfinite(series[key]), series[key], -np.inf), axis=0) * scale
+                peak = np.where(np.isfinite(peak), peak, np.nan)
+                out[name] = {"median": q(peak, 50), "p99": q(peak, 99)}
+        if "throttle" in series and series["throttle"].size:
+            th = series["throttle"]
+            ok = np.isfinite(th)
+            at = th.shape[0] - 1 - np.argmax(ok[::-1], axis=0)           # each flight's last recorded period
+            last = np.where(ok.any(axis=0), th[at, np.arange(th.shape[1])], np.nan)
+            out["touchdown_throttle_median"] = q(last[landed], 50)
+    return out
 
 
 def propellant(res: dict, config: PlantConfig, title: str, path: str) -> None:
@@ -303,7 +363,6 @@ def success_vs_wind(res: dict, title: str, path: str, trained_max_mps: float) ->
     ax.set_title(f"{title}: success against the wind", fontsize=10)
     fig.tight_layout()
     _save(fig, path)
-    import json
     atomic_write(os.path.splitext(path)[0] + ".json",
                  lambda f: f.write((json.dumps({"title": title, "bins": rows}, indent=2) + "\n").encode()), suffix=".json")
     return rows
@@ -323,10 +382,13 @@ def write_all(out_dir: str, config: PlantConfig, stats: EvalStats, label: str, f
     touchdown_dispersion(flights, config, label, paths[3])
     propellant(flights, config, label, paths[4])
     time_histories(flights, config, label, paths[5])
+    summary = {"title": label, "seed": seed, **flight_summary(flights, config)}
     windy = config.replace(wind={"speed_min_mps": 0.0, "speed_max_mps": 25.0}) if config.wind.enabled else config
     success_vs_wind(record_flights(windy, factory, figure_episodes, seed), label, paths[6],
                     config.wind.speed_max_mps)
     paths.append(os.path.splitext(paths[6])[0] + ".json")
+    paths.append(os.path.join(out_dir, "flight_summary.json"))
+    atomic_write(paths[-1], lambda f: f.write((json.dumps(summary, indent=2) + "\n").encode()), suffix=".json")
     if compare is not None:
         paths.append(os.path.join(out_dir, "actions.png"))
         compare_actions(config, [(label, factory), compare], seed, 0, paths[-1])

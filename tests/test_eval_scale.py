@@ -336,7 +336,7 @@ def test_plots_render(tmp_path, capsys):
     assert eval_main(["--policy", POLICY, "--episodes", "12", "--seed", "2", "--no-progress",
                       "--plots", str(out), "--compare", "baseline", "--figure-episodes", "16"]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["actions.png", "propellant.png", "success_by_start.png", "success_vs_wind.json",
+    assert names == ["actions.png", "flight_summary.json", "propellant.png", "success_by_start.png", "success_vs_wind.json",
                      "success_vs_wind.png", "terminal_errors.png", "time_histories.png", "touchdown_dispersion.png",
                      "trajectories.png"]
     bins = json.loads((out / "success_vs_wind.json").read_text())["bins"]
@@ -423,3 +423,41 @@ def test_the_statistics_of_a_policy_its_golden_and_its_c_name_the_same_network(c
     out = tmp_path / "b.json"
     assert eval_main(["--policy", "baseline", "--episodes", "2", "--no-progress", "--json", str(out)]) == 0
     assert "policy_sha256" not in json.loads(out.read_text())
+
+
+def test_the_flight_summary_is_the_figures_numbers():
+    """flight_summary on hand-made flights: the ellipse is 3σ of the near landings' covariance, the gross
+    miss is counted not fitted, medians are over landings, the per-flight peaks over each flight's record."""
+    from evaluation.plots import flight_summary
+    cfg = PlantConfig()
+    rng = np.random.default_rng(3)
+    n = 40
+    obs = np.zeros((n, 13))
+    obs[:, 0] = rng.normal(0.0, 1.0, n)          # x: sigma 1 m
+    obs[:, 2] = rng.normal(0.0, 2.0, n)          # z: sigma 2 m
+    obs[0, 0] = 60.0                             # a gross miss
+    landed = np.ones(n, bool)
+    landed[1] = False
+    wind = np.zeros((n, 2))
+    wind[n // 2:, 0] = 12.0                      # half the flights in the >= 10 m/s band
+    dry = cfg.vehicle.dry_mass_kg
+    res = {"landed": landed, "terminal_obs": obs, "wind_mps": wind, "reason": np.where(landed, 0, 2),
+           "initial_mass_kg": np.full(n, dry + 10_000.0), "terminal_mass_kg": dry + 1000.0 * np.arange(n),
+           "steps": np.full(n, 3)}
+    tilt = np.full((4, n), np.nan)
+    tilt[:3] = np.array([[1.0], [5.0], [2.0]]) * np.arange(1, n + 1)
+    res["series"] = {"thrust_tilt_deg": tilt, "throttle": np.where(np.isfinite(tilt), 0.5, np.nan)}
+    s = flight_summary(res, cfg)
+    assert s["episodes"] == n and s["landings"] == n - 1
+    calm, _, windy = s["wind_bands"]
+    assert calm["landings"] == n // 2 - 1 and calm["beyond"] == 1 and windy["landings"] == n // 2
+    near = landed.copy()
+    near[0] = False
+    m = near & (wind[:, 0] < 5)
+    want = 3 * np.sqrt(np.linalg.eigvalsh(np.cov(np.stack([obs[m, 2], obs[m, 0]]))))
+    assert np.allclose(sorted(calm["ellipse"]["semi_axes_3sigma_m"]), sorted(want))
+    assert s["propellant_t"]["fuel_exhausted"] == 1
+    assert s["propellant_t"]["left_median"] == np.median((1000.0 * np.arange(n))[landed]) / 1000.0
+    assert s["max_thrust_tilt_deg"]["median"] == np.median(5.0 * np.arange(1, n + 1))
+    assert s["touchdown_throttle_median"] == 0.5
+    assert s["touchdown_radius_m"]["p99"] > calm["beyond_m"] > s["touchdown_radius_m"]["median"]   # the miss shows
