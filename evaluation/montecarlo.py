@@ -13,7 +13,9 @@ most landings, or the way the flights that did not land ended).
 
 The table goes into `--out` between the markers MARK_BEGIN and MARK_END (a new file holds just the table;
 a file without the markers is refused), with the command, seed and episode counts; `--json` keeps every
-row's full statistics. Outputs are checked before any episode flies and written atomically.
+row's full statistics; `--include JSON` puts the columns of an earlier run (its `--json`) beside this
+run's, refused unless it flew the same rows, seed and episodes. Outputs are checked before any episode flies
+and written atomically.
 """
 
 from __future__ import annotations
@@ -108,8 +110,11 @@ def worst(stats: EvalStats) -> str:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m evaluation.montecarlo", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policy", action="append", required=True, metavar="NAME|FILE",
+    p.add_argument("--policy", action="append", default=[], metavar="NAME|FILE",
                    help="a controller as rajs-eval names it; repeat for more columns")
+    p.add_argument("--include", action="append", default=[], metavar="JSON",
+                   help="columns an earlier run measured (its --json file), put beside this run's: its "
+                        "episodes, seed and rows must be this run's; repeatable")
     p.add_argument("--episodes", type=int, default=2000, metavar="N", help="episodes per row (default: 2000)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="episode seed (default: 0)")
     p.add_argument("--workers", type=int, default=1, metavar="K", help="local processes (default: 1)")
@@ -142,6 +147,8 @@ def _check(args: argparse.Namespace) -> list[Row]:
         if MARK_BEGIN not in text or MARK_END not in text:
             raise ValueError(f"--out: {args.out} has no montecarlo markers; add the lines {MARK_BEGIN!r} "
                              f"and {MARK_END!r} where the table goes")
+    if not args.policy and not args.include:
+        raise ValueError("--policy: give at least one controller (or --include an earlier run's JSON)")
     table = rows()
     if args.only:
         names = {r.name for r in table}
@@ -151,24 +158,67 @@ def _check(args: argparse.Namespace) -> list[Row]:
         table = [r for r in table if r.name in args.only]
     for name in args.policy:
         resolve_once(name, PlantConfig())           # names nothing: a one-line error before any flight
+    args.included = [_included(path, args, table) for path in args.include]
+    seen = list(args.policy)
+    for path, inc in zip(args.include, args.included):
+        dup = [p for p in inc["policies"] if p in seen]
+        if dup:
+            raise ValueError(f"--include: {path}: controller {dup[0]!r} is already a column")
+        seen += inc["policies"]
     return table
 
 
-def markdown(results: dict, command: str) -> str:
-    policies = results["policies"]
+def _included(path: str, args: argparse.Namespace, table: list[Row]) -> dict:
+    """An earlier run's JSON, checked to be the same experiment as this run: episodes, seed and every row
+    (its name and its dispersion settings)."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            inc = json.load(f)
+    except OSError as e:
+        raise ValueError(f"--include: cannot read {path}: {e.strerror or e}") from None
+    except json.JSONDecodeError as e:
+        raise ValueError(f"--include: {path} is not JSON: {e}") from None
+    for key in ("policies", "episodes", "seed", "rows", "command"):
+        if key not in inc:
+            raise ValueError(f"--include: {path} has no {key!r}: not a python -m evaluation.montecarlo --json file")
+    for key, want in (("episodes", args.episodes), ("seed", args.seed)):
+        if inc[key] != want:
+            raise ValueError(f"--include: {path} has {key} {inc[key]}, this run {want}")
+    by_name = {r["name"]: r for r in inc["rows"]}
+    for row in table:
+        got = by_name.get(row.name)
+        if got is None:
+            raise ValueError(f"--include: {path} has no row {row.name!r}")
+        if got["dispersion"] != row.config.to_dict()["dispersion"]:
+            raise ValueError(f"--include: {path}: row {row.name!r} was flown with other dispersion settings")
+    return inc
+
+
+def markdown(results: dict, command: str, included: tuple[dict, ...] = ()) -> str:
+    """The table; `included`: earlier runs whose columns follow this run's (their rows by name)."""
+    policies = list(results["policies"])
+    rows_by = [{**r, "controllers": dict(r["controllers"])} for r in results["rows"]]
+    for inc in included:
+        by_name = {r["name"]: r for r in inc["rows"]}
+        for r in rows_by:
+            r["controllers"].update({p: by_name[r["name"]]["controllers"][p] for p in inc["policies"]})
+        policies += inc["policies"]
     head = ("| row | " + " | ".join(f"`{p}` success [95 %] | fails most" for p in policies) + " |\n"
             + "|---|" + "---|---|" * len(policies) + "\n")
     lines = []
-    for r in results["rows"]:
+    for r in rows_by:
         cells = []
         for p in policies:
             s = r["controllers"][p]
             lo, hi = s["success_rate_ci95"]
             cells.append(f"{s['success_rate']:.3f} [{lo:.3f}, {hi:.3f}] | {s['fails_most']}")
         lines.append(f"| {r['label']} | " + " | ".join(cells) + " |")
+    runs = [f"`{command}` ({results['wall_s']:.0f} s)"] if results["policies"] else []
+    runs += [f"`{inc['command']}` ({inc.get('wall_s', 0):.0f} s)" for inc in included]
+    merged = "" if results["policies"] else f" (columns put together by `{command}`)"
     return (f"{MARK_BEGIN}\n"
-            f"Measured by `{command}`: {results['episodes']:,} episodes per row and controller (ids 0..N-1 of "
-            f"seed {results['seed']}: Table I starts, wind U(0, 15) m/s), {results['wall_s']:.0f} s. "
+            f"Measured by {' and '.join(runs)}{merged}: {results['episodes']:,} episodes per row and controller (ids "
+            f"0..N-1 of seed {results['seed']}: Table I starts, wind U(0, 15) m/s). "
             f"\"fails most\": the Table I constraint missed in most landings, or how the unlanded flights ended, "
             f"as a share of all episodes.\n\n" + head + "\n".join(lines) + f"\n{MARK_END}\n")
 
@@ -206,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
         out_rows.append(entry)
     results = {"policies": args.policy, "episodes": args.episodes, "seed": args.seed,
                "wall_s": time.perf_counter() - t0, "command": command, "rows": out_rows}
-    text = markdown(results, command)
+    text = markdown(results, command, tuple(args.included))
     print(text, end="")
     try:
         if args.json:

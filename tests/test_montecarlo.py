@@ -147,6 +147,39 @@ def test_the_command_fills_its_markers_and_refuses_a_file_without_them(tmp_path,
     assert "thrust+9" in capsys.readouterr().err
 
 
+def test_include_puts_an_earlier_runs_columns_beside_and_refuses_another_experiment(tmp_path, capsys):
+    first = tmp_path / "guide.json"
+    only = ["--only", "nominal", "--only", "cg_offset_m+3"]
+    assert mc.main(["--policy", "guide", "--episodes", "3", *only, "--no-progress", "--json", str(first)]) == 0
+    capsys.readouterr()
+    doc = tmp_path / "t.md"
+    assert mc.main(["--policy", "baseline", "--episodes", "3", *only, "--no-progress", "--include", str(first),
+                    "--out", str(doc)]) == 0
+    text = doc.read_text()
+    head = next(line for line in text.splitlines() if line.startswith("| row |"))
+    assert head.index("`baseline`") < head.index("`guide`")               # this run's columns first
+    inc = json.loads(first.read_text())
+    want = inc["rows"][1]["controllers"]["guide"]["success_rate"]
+    row = next(line for line in text.splitlines() if line.startswith("| centre of mass"))
+    assert row.split("|")[4].strip().startswith(f"{want:.3f}") and inc["command"] in text
+    capsys.readouterr()
+    for argv, needle in ((["--episodes", "4"], "episodes"), (["--seed", "1"], "seed"),
+                         (["--policy", "guide"], "already a column"),
+                         (["--only", "thrust_rel+3"], "thrust_rel+3")):
+        base = ["--episodes", "3", "--no-progress", "--include", str(first), *only]
+        if "--only" in argv:
+            base = ["--episodes", "3", "--no-progress", "--include", str(first)]
+        assert mc.main(base + argv) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and needle in err and "--include" in err, err
+    changed = dict(inc, rows=[dict(r, dispersion={**r["dispersion"], "cg_offset_m": 0.2}) for r in inc["rows"]])
+    (tmp_path / "changed.json").write_text(json.dumps(changed))
+    assert mc.main(["--episodes", "3", *only, "--include", str(tmp_path / "changed.json")]) == 2
+    assert "other dispersion settings" in capsys.readouterr().err
+    assert mc.main(["--episodes", "3"]) == 2
+    assert "--policy" in capsys.readouterr().err
+
+
 def _episode_bits(cfg: PlantConfig, ids, seed: int = 7, steps: int = 25) -> np.ndarray:
     core = RocketCore(cfg, len(ids))
     core.reset(seed, np.asarray(ids))
