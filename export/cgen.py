@@ -45,10 +45,10 @@ class StepInfo:
     def from_spec(cls, spec) -> "StepInfo":
         """The step function a policy file's PolicySpec describes: its action mode, input features, control
         period and nominal plant."""
-        from train.controller import _control_period_s
+        from train.policy import control_period_s
         am = spec.action_mode
         return cls(am.incremental, am.k, am.reset_action, am.handover, features=spec.features,
-                   dt_s=_control_period_s(spec), plant_config=spec.plant_config)
+                   dt_s=control_period_s(spec.plant_config), plant_config=spec.plant_config)
 
 
 @dataclass(frozen=True)
@@ -193,10 +193,9 @@ def _feature_context(step: StepInfo) -> dict[str, Any]:
 
 def _guide_state_context(step: StepInfo) -> dict[str, Any]:
     """guide_state's float32 constants and tables as C literals (train/features.py guide_state_model)."""
-    from sim.config import PlantConfig
     from train import features as F
-    plant = PlantConfig.from_dict(step.plant_config) if step.plant_config else None
-    m = F.guide_state_model(plant, step.dt_s)
+    from train.policy import nominal_plant
+    m = F.guide_state_model(nominal_plant(step.plant_config), step.dt_s)
     lit = lambda v: ta.c_literal(float(v))              # noqa: E731
     out: dict[str, Any] = {}
     for f in dataclasses.fields(m):

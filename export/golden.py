@@ -125,10 +125,11 @@ class Controller:
     @classmethod
     def from_spec(cls, graph: Graph, spec, n: int) -> "Controller":
         """The golden of the step function a policy file's PolicySpec describes, for n controllers."""
-        from train.controller import _control_period_s, _nominal_plant
+        from train.policy import control_period_s, nominal_plant
         am = spec.action_mode
         return cls(graph, am.incremental, am.k, np.array(am.reset_action), n, handover_mode=am.handover,
-                   features=spec.features, dt_s=_control_period_s(spec), plant=_nominal_plant(spec))
+                   features=spec.features, dt_s=control_period_s(spec.plant_config),
+                   plant=nominal_plant(spec.plant_config))
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         if mask is None:

@@ -70,14 +70,13 @@ def test_absolute_mode_step_clips_to_unit_range(tmp_path: Path) -> None:
     pol = P.untrained(spec, 3)
     pol = P.Policy(spec, pol.weights[:-1] + (pol.weights[-1] * 40,), pol.biases, pol.obs_mean, pol.obs_std)
     g = G.read_model(onnx_export.to_onnx(pol, dynamo=False))
-    am = spec.action_mode
-    lib = host_lib(g, tmp_path, step=cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover))
+    lib = host_lib(g, tmp_path, step=cgen.StepInfo.from_spec(spec))
     n = 500
     obs = (pol.obs_mean.numpy() + pol.obs_std.numpy() * np.random.default_rng(0).normal(size=(n, 13))).astype(np.float32)
     states = lib.new_states(n)
     lib.reset(states, np.ones(n, bool))
     cmd, rc = lib.step(states, obs, np.ones(n, bool))
-    ref = golden.Controller(g, am.incremental, am.k, np.array(am.reset_action), n)
+    ref = golden.Controller.from_spec(g, spec, n)
     gcmd, grc = ref.step(obs)
     raw, _ = golden.forward(g, obs)
     assert (rc == 0).all() and (grc == 0).all()
@@ -94,14 +93,14 @@ def test_handover_matches_golden(handover: str, tmp_path: Path) -> None:
     spec = P.PolicySpec(hidden=(8,), action_mode=P.ActionMode(handover=handover), seed=1)
     g = G.read_model(onnx_export.to_onnx(P.untrained(spec, 1), dynamo=False))
     am = spec.action_mode
-    lib = host_lib(g, tmp_path, step=cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover))
+    lib = host_lib(g, tmp_path, step=cgen.StepInfo.from_spec(spec))
     guide = np.array([[0.1, -0.7, 0.0, 0.9], [1.5, -3.0, -0.0, 1.0], [np.nan, 0.2, -0.3, 0.4],
                       [0.5, np.inf, -np.inf, np.nan], [-1.0, 1e-40, 0.999999, -1.0000001]], np.float32)
     n = len(guide)
     states = lib.new_states(n)
     lib.reset(states, np.ones(n, bool))
     rc = lib.handover(states, guide)
-    ref = golden.Controller(g, am.incremental, am.k, np.array(am.reset_action), n, handover_mode=handover)
+    ref = golden.Controller.from_spec(g, spec, n)
     grc = ref.handover(guide)
     assert rc.tolist() == grc.tolist() == [0, 0, 1, 1, 0]
     got = lib.applied(states, n)
@@ -122,7 +121,7 @@ def test_invalid_state_is_reset_and_matches_golden(mode: str, tmp_path: Path) ->
     pol = P.untrained(spec, 2)
     g = G.read_model(onnx_export.to_onnx(pol, dynamo=False))
     am = spec.action_mode
-    lib = host_lib(g, tmp_path, step=cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover))
+    lib = host_lib(g, tmp_path, step=cgen.StepInfo.from_spec(spec))
     rng = np.random.default_rng(5)
     applied = np.concatenate([
         np.array([[np.nan, 0, 0, 0], [0, np.inf, 0, 0], [0, 0, -np.inf, 0], [0, 0, 0, 1.0000001],
@@ -140,7 +139,7 @@ def test_invalid_state_is_reset_and_matches_golden(mode: str, tmp_path: Path) ->
     obs[0, 3] = np.nan          # bad state and bad observation: the state is checked first
     obs[7, 3] = np.inf          # good state, bad observation: the command is held
     cmd, rc = lib.step(states, obs, np.ones(n, bool))
-    ref = golden.Controller(g, am.incremental, am.k, np.array(am.reset_action), n)
+    ref = golden.Controller.from_spec(g, spec, n)
     ref.applied = applied.copy()
     gcmd, grc = ref.step(obs)
     reset = np.array(am.reset_action, np.float32)

@@ -21,11 +21,6 @@ from . import policy as pf
 from .features import FeatureState
 
 
-def _control_period_s(spec: pf.PolicySpec) -> float:
-    """The control period the policy was made for (its plant configuration; 0.1 s if it records none)."""
-    return float(spec.plant_config.get("timing", {}).get("control_period_s", 0.1))
-
-
 # torch's CPU matmul picks other kernels for very small batches, and their rounding differs in the last
 # bit (measured here: batches of 1-10 rows differ from the same rows inside a larger batch, 11 and more
 # agree). The forward is therefore always run on at least MIN_ROWS rows, padded with zeros, so that an
@@ -82,8 +77,8 @@ class PolicyController:
         self.k = float(am.k)
         self.reset_action = np.asarray(am.reset_action, dtype=np.float64)
         self.applied = np.tile(self.reset_action, (num_envs, 1))
-        self.features = FeatureState(policy.spec.features, num_envs, _control_period_s(policy.spec),
-                                     plant=_nominal_plant(policy.spec) if 'guide_state' in policy.spec.features else None)
+        self.features = FeatureState(policy.spec.features, num_envs, pf.control_period_s(policy.spec.plant_config),
+                                     plant=pf.nominal_plant(policy.spec.plant_config) if 'guide_state' in policy.spec.features else None)
         self.guide = residual_guide(policy.spec, num_envs) if am.residual else None
         self.correction = np.zeros((num_envs, 4)) if am.correction_state else None   # residual_incremental
 
@@ -153,19 +148,13 @@ class PolicyController:
         return cmd
 
 
-def _nominal_plant(spec: pf.PolicySpec):
-    """The plant the policy file records (the controller's model of it), or the default plant."""
-    from sim.config import PlantConfig
-    return PlantConfig.from_dict(spec.plant_config) if spec.plant_config else PlantConfig()
-
-
 def residual_guide(spec: pf.PolicySpec, n: int, plant=None):
     """The classical controller inside a residual policy's step function, for n environments, with the
     gains the file records; `plant` (a PlantConfig) in place of the file's plant (the trainer's)."""
     from sim.guide import BrakingGuide
     if spec.action_mode.guide != "braking":
         raise ValueError(f"action_mode.guide: unknown residual guide {spec.action_mode.guide!r}")
-    return BrakingGuide(plant if plant is not None else _nominal_plant(spec), n, gains=spec.action_mode.gains())
+    return BrakingGuide(plant if plant is not None else pf.nominal_plant(spec.plant_config), n, gains=spec.action_mode.gains())
 
 
 def policy_factory(path: str, plant_config: dict | None = None):

@@ -360,6 +360,18 @@ def same_plant_config(a: dict[str, Any], b: dict[str, Any]) -> bool:
         return False
 
 
+def nominal_plant(plant_config: dict[str, Any] | None):
+    """The PlantConfig a policy file records (the step function's model of its plant: guide_state's
+    constants, a residual guide's plant), or the default plant when it records none."""
+    from sim.config import PlantConfig
+    return PlantConfig.from_dict(plant_config) if plant_config else PlantConfig()
+
+
+def control_period_s(plant_config: dict[str, Any] | None) -> float:
+    """The control period a policy file was made for (its plant configuration; 0.1 s if it records none)."""
+    return float((plant_config or {}).get("timing", {}).get("control_period_s", 0.1))
+
+
 def load(path: str | os.PathLike[str], plant_config: dict[str, Any] | None = None) -> Policy:
     """Load and validate; refuse anything wrong with a PolicyFileError naming the file and the problem.
 
