@@ -540,6 +540,15 @@ class RocketCore:
         self.p.wind_x_mps[idx] = speed_mps * np.cos(h)
         self.p.wind_z_mps[idx] = speed_mps * np.sin(h)
 
+    def set_horizontal_offset(self, env_indices: np.ndarray, x_m: np.ndarray, z_m: np.ndarray) -> None:
+        """Move environments env_indices, just reset, horizontally so that their base is at (x, z) metres
+        from the pad, everything else of their state kept (a training curriculum's re-draw of the initial
+        offset; the plant's own draw is Table I's)."""
+        idx = np.asarray(env_indices, dtype=np.int64)
+        self.Y[0, idx] += x_m - self._obs[idx, 0]
+        self.Y[2, idx] += z_m - self._obs[idx, 2]
+        self._obs[idx] = self._observe(self.Y[:, idx], self.axial_load[idx], self.mdot[idx], idx)
+
     # ----------------------------------------------------------------------------------- internals
     def _cg_height(self, mass: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
         """CoM height above the base (m) of environments `rows` (index or mask; None: all), its

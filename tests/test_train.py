@@ -856,6 +856,65 @@ def test_high_wind_share_redraws_the_training_wind_and_only_that():
         preset("ppo-rajs", high_wind_min_mps=-1.0)
 
 
+def test_far_start_share_redraws_the_initial_offset_outside_the_radius_and_only_that():
+    from train.curriculum import farthest_start_m
+    radius = lambda core: np.hypot(core.observation()[:, 0], core.observation()[:, 2])
+    tr = Trainer(tiny("ppo-rajs", fleet_envs=400, far_start_share=1.0, far_start_min_m=500.0))
+    base = Trainer(tiny("ppo-rajs", fleet_envs=400))
+    for t in (tr, base):                                       # fresh guide-fleet flights, not yet flown
+        t.fleet.start(np.arange(400), 1.0)
+    core, ref = tr.fleet.core, base.fleet.core
+    assert (radius(core) >= 500.0).all() and (radius(ref) < 500.0).mean() > 0.5
+    box = core.config.initial
+    obs = core.observation()
+    assert (np.abs(obs[:, 0] - box.x_m[0]) <= box.x_m[1] + 1e-9).all()
+    assert (np.abs(obs[:, 2] - box.z_m[0]) <= box.z_m[1] + 1e-9).all()
+    # everything but the horizontal offset is the plant's own draw
+    keep = [1, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12]
+    assert np.allclose(obs[:, keep], ref.observation()[:, keep], rtol=0, atol=1e-9)
+    assert np.array_equal(core.wind_mps, ref.wind_mps) and np.array_equal(core.Y[13], ref.Y[13])
+    # without a guide fleet: the PPO core's own fresh flights
+    solo = Trainer(tiny("ppo", far_start_share=1.0, far_start_min_m=500.0))
+    assert (radius(solo.core) >= 500.0).all()
+    # share 0 (the default) draws nothing: a run without it is the run it was
+    a = Trainer(tiny("ppo-rajs", far_start_share=0.0))
+    b = Trainer(tiny("ppo-rajs"))
+    assert np.array_equal(a.iterate()["losses/policy_loss"], b.iterate()["losses/policy_loss"])
+    # a half share re-draws about half; the same seed, the same draws
+    half, plain, again = (Trainer(tiny("ppo-rajs", fleet_envs=4000, **kw)) for kw in (
+        {"far_start_share": 0.5, "far_start_min_m": 600.0}, {}, {"far_start_share": 0.5, "far_start_min_m": 600.0}))
+    for t in (half, plain, again):
+        t.fleet.start(np.arange(4000), 1.0)
+    far = lambda c: (radius(c) >= 600.0).mean()
+    assert abs(far(half.fleet.core) - (0.5 + 0.5 * far(plain.fleet.core))) < 0.03
+    assert np.array_equal(again.fleet.core.Y, half.fleet.core.Y)
+    assert farthest_start_m(core.config) == pytest.approx(np.hypot(550.0, 500.0))
+    for kw, needle in (({"far_start_share": 1.5}, "far_start_share"),
+                       ({"far_start_share": 0.5, "far_start_min_m": 800.0}, "far_start_min_m")):
+        with pytest.raises(TrainConfigError, match=needle):
+            preset("ppo-rajs", **kw)
+
+
+def test_moving_a_start_sideways_moves_its_whole_flight_sideways():
+    """RocketCore.set_horizontal_offset: the base is where it was put, and under a fixed command (windless:
+    the plant is the same everywhere horizontally) the flight is the original's, translated."""
+    from sim.config import PlantConfig
+    from sim.core import RocketCore
+    cfg = PlantConfig().replace(wind={"enabled": False})
+    a, b = RocketCore(cfg, 5), RocketCore(cfg, 5)
+    a.reset(4), b.reset(4)
+    x0, z0 = a.observation()[:, 0].copy(), a.observation()[:, 2].copy()
+    to_x, to_z = np.linspace(-400, 500, 5), np.linspace(450, -300, 5)
+    b.set_horizontal_offset(np.arange(5), to_x, to_z)
+    assert np.allclose(b.observation()[:, 0], to_x, atol=1e-9) and np.allclose(b.observation()[:, 2], to_z, atol=1e-9)
+    cmd = np.tile([0.5, 0.2, -0.3, 0.1], (5, 1))
+    for _ in range(20):
+        a.step(cmd), b.step(cmd)
+    oa, ob = a.observation(), b.observation()
+    assert np.allclose(ob[:, 0] - oa[:, 0], to_x - x0, atol=1e-6) and np.allclose(ob[:, 2] - oa[:, 2], to_z - z0, atol=1e-6)
+    assert np.allclose(np.delete(ob, [0, 2], axis=1), np.delete(oa, [0, 2], axis=1), atol=1e-6)
+
+
 def test_every_checkpoint_keeps_its_policy(tmp_path):
     out = tmp_path / "run"
     assert train_main(["--preset", "ppo", "--steps", "64", "--out", str(out), "--no-progress",

@@ -212,6 +212,13 @@ class CurriculumConfig:
     Evaluation keeps the plant's U(min, max). 0: off (the plant's draw for every episode)."""
     high_wind_min_mps: float = _f(10.0, "curriculum", "fork")
     """Lower bound of the re-drawn wind speed of high_wind_share's episodes."""
+    far_start_share: float = _f(0.0, "curriculum", "fork")
+    """Share of the training episodes whose initial horizontal offset (x, z) is re-drawn uniformly over the
+    part of Table I's box at least far_start_min_m from the pad (the rest of the initial state kept): more
+    practice at the far starts, where one engine's lateral authority runs out. Evaluation keeps Table I's
+    draw. 0: off."""
+    far_start_min_m: float = _f(400.0, "curriculum", "fork")
+    """Smallest horizontal distance from the pad of far_start_share's re-drawn starts."""
     plant: dict = dataclasses.field(default_factory=dict, metadata={"section": "curriculum", "change": "fork"})
     """Changes to the training environments' plant (and the guide's), by sim.config.PlantConfig section, e.g.
     {"dispersion": {"thrust_rel": 0.02, "latency_max_s": 0.05}, "wind": {"speed_max_mps": 20.0}}: domain
@@ -397,6 +404,8 @@ class TrainConfig:
             bad("high_wind_share", f"must lie in [0, 1], got {f.high_wind_share}")
         if not f.high_wind_min_mps >= 0:
             bad("high_wind_min_mps", f"must be >= 0, got {f.high_wind_min_mps}")
+        if not 0 <= f.far_start_share <= 1:
+            bad("far_start_share", f"must lie in [0, 1], got {f.far_start_share}")
         if not 0 <= f.full_flight_share < 1:
             bad("full_flight_share", f"must lie in [0, 1), got {f.full_flight_share}")
         if f.full_flight_share > 0 and f.handover != "time_to_go":
@@ -447,9 +456,15 @@ class TrainConfig:
         if not isinstance(f.plant, dict):
             bad("plant", f"must be a table of plant sections, got {f.plant!r}")
         try:
-            self.training_plant()
+            plant = self.training_plant()
         except (ConfigError, TypeError) as e:
             bad("plant", str(e))
+        if f.far_start_share > 0:
+            from .curriculum import farthest_start_m
+            far = farthest_start_m(plant)
+            if not 0 <= f.far_start_min_m < far:
+                bad("far_start_min_m", f"must lie in [0, {far:.1f}) m (the farthest corner of Table I's "
+                                       f"initial box), got {f.far_start_min_m}")
         from .features import FeatureError, check
         try:
             check(f.features)

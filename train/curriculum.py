@@ -99,6 +99,41 @@ def redraw_wind(core: RocketCore, idx: np.ndarray, cfg: TrainConfig, plant: Plan
     core.set_wind_speed(pick, rng.uniform(lo, w.speed_max_mps, pick.size))
 
 
+def farthest_start_m(plant: PlantConfig) -> float:
+    """The largest horizontal distance from the pad of a start in Table I's box (its farthest corner)."""
+    (xc, xh), (zc, zh) = plant.initial.x_m, plant.initial.z_m
+    return float(np.hypot(abs(xc) + abs(xh), abs(zc) + abs(zh)))
+
+
+def redraw_start(core: RocketCore, idx: np.ndarray, cfg: TrainConfig, plant: PlantConfig,
+                 rng: np.random.Generator) -> None:
+    """far_start_share: re-draw the initial horizontal offset of that share of the episodes just reset in
+    idx, uniformly over Table I's box outside far_start_min_m of the pad (by rejection: the box's own
+    uniform draw, kept where far enough), the rest of their state kept; draws nothing when the share is 0."""
+    c = cfg.curriculum
+    if c.far_start_share <= 0 or idx.size == 0:
+        return
+    pick = idx[rng.uniform(0.0, 1.0, idx.size) < c.far_start_share]
+    (xc, xh), (zc, zh) = plant.initial.x_m, plant.initial.z_m
+    x, z = np.empty(pick.size), np.empty(pick.size)
+    todo = np.arange(pick.size)
+    while todo.size:
+        tx = xc + xh * rng.uniform(-1.0, 1.0, todo.size)
+        tz = zc + zh * rng.uniform(-1.0, 1.0, todo.size)
+        ok = np.hypot(tx, tz) >= c.far_start_min_m
+        x[todo[ok]], z[todo[ok]] = tx[ok], tz[ok]
+        todo = todo[~ok]
+    core.set_horizontal_offset(pick, x, z)
+
+
+def curriculum_draws(core: RocketCore, idx: np.ndarray, cfg: TrainConfig, plant: PlantConfig,
+                     rng: np.random.Generator) -> None:
+    """The training curriculum's re-draws of the episodes just reset in idx: the wind (high_wind_share),
+    then the initial offset (far_start_share). Each draws nothing when its share is 0."""
+    redraw_wind(core, idx, cfg, plant, rng)
+    redraw_start(core, idx, cfg, plant, rng)
+
+
 def guide_targets(command: np.ndarray, applied: np.ndarray, incremental: bool, k: float) -> np.ndarray:
     """The network outputs that reproduce the guide's commands: clip((g − a)/k, −1, 1) for an incremental
     policy whose command state is a, clip(g, −1, 1) for an absolute one."""
@@ -185,7 +220,7 @@ class GuideFleet:
         ids = np.arange(self.next_episode, self.next_episode + idx.size)
         self.next_episode += idx.size
         self.core.reset(self.seed, ids, env_indices=idx)
-        redraw_wind(self.core, idx, cfg, self.plant, self.rng)
+        curriculum_draws(self.core, idx, cfg, self.plant, self.rng)
         m = idx.size * self.k
         if cfg.curriculum.handover == "time_to_go":
             self.taus[idx] = sample_handover_tau(self.rng, m, beta, cfg).reshape(idx.size, self.k)

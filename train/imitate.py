@@ -42,7 +42,7 @@ from sim.core import RocketCore
 
 from . import checkpoint as ckpt
 from . import policy as pf
-from .curriculum import guide_targets, make_guide, redraw_wind
+from .curriculum import curriculum_draws, guide_targets, make_guide
 from .features import FeatureState, policy_input
 from .ppo import Trainer, imitation_loss
 
@@ -133,7 +133,7 @@ def collect(tr: Trainer, n: int, first_id: int, guide_share: float, rng: np.rand
     incremental, k = tr.incremental, cfg.network.action_k
     core = RocketCore(plant, n)
     core.reset(tr.plant_seed, np.arange(first_id, first_id + n))
-    redraw_wind(core, np.arange(n), cfg, plant, rng)
+    curriculum_draws(core, np.arange(n), cfg, plant, rng)
     guide = make_guide(cfg, plant, tr.guide_file, n)
     guide.reset(None)
     feats = FeatureState(cfg.network.features, n, plant.timing.control_period_s, plant)

@@ -48,7 +48,7 @@ from . import policy as pf
 from .config import TrainConfig
 from .controller import residual_guide
 from .features import FeatureState, policy_input
-from .curriculum import (GUIDE_KEY, NOT_YET, GuideFleet, anneal_beta, handover_window_s, make_guide, redraw_wind,
+from .curriculum import (GUIDE_KEY, NOT_YET, GuideFleet, anneal_beta, curriculum_draws, handover_window_s, make_guide,
                          sample_guide_steps, sample_handover_tau)
 
 # Training episodes draw their initial states from this plant seed offset + the run seed, so that the
@@ -353,7 +353,7 @@ class Trainer:
         self.plant_seed = TRAIN_SEED_OFFSET + cfg.seed
         self.core = RocketCore(self.plant, n)
         self.core.reset(self.plant_seed, np.arange(n))
-        redraw_wind(self.core, np.arange(n), cfg, self.plant, self.rng)
+        curriculum_draws(self.core, np.arange(n), cfg, self.plant, self.rng)
         # Episode ids of the training core's own fresh episodes live above the guide fleet's.
         self.next_episode = 2**40 + n
         # The policy's input features (train/features.py), reset when the policy takes over an episode.
@@ -577,7 +577,7 @@ class Trainer:
         ids = np.arange(self.next_episode, self.next_episode + idx.size)
         self.next_episode += idx.size
         self.core.reset(self.plant_seed, ids, env_indices=idx)
-        redraw_wind(self.core, idx, self.cfg, self.plant, self.rng)
+        curriculum_draws(self.core, idx, self.cfg, self.plant, self.rng)
 
     def _start_episodes(self, idx: np.ndarray) -> None:
         """Draw the guide horizon (or the time-to-go handover τ) of the episodes starting in idx."""
