@@ -127,7 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _check(args: argparse.Namespace) -> list[Row]:
+def _check(args: argparse.Namespace) -> tuple[list[Row], list[dict]]:
+    """The rows to fly and the earlier runs --include names, every argument checked before any flight."""
     if args.episodes < 1:
         raise ValueError(f"--episodes: must be >= 1, got {args.episodes}")
     if args.seed < 0:
@@ -158,14 +159,14 @@ def _check(args: argparse.Namespace) -> list[Row]:
         table = [r for r in table if r.name in args.only]
     for name in args.policy:
         resolve_once(name, PlantConfig())           # names nothing: a one-line error before any flight
-    args.included = [_included(path, args, table) for path in args.include]
+    included = [_included(path, args, table) for path in args.include]
     seen = list(args.policy)
-    for path, inc in zip(args.include, args.included):
+    for path, inc in zip(args.include, included):
         dup = [p for p in inc["policies"] if p in seen]
         if dup:
             raise ValueError(f"--include: {path}: controller {dup[0]!r} is already a column")
         seen += inc["policies"]
-    return table
+    return table, included
 
 
 def _included(path: str, args: argparse.Namespace, table: list[Row]) -> dict:
@@ -230,7 +231,7 @@ def _write(path: str, text: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        table = _check(args)
+        table, included = _check(args)
     except (ValueError, ConfigError) as e:
         print(f"montecarlo: error: {e}", file=sys.stderr)
         return 2
@@ -256,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
         out_rows.append(entry)
     results = {"policies": args.policy, "episodes": args.episodes, "seed": args.seed,
                "wall_s": time.perf_counter() - t0, "command": command, "rows": out_rows}
-    text = markdown(results, command, tuple(args.included))
+    text = markdown(results, command, tuple(included))
     print(text, end="")
     try:
         if args.json:

@@ -171,6 +171,27 @@ def test_controller_inference_is_the_module_function(activation: str) -> None:
     assert got.abs().max().item() <= spec.action_clip
 
 
+def test_controller_inference_tanh_is_tanh_of_the_same_preactivation() -> None:
+    """The forward's folded tanh layers (σ of the doubled weights, then −1 + 2·s) give bit for bit what
+    _tanh_ gives on each layer's own pre-activation: the fold changes the work, not a single rounding."""
+    from train.controller import _tanh_, infer
+    spec = P.PolicySpec(hidden=(256, 256), activation="tanh")
+    module = P.untrained(spec, seed=7).module().eval()
+    with torch.no_grad():                                   # trained-like scales: weights far from init
+        for lin in module.layers:
+            lin.weight.mul_(3.0)
+            lin.bias.normal_(0.0, 0.5, generator=torch.Generator().manual_seed(4))
+    x = torch.randn(1500, spec.obs_dim, generator=torch.Generator().manual_seed(3)) * 200.0
+    with torch.inference_mode():
+        h = (x - module.obs_mean).div_(module.obs_std).clamp_(-module.obs_clip, module.obs_clip)
+        for i, lin in enumerate(module.layers):
+            h = torch.nn.functional.linear(h, lin.weight, lin.bias)
+            if i < len(module.layers) - 1:
+                h = _tanh_(h)
+        ref = h.clamp(-module.action_clip, module.action_clip)
+        assert torch.equal(infer(module, x), ref)
+
+
 def test_controller_inference_rows_do_not_depend_on_their_batch() -> None:
     """A row's action is bit for bit the same whatever batch (and so whichever chunks) it is computed in:
     an episode's commands must not depend on how many episodes share its batch."""

@@ -21,7 +21,8 @@ from train.cli import main as train_main
 ROOT = Path(__file__).resolve().parents[1]
 RECIPES = ("ppo-rajs-braking-copy.toml", "ppo-rajs-braking-copy-robust.toml", "ppo-rajs-braking-copy-ppo.toml",
            "ppo-rajs-braking-copy-ppo-60m.toml", "ppo-rajs-braking-copy-ppo-robust.toml",
-           "ppo-rajs-braking-copy-ppo-60m-margins.toml", "ppo-rajs-braking-copy-ppo-60m-far.toml")
+           "ppo-rajs-braking-copy-ppo-60m-margins.toml", "ppo-rajs-braking-copy-ppo-60m-far.toml",
+           "ppo-rajs-braking-copy-ppo-60m-smooth.toml")
 
 # (section, key) -> the value a smoke run uses; a key the recipe leaves out keeps the preset's value unless
 # the section is listed in ADD (sizes that must shrink even where the recipe does not set them).
@@ -60,8 +61,10 @@ def shrunk(recipe: Path) -> str:
         tables = {k: dict(v) for k, v in stage.items() if isinstance(v, dict)}
         for k, v in stage.items():
             if not isinstance(v, dict):
-                lines.append(f"{k} = {_toml_value(SHRINK.get((None, k), v))}")
-        if stage["kind"] in ("train", "imitate"):
+                # a fork continues its source's run: twice the source's smoke steps
+                small = 2 * SHRINK[(None, k)] if k == "steps" and "fork" in stage else SHRINK.get((None, k), v)
+                lines.append(f"{k} = {_toml_value(small)}")
+        if stage["kind"] in ("train", "imitate") and "fork" not in stage:    # a fork keeps its source's sizes
             for section, values in ADD.items():
                 if section == "ppo" and stage["kind"] == "imitate" and "ppo" not in tables:
                     tables["ppo"] = {"num_envs": 16}

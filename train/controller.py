@@ -50,15 +50,21 @@ def infer(module: pf.PolicyModule, x: torch.Tensor) -> torch.Tensor:
     bounds = list(range(0, n, CHUNK_ROWS)) + [n]
     if len(bounds) > 2 and bounds[-1] - bounds[-2] < MIN_ROWS:     # fold a short last chunk into the one before
         del bounds[-2]
-    act = _tanh_ if module.activation == "tanh" else module.activate
     last = len(module.layers) - 1
+    tanh = module.activation == "tanh"
+    # For a tanh layer, 2·σ(2·(Wh + b)) − 1 as σ((2W)h + 2b), then −1 + 2·s in one pass: scaling by 2 is
+    # exact in binary floating point, so this is _tanh_ of the same pre-activation bit for bit, in two
+    # passes over the activations instead of four (tests/test_policy.py).
+    layers = [(lin.weight * 2.0, lin.bias * 2.0) if tanh and i < last else (lin.weight, lin.bias)
+              for i, lin in enumerate(module.layers)]
+    minus_one = torch.tensor(-1.0)
     out = torch.empty((n, module.layers[-1].out_features), dtype=torch.float32)
     for a, b in zip(bounds[:-1], bounds[1:]):
         h = (x[a:b] - module.obs_mean).div_(module.obs_std).clamp_(-module.obs_clip, module.obs_clip)
-        for i, lin in enumerate(module.layers):
-            h = torch.nn.functional.linear(h, lin.weight, lin.bias)
+        for i, (weight, bias) in enumerate(layers):
+            h = torch.nn.functional.linear(h, weight, bias)
             if i < last:
-                h = act(h)
+                h = torch.add(minus_one, h.sigmoid_(), alpha=2.0, out=h) if tanh else module.activate(h)
         torch.clamp(h, -module.action_clip, module.action_clip, out=out[a:b])
     return out
 
