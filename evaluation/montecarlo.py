@@ -159,6 +159,8 @@ def _check(args: argparse.Namespace) -> tuple[list[Row], list[dict]]:
         table = [r for r in table if r.name in args.only]
     for name in args.policy:
         resolve_once(name, PlantConfig())           # names nothing: a one-line error before any flight
+    if args.json is not None and any(os.path.realpath(args.json) == os.path.realpath(p) for p in args.include):
+        raise ValueError(f"--json: {args.json} is also an --include: it would be overwritten")
     included = [_included(path, args, table) for path in args.include]
     seen = list(args.policy)
     for path, inc in zip(args.include, included):
@@ -185,13 +187,23 @@ def _included(path: str, args: argparse.Namespace, table: list[Row]) -> dict:
     for key, want in (("episodes", args.episodes), ("seed", args.seed)):
         if inc[key] != want:
             raise ValueError(f"--include: {path} has {key} {inc[key]}, this run {want}")
-    by_name = {r["name"]: r for r in inc["rows"]}
+    if not isinstance(inc["policies"], list) or not isinstance(inc["rows"], list):
+        raise ValueError(f"--include: {path}: 'policies' and 'rows' must be lists")
+    by_name = {}
+    for r in inc["rows"]:
+        if not isinstance(r, dict) or not {"name", "dispersion", "controllers"} <= r.keys():
+            raise ValueError(f"--include: {path}: a row without name, dispersion and controllers")
+        by_name[r["name"]] = r
     for row in table:
         got = by_name.get(row.name)
         if got is None:
             raise ValueError(f"--include: {path} has no row {row.name!r}")
         if got["dispersion"] != row.config.to_dict()["dispersion"]:
             raise ValueError(f"--include: {path}: row {row.name!r} was flown with other dispersion settings")
+        for p in inc["policies"]:                 # every cell the table will print, before any flight
+            cell = got["controllers"].get(p) if isinstance(got["controllers"], dict) else None
+            if not isinstance(cell, dict) or not {"success_rate", "success_rate_ci95", "fails_most"} <= cell.keys():
+                raise ValueError(f"--include: {path}: row {row.name!r} has no statistics for {p!r}")
     return inc
 
 
@@ -258,6 +270,16 @@ def main(argv: list[str] | None = None) -> int:
     results = {"policies": args.policy, "episodes": args.episodes, "seed": args.seed,
                "wall_s": time.perf_counter() - t0, "command": command, "rows": out_rows}
     text = markdown(results, command, tuple(included))
+    if included:      # the JSON holds every column of the table; "included" says which run measured which
+        merged = json.loads(json.dumps(results))
+        for inc in included:
+            by_name = {r["name"]: r for r in inc["rows"]}
+            for r in merged["rows"]:
+                r["controllers"].update({p: by_name[r["name"]]["controllers"][p] for p in inc["policies"]})
+            merged["policies"] = merged["policies"] + inc["policies"]
+        merged["included"] = [{"command": inc["command"], "wall_s": inc.get("wall_s"), "policies": inc["policies"]}
+                              for inc in included]
+        results = merged
     print(text, end="")
     try:
         if args.json:

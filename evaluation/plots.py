@@ -37,7 +37,7 @@ from sim.evaluate import PolicyFactory, fly_closing
 from .trajectories import plot as plot_trajectories
 from .trajectories import record
 from sim.stats import EvalStats, bin_label, wilson_interval
-from sim.terminal import ACTION_NAMES, CONSTRAINED_NAMES, targets_and_ranges
+from sim.terminal import ACTION_NAMES, CONSTRAINED_NAMES, Reason, targets_and_ranges
 
 UNITS = {"x": "m", "z": "m", "vx": "m/s", "vy": "m/s", "vz": "m/s", "pitch": "deg", "yaw": "deg",
          "pitch_rate": "deg/s", "yaw_rate": "deg/s"}
@@ -245,7 +245,7 @@ def flight_summary(res: dict, config: PlantConfig) -> dict:
     out: dict = {"episodes": n, "landings": int(landed.sum()), "wind_bands": band_ellipses(res, config),
                  "touchdown_radius_m": {"median": q(r, 50), "p99": q(r, 99)},
                  "propellant_t": {"used_median": q(used[landed], 50), "left_median": q(left[landed], 50),
-                                  "fuel_exhausted": int((res["reason"] == 2).sum())}}
+                                  "fuel_exhausted": int((res["reason"] == Reason.FUEL_EXHAUSTION).sum())}}
     series = res.get("series") or {}
     with np.errstate(all="ignore"):
         for key, scale, name in (("thrust_tilt_deg", 1.0, "max_thrust_tilt_deg"),
@@ -279,7 +279,7 @@ def propellant(res: dict, config: PlantConfig, title: str, path: str) -> None:
     for name, val in MARGIN_STUDY_T.items():
         axes[1].axvline(val, color="k", ls="--" if name == "median" else ":",
                         label=f"minimum-fuel plans, {name} margin {val:g} t")
-    fuel = int((res["reason"] == 2).sum())
+    fuel = int((res["reason"] == Reason.FUEL_EXHAUSTION).sum())
     axes[0].set_title(f"median used {np.nanmedian(used[landed]) if landed.any() else float('nan'):.2f} t "
                       f"(landings); fuel exhausted in {fuel} of {used.size}", fontsize=10)
     axes[1].set_title(f"median left {np.nanmedian(left[landed]) if landed.any() else float('nan'):.2f} t "

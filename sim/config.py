@@ -70,6 +70,11 @@ class InitialStateConfig:
     roll_rate_dps: tuple[float, float] = (0.0, 0.1)
     mass_kg: tuple[float, float] = (50000.0, 500.0)
 
+    def farthest_offset_m(self) -> float:
+        """The largest horizontal distance from the pad of a start in the box (its farthest corner), m."""
+        (xc, xh), (zc, zh) = self.x_m, self.z_m
+        return math.hypot(abs(xc) + xh, abs(zc) + zh)
+
     def __post_init__(self) -> None:
         _finite(self, "initial.")
         for f in dataclasses.fields(self):

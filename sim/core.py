@@ -545,6 +545,11 @@ class RocketCore:
         from the pad, everything else of their state kept (a training curriculum's re-draw of the initial
         offset; the plant's own draw is Table I's)."""
         idx = np.asarray(env_indices, dtype=np.int64)
+        x_m, z_m = np.asarray(x_m, dtype=np.float64), np.asarray(z_m, dtype=np.float64)
+        if x_m.shape != idx.shape or z_m.shape != idx.shape:
+            raise ValueError(f"set_horizontal_offset: x_m {x_m.shape} and z_m {z_m.shape} must match env_indices {idx.shape}")
+        if (self.steps[idx] != 0).any():
+            raise ValueError("set_horizontal_offset: env_indices: only environments just reset may be moved")
         self.Y[0, idx] += x_m - self._obs[idx, 0]
         self.Y[2, idx] += z_m - self._obs[idx, 2]
         self._obs[idx] = self._observe(self.Y[:, idx], self.axial_load[idx], self.mdot[idx], idx)

@@ -178,6 +178,21 @@ def test_include_puts_an_earlier_runs_columns_beside_and_refuses_another_experim
     assert "other dispersion settings" in capsys.readouterr().err
     assert mc.main(["--episodes", "3"]) == 2
     assert "--policy" in capsys.readouterr().err
+    # a row missing an included controller's statistics is refused before any flight, naming row and controller
+    holed = dict(inc, rows=[dict(r, controllers={}) if r["name"] == "nominal" else r for r in inc["rows"]])
+    (tmp_path / "holed.json").write_text(json.dumps(holed))
+    assert mc.main(["--policy", "baseline", "--episodes", "3", *only, "--include", str(tmp_path / "holed.json")]) == 2
+    err = capsys.readouterr().err
+    assert "'nominal'" in err and "'guide'" in err and err.count("\n") == 1
+    # --json may not overwrite an --include; a merge run's JSON holds every column of its table
+    assert mc.main(["--episodes", "3", *only, "--include", str(first), "--json", str(first)]) == 2
+    assert "--json" in capsys.readouterr().err and json.loads(first.read_text()) == inc
+    merged = tmp_path / "merged.json"
+    assert mc.main(["--policy", "baseline", "--episodes", "3", *only, "--no-progress", "--include", str(first),
+                    "--json", str(merged)]) == 0
+    m = json.loads(merged.read_text())
+    assert m["policies"] == ["baseline", "guide"] and m["included"][0]["command"] == inc["command"]
+    assert m["rows"][1]["controllers"]["guide"] == inc["rows"][1]["controllers"]["guide"]
 
 
 def _episode_bits(cfg: PlantConfig, ids, seed: int = 7, steps: int = 25) -> np.ndarray:

@@ -1,6 +1,6 @@
 """A smoke run of the from-scratch guide-copy recipes themselves (recipes/ppo-rajs-braking-copy*.toml: the copy,
-its randomized-plant twin, the copy + PPO at 30 M and 60 M steps (the shipped policy's) and on the randomized
-plant) with every size shrunk (plant steps, DAgger rounds and starts, episodes, environments,
+its randomized-plant twin, the copy + PPO at 30 M and 60 M steps (the shipped policy's), on the randomized
+plant, with gimbal gain and latency drawn, with more far starts, and continued with the F2 loss) with every size shrunk (plant steps, DAgger rounds and starts, episodes, environments,
 network width) and everything else as committed (stages, features, normalizer, guide, curriculum, training
 plant, PPO and reward settings), run end to end; the policy exports to C and the C flies as its golden. So the
 recipe a user runs cannot break without the suite seeing it."""
@@ -56,13 +56,17 @@ def shrunk(recipe: Path) -> str:
     """The recipe's TOML with every size shrunk to a smoke run's (SHRINK, ADD); all else unchanged."""
     raw = tomllib.loads(recipe.read_text())
     lines = [f"{k} = {_toml_value(v)}" for k, v in raw.items() if k != "stage"]
+    steps: dict[str, int] = {}                  # each train stage's shrunk total plant steps
     for stage in raw["stage"]:
         lines += ["", "[[stage]]"]
         tables = {k: dict(v) for k, v in stage.items() if isinstance(v, dict)}
         for k, v in stage.items():
             if not isinstance(v, dict):
-                # a fork continues its source's run: twice the source's smoke steps
-                small = 2 * SHRINK[(None, k)] if k == "steps" and "fork" in stage else SHRINK.get((None, k), v)
+                # a fork continues its source's run (its steps count from the run's start): a smoke stage more
+                small = (steps[stage["fork"]] + SHRINK[(None, k)] if k == "steps" and "fork" in stage
+                         else SHRINK.get((None, k), v))
+                if k == "steps":
+                    steps[stage["name"]] = small
                 lines.append(f"{k} = {_toml_value(small)}")
         if stage["kind"] in ("train", "imitate") and "fork" not in stage:    # a fork keeps its source's sizes
             for section, values in ADD.items():

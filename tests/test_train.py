@@ -857,7 +857,7 @@ def test_high_wind_share_redraws_the_training_wind_and_only_that():
 
 
 def test_far_start_share_redraws_the_initial_offset_outside_the_radius_and_only_that():
-    from train.curriculum import farthest_start_m
+    from train.curriculum import redraw_start
     radius = lambda core: np.hypot(core.observation()[:, 0], core.observation()[:, 2])
     tr = Trainer(tiny("ppo-rajs", fleet_envs=400, far_start_share=1.0, far_start_min_m=500.0))
     base = Trainer(tiny("ppo-rajs", fleet_envs=400))
@@ -888,9 +888,21 @@ def test_far_start_share_redraws_the_initial_offset_outside_the_radius_and_only_
     far = lambda c: (radius(c) >= 600.0).mean()
     assert abs(far(half.fleet.core) - (0.5 + 0.5 * far(plain.fleet.core))) < 0.03
     assert np.array_equal(again.fleet.core.Y, half.fleet.core.Y)
-    assert farthest_start_m(core.config) == pytest.approx(np.hypot(550.0, 500.0))
+    assert core.config.initial.farthest_offset_m() == pytest.approx(np.hypot(550.0, 500.0))
+    # share 0 consumes no random numbers and moves nothing
+    zero = Trainer(tiny("ppo-rajs", fleet_envs=64, far_start_share=0.5, far_start_min_m=500.0))
+    cfg0 = tiny("ppo-rajs", fleet_envs=64, far_start_share=0.0, far_start_min_m=500.0)
+    zero.fleet.start(np.arange(64), 1.0)                           # fresh flights, not yet flown
+    c = zero.fleet.core
+    y0, rng = c.Y.copy(), np.random.default_rng(5)
+    state = rng.bit_generator.state
+    redraw_start(c, np.arange(64), cfg0, c.config, rng)
+    assert rng.bit_generator.state == state and np.array_equal(c.Y, y0)
+    redraw_start(c, np.arange(64), zero.cfg, c.config, rng)         # the same call with a share moves some
+    assert rng.bit_generator.state != state and not np.array_equal(c.Y, y0)
     for kw, needle in (({"far_start_share": 1.5}, "far_start_share"),
-                       ({"far_start_share": 0.5, "far_start_min_m": 800.0}, "far_start_min_m")):
+                       ({"far_start_share": 0.5, "far_start_min_m": 800.0}, "far_start_min_m"),
+                       ({"far_start_min_m": -1.0}, "far_start_min_m")):
         with pytest.raises(TrainConfigError, match=needle):
             preset("ppo-rajs", **kw)
 

@@ -215,8 +215,7 @@ class CurriculumConfig:
     far_start_share: float = _f(0.0, "curriculum", "fork")
     """Share of the training episodes whose initial horizontal offset (x, z) is re-drawn uniformly over the
     part of Table I's box at least far_start_min_m from the pad (the rest of the initial state kept): more
-    practice at the far starts, where one engine's lateral authority runs out. Evaluation keeps Table I's
-    draw. 0: off."""
+    practice at the far starts. Evaluation keeps Table I's draw. 0: off."""
     far_start_min_m: float = _f(400.0, "curriculum", "fork")
     """Smallest horizontal distance from the pad of far_start_share's re-drawn starts."""
     plant: dict = dataclasses.field(default_factory=dict, metadata={"section": "curriculum", "change": "fork"})
@@ -459,10 +458,11 @@ class TrainConfig:
             plant = self.training_plant()
         except (ConfigError, TypeError) as e:
             bad("plant", str(e))
+        if f.far_start_min_m < 0:
+            bad("far_start_min_m", f"must be >= 0 m, got {f.far_start_min_m}")
         if f.far_start_share > 0:
-            from .curriculum import farthest_start_m
-            far = farthest_start_m(plant)
-            if not 0 <= f.far_start_min_m < far:
+            far = plant.initial.farthest_offset_m()
+            if not f.far_start_min_m < far:
                 bad("far_start_min_m", f"must lie in [0, {far:.1f}) m (the farthest corner of Table I's "
                                        f"initial box), got {f.far_start_min_m}")
         from .features import FeatureError, check

@@ -99,12 +99,6 @@ def redraw_wind(core: RocketCore, idx: np.ndarray, cfg: TrainConfig, plant: Plan
     core.set_wind_speed(pick, rng.uniform(lo, w.speed_max_mps, pick.size))
 
 
-def farthest_start_m(plant: PlantConfig) -> float:
-    """The largest horizontal distance from the pad of a start in Table I's box (its farthest corner)."""
-    (xc, xh), (zc, zh) = plant.initial.x_m, plant.initial.z_m
-    return float(np.hypot(abs(xc) + abs(xh), abs(zc) + abs(zh)))
-
-
 def redraw_start(core: RocketCore, idx: np.ndarray, cfg: TrainConfig, plant: PlantConfig,
                  rng: np.random.Generator) -> None:
     """far_start_share: re-draw the initial horizontal offset of that share of the episodes just reset in
