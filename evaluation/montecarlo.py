@@ -207,15 +207,21 @@ def _included(path: str, args: argparse.Namespace, table: list[Row]) -> dict:
     return inc
 
 
-def markdown(results: dict, command: str, included: tuple[dict, ...] = ()) -> str:
-    """The table; `included`: earlier runs whose columns follow this run's (their rows by name)."""
-    policies = list(results["policies"])
-    rows_by = [{**r, "controllers": dict(r["controllers"])} for r in results["rows"]]
+def merged(results: dict, included: tuple[dict, ...]) -> dict:
+    """A copy of `results` with the columns of the earlier runs `included` after its own (their rows by name)."""
+    out = json.loads(json.dumps(results))
     for inc in included:
         by_name = {r["name"]: r for r in inc["rows"]}
-        for r in rows_by:
+        for r in out["rows"]:
             r["controllers"].update({p: by_name[r["name"]]["controllers"][p] for p in inc["policies"]})
-        policies += inc["policies"]
+        out["policies"] = out["policies"] + inc["policies"]
+    return out
+
+
+def markdown(results: dict, command: str, included: tuple[dict, ...] = ()) -> str:
+    """The table; `included`: earlier runs whose columns follow this run's (their rows by name)."""
+    table = merged(results, included)
+    policies, rows_by = table["policies"], table["rows"]
     head = ("| row | " + " | ".join(f"`{p}` success [95 %] | fails most" for p in policies) + " |\n"
             + "|---|" + "---|---|" * len(policies) + "\n")
     lines = []
@@ -228,9 +234,9 @@ def markdown(results: dict, command: str, included: tuple[dict, ...] = ()) -> st
         lines.append(f"| {r['label']} | " + " | ".join(cells) + " |")
     runs = [f"`{command}` ({results['wall_s']:.0f} s)"] if results["policies"] else []
     runs += [f"`{inc['command']}` ({inc.get('wall_s', 0):.0f} s)" for inc in included]
-    merged = "" if results["policies"] else f" (columns put together by `{command}`)"
+    merge_note = "" if results["policies"] else f" (columns put together by `{command}`)"
     return (f"{MARK_BEGIN}\n"
-            f"Measured by {' and '.join(runs)}{merged}: {results['episodes']:,} episodes per row and controller (ids "
+            f"Measured by {' and '.join(runs)}{merge_note}: {results['episodes']:,} episodes per row and controller (ids "
             f"0..N-1 of seed {results['seed']}: Table I starts, wind U(0, 15) m/s). "
             f"\"fails most\": the Table I constraint missed in most landings, or how the unlanded flights ended, "
             f"as a share of all episodes.\n\n" + head + "\n".join(lines) + f"\n{MARK_END}\n")
@@ -271,15 +277,9 @@ def main(argv: list[str] | None = None) -> int:
                "wall_s": time.perf_counter() - t0, "command": command, "rows": out_rows}
     text = markdown(results, command, tuple(included))
     if included:      # the JSON holds every column of the table; "included" says which run measured which
-        merged = json.loads(json.dumps(results))
-        for inc in included:
-            by_name = {r["name"]: r for r in inc["rows"]}
-            for r in merged["rows"]:
-                r["controllers"].update({p: by_name[r["name"]]["controllers"][p] for p in inc["policies"]})
-            merged["policies"] = merged["policies"] + inc["policies"]
-        merged["included"] = [{"command": inc["command"], "wall_s": inc.get("wall_s"), "policies": inc["policies"]}
-                              for inc in included]
-        results = merged
+        results = merged(results, tuple(included))
+        results["included"] = [{"command": inc["command"], "wall_s": inc.get("wall_s"), "policies": inc["policies"]}
+                               for inc in included]
     print(text, end="")
     try:
         if args.json:
