@@ -762,6 +762,27 @@ def test_landing_shaping_adds_the_bonus_and_the_constraint_sum_on_landings_only(
     assert (Trainer(tiny("ppo-rajs"))._landing_shaping(idx) == 0.0).all()      # the paper's reward: no terms
 
 
+def test_propellant_bonus_pays_per_tonne_left_on_successful_landings_only():
+    from sim.terminal import Reason
+    tr = Trainer(tiny("ppo-rajs", propellant_bonus_per_t=0.8, success_bonus=0.0, constraint_reward=0.0))
+    core = tr.core
+    idx = np.array([0, 1, 2, 3])
+    target = np.zeros(13)
+    target[4], target[6] = -0.5, 90.0                     # every constrained state on target
+    tilted = target.copy()
+    tilted[6] = 90.0 + 2 * 3.0                            # landed, pitch off by two tolerances: no success
+    core.terminal_obs[idx] = np.stack([target, tilted, target, target])
+    core.reason[idx] = [Reason.LANDED, Reason.LANDED, Reason.FUEL_EXHAUSTION, Reason.LANDED]
+    dry = tr.plant.vehicle.dry_mass_kg
+    core.terminal_mass_kg[idx] = [dry + 1500.0, dry + 1500.0, dry, dry + 250.0]
+    core.done[idx] = True
+    extra = tr._landing_shaping(idx)
+    assert extra[0] == pytest.approx(0.8 * 1.5) and extra[3] == pytest.approx(0.8 * 0.25)
+    assert extra[1] == 0.0 and extra[2] == 0.0 and (extra[4:] == 0.0).all()
+    with pytest.raises(TrainConfigError, match="propellant_bonus_per_t"):
+        tiny("ppo-rajs", propellant_bonus_per_t=-1.0)
+
+
 def test_fork_starts_a_new_run_from_a_checkpoint_with_changed_update_fields(tmp_path, capsys):
     src, dst = tmp_path / "src", tmp_path / "dst"
     args = ["--preset", "ppo", "--steps", "64", "--out", str(src), "--no-progress",

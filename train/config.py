@@ -260,6 +260,11 @@ class RewardConfig:
     """Added to the terminal reward of a successful landing (0: the paper's reward). A deviation: the
     paper's log(1 + p·max e) changes by < 0.1 between 1 and 2 tolerances, so crossing into success
     carries almost no signal."""
+    propellant_bonus_per_t: float = _f(0.0, "reward", "fork")
+    """Added to the terminal reward of a successful landing per tonne of propellant left at touchdown (the
+    terminal mass less the vehicle's dry mass): a successful landing that spent less propellant scores more,
+    so the policy is paid for the margin a lighter or less efficient vehicle needs (0: off; a deviation from
+    the paper)."""
     constraint_reward: float = _f(0.0, "reward", "fork")
     """Weight w of w·max(b − Σ_i log(1 + p·e_i), 0) added on landings (0: the paper's reward). The sum over
     the nine constraints sees every constraint, where max e sees only the worst one (a landing tilted 5°
@@ -391,7 +396,7 @@ class TrainConfig:
                 bad(name, f"must be > 0, got {f[name]}")
         for name in ("ent_coef", "vf_coef", "kl_coef_init", "smooth_coef", "f2_coef", "f2_min_altitude_m",
                      "f2_max_offset_m", "track_coef", "guide_horizon_max_s",
-                     "success_bonus", "constraint_reward", "guide_shaping_coef",
+                     "success_bonus", "propellant_bonus_per_t", "constraint_reward", "guide_shaping_coef",
                      "anneal_step", "checkpoint_minutes", "handover_min_s", "imitation_coef"):
             if f[name] < 0:
                 bad(name, f"must be >= 0, got {f[name]}")

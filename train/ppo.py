@@ -498,7 +498,8 @@ class Trainer:
                 reward = reward + np.where(flying, self.guide_potential(after) * drop / 100.0, 0.0)
             if self.track_ref is not None:
                 reward = reward + np.where(flying, self._tracking_penalty(obs), 0.0)
-            if (cfg.reward.success_bonus or cfg.reward.constraint_reward) and terminated.any():
+            if (cfg.reward.success_bonus or cfg.reward.constraint_reward or cfg.reward.propellant_bonus_per_t) \
+                    and terminated.any():
                 reward = reward + self._landing_shaping(np.flatnonzero(terminated))
             if self.segment.any():                    # an upper-flight segment ends where the handover window begins
                 ttg = core.baseline.time_to_go(core.observation()[:, 1])
@@ -540,13 +541,18 @@ class Trainer:
         return buf, log
 
     def _landing_shaping(self, idx: np.ndarray) -> np.ndarray:
-        """The optional terms added on landings (zero by default, see TrainConfig.success_bonus and
-        constraint_reward): bonus·I(success) + w·max(b − Σ_i log(1 + p·e_i), 0), as an (N,) array."""
+        """The optional terms added on landings (zero by default, see RewardConfig.success_bonus,
+        propellant_bonus_per_t and constraint_reward): (bonus + c·propellant left in t)·I(success)
+        + w·max(b − Σ_i log(1 + p·e_i), 0), as an (N,) array."""
         cfg, rew = self.cfg, self.plant.reward
         res = self.core.episode_results(idx)
         near = np.maximum(rew.b - np.log1p(rew.p * res["normalized_error"]).sum(axis=1), 0.0)
+        per_success = np.full(idx.size, cfg.reward.success_bonus)
+        if cfg.reward.propellant_bonus_per_t:
+            left_t = np.maximum(res["terminal_mass_kg"] - self.plant.vehicle.dry_mass_kg, 0.0) / 1000.0
+            per_success = per_success + cfg.reward.propellant_bonus_per_t * left_t
         extra = np.zeros(self.core.num_envs)
-        extra[idx] = np.where(res["landed"], cfg.reward.success_bonus * res["success"] + cfg.reward.constraint_reward * near, 0.0)
+        extra[idx] = np.where(res["landed"], per_success * res["success"] + cfg.reward.constraint_reward * near, 0.0)
         return extra
 
     def _finish(self, idx: np.ndarray, log: EpisodeLog, reward: np.ndarray) -> None:
