@@ -240,6 +240,11 @@ BAD = [
     ("steps for an imitate stage", ('kind = "imitate"\npreset = "ppo-rajs"', 'kind = "imitate"\npreset = "ppo-rajs"\nsteps = 5'),
      ("copy", "steps", "unknown key")),
     ("init from a select stage", ('init = "copy"', 'init = "pick"'), ("copy-rl", "init", "train or imitate")),
+    ("a select plant's unknown field", ("validation_seed = 1", "validation_seed = 1\nplants = [{}, {actuator = {gimbal_gan = 0.7}}]"),
+     ("pick", "plants[1]", "gimbal_gan")),
+    ("a select plant's invalid value", ("validation_seed = 1", "validation_seed = 1\nplants = [{actuator = {gimbal_gain = -1.0}}]"),
+     ("pick", "plants[0]", "gimbal_gain")),
+    ("no select plants", ("validation_seed = 1", "validation_seed = 1\nplants = []"), ("pick", "plants", "non-empty")),
     ("absolute file", ('guide = "pick"', 'guide = { file = "/etc/passwd", sha256 = "' + "0" * 64 + '" }'),
      ("cascade", "guide", "absolute")),
 ]
@@ -260,6 +265,31 @@ def test_bad_recipes_are_refused_before_any_work_naming_file_stage_and_key(what,
     for n in (*needles,) + (("bad.toml",) if what != "unknown top-level key" else ("bad.toml",)):
         assert n in err, (n, err)
     assert not out.exists()
+
+
+def test_a_select_stage_scores_the_mean_success_over_its_plants_each_flown(tmp_path, monkeypatch) -> None:
+    import sim.evaluate
+    flown = []
+    real = sim.evaluate.run_episodes
+
+    def recording(config, *a, **kw):
+        flown.append(config.actuator.gimbal_gain)
+        return real(config, *a, **kw)
+
+    monkeypatch.setattr(sim.evaluate, "run_episodes", recording)
+    rdir = tmp_path / "recipes"
+    rdir.mkdir()
+    recipe = rdir / "plants.toml"
+    recipe.write_text(_mutate(SMOKE.read_text(), "validation_seed = 1",
+                              "validation_seed = 1\nplants = [{}, {actuator = {gimbal_gain = 0.7}}]"))
+    out = tmp_path / "run"
+    assert train_main(["--recipe", str(recipe), "--seed", "0", "--out", str(out), "--no-progress", "--until", "pick"]) == 0
+    sel = json.loads((out / "pick" / "selection.json").read_text())
+    assert sel["plants"] == [{}, {"actuator": {"gimbal_gain": 0.7}}]
+    assert flown == [1.0, 0.7] * len(sel["candidates"])             # every candidate on both plants, in order
+    for row in sel["candidates"]:
+        assert row["success_rate"] == pytest.approx(sum(row["success_rate_per_plant"]) / 2)
+    assert R.load(SMOKE).stage("pick").plants == ({},)               # the default: the nominal plant only
 
 
 def test_a_guide_file_is_used_only_with_its_sha256_and_a_swapped_guide_is_refused_on_resume(tmp_path, capsys) -> None:

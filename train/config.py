@@ -221,7 +221,8 @@ class CurriculumConfig:
     plant: dict = dataclasses.field(default_factory=dict, metadata={"section": "curriculum", "change": "fork"})
     """Changes to the training environments' plant (and the guide's), by sim.config.PlantConfig section, e.g.
     {"dispersion": {"thrust_rel": 0.02, "latency_max_s": 0.05}, "wind": {"speed_max_mps": 20.0}}: domain
-    randomization. Evaluation and a recipe's select stage keep the nominal plant. {}: the nominal plant."""
+    randomization. Evaluation and a recipe's select stage keep the nominal plant unless told otherwise (a
+    select stage's `plants`). {}: the nominal plant."""
     anneal: str = _f("success", "curriculum", "fork")
     """How β falls: "none" (JSRL), "success" (paper: β ← max(β − α·I(P ≥ P_thresh), 0) per iteration)
     or "ramp" (the paper's alternative: β = clip(1 − steps/anneal_ramp_steps, 0, 1))."""

@@ -48,6 +48,9 @@ A recipe is a TOML file (stdlib `tomllib`, no code): an ordered list of stages, 
     last = 6
     validation_seed = 1
     episodes = 2000
+    # plants = [{}, {actuator = {gimbal_gain = 0.7}}]   # optional: the score is the mean success over these
+                                     # plants (PlantConfig section changes; {} the nominal plant), each flying
+                                     # the same episodes; default: the nominal plant only
 
     [[stage]]
     name = "mean"
@@ -90,7 +93,7 @@ STAGE_KEYS = {
     "train": {"name", "kind", "preset", "fork", "init", "guide", "steps", "checkpoint_steps", "published",
               *OVERRIDE_SECTIONS},
     "imitate": {"name", "kind", "preset", "guide", "published", "imitate", *OVERRIDE_SECTIONS},
-    "select": {"name", "kind", "from", "last", "validation_seed", "episodes", "published"},
+    "select": {"name", "kind", "from", "last", "validation_seed", "episodes", "plants", "published"},
     "average": {"name", "kind", "from", "last", "published"},
 }
 # Fields a recipe never sets through an override: the stage's keys and the command's --seed do.
@@ -126,6 +129,7 @@ class Stage:
     episodes: int = 0
     published: FileRef | None = None
     imitate: ImitateConfig | None = None  # imitate: the DAgger schedule ([stage.imitate])
+    plants: tuple[dict, ...] = ({},)      # select: the plants scored (PlantConfig section changes), mean success
 
 
 @dataclass(frozen=True)
@@ -184,6 +188,21 @@ def _ref(where: str, v: Any, stages_before: list[str]) -> str | FileRef:
     raise RecipeError(f"{where}: an earlier stage's name or {{file = ..., sha256 = ...}}, got {v!r}")
 
 
+def _plants(where: str, v: Any) -> tuple[dict, ...]:
+    """A select stage's plants: a non-empty list of tables of PlantConfig section changes, each valid."""
+    from sim.config import ConfigError, PlantConfig
+    if not isinstance(v, list) or not v:
+        raise RecipeError(f"{where}: must be a non-empty list of plant tables ({{}}: the nominal plant), got {v!r}")
+    for i, t in enumerate(v):
+        if not isinstance(t, dict) or not all(isinstance(x, dict) for x in t.values()):
+            raise RecipeError(f"{where}[{i}]: must be a table of plant sections, each a table of fields, got {t!r}")
+        try:
+            PlantConfig().replace(**t)
+        except (ConfigError, TypeError, ValueError) as e:
+            raise RecipeError(f"{where}[{i}]: {e}") from None
+    return tuple(v)
+
+
 def _stage(path: Path, k: int, raw: Any, before: list[str], kinds: dict[str, str], evaluation_seeds) -> Stage:
     if not isinstance(raw, dict):
         raise RecipeError(f"{path}: stage {k + 1}: must be a table ([[stage]])")
@@ -222,7 +241,8 @@ def _stage(path: Path, k: int, raw: Any, before: list[str], kinds: dict[str, str
             raise RecipeError(f"{at}: validation_seed: {seed} is one of the recipe's evaluation_seeds "
                               f"{list(evaluation_seeds)}: selection must not see the held-out starts")
         return Stage(name, kind, source=src, last=last, validation_seed=seed,
-                     episodes=_int(f"{at}: episodes", raw.get("episodes")), published=published)
+                     episodes=_int(f"{at}: episodes", raw.get("episodes")), published=published,
+                     plants=_plants(f"{at}: plants", raw.get("plants", [{}])))
     imitate = None
     if kind == "imitate":
         if "preset" not in raw:
@@ -628,16 +648,23 @@ def _run_select(p: Plan, name: str) -> None:
     from .controller import policy_factory
     st = p.recipe.stage(name)
     files = checkpoint_policies(p.folder(st.source))[-st.last:]
-    plant = PlantConfig()
+    plants = [PlantConfig().replace(**t) for t in st.plants]
     rows = []
     for f in files:
-        res = run_episodes(plant, policy_factory(str(f))[0], st.episodes, st.validation_seed)
-        rows.append({"policy": f.name, "sha256": ckpt.sha256(f), "success_rate": float(res["success"].mean())})
+        factory = policy_factory(str(f))[0]
+        per_plant = [float(run_episodes(plant, factory, st.episodes, st.validation_seed)["success"].mean())
+                     for plant in plants]
+        rows.append({"policy": f.name, "sha256": ckpt.sha256(f), "success_rate": sum(per_plant) / len(per_plant)})
+        if len(plants) > 1:
+            rows[-1]["success_rate_per_plant"] = per_plant
+        on = "" if len(plants) == 1 else f" (the mean over {len(plants)} plants: " + \
+            " / ".join(f"{x:.4f}" for x in per_plant) + ")"
         print(f"rajs-train: stage {name}: {f.name}: success {rows[-1]['success_rate']:.4f} on "
-              f"{st.episodes} episodes of seed {st.validation_seed}", flush=True)
+              f"{st.episodes} episodes of seed {st.validation_seed}{on}", flush=True)
     best = max(range(len(rows)), key=lambda i: (rows[i]["success_rate"], i))      # ties: the later one
     prov = {**_provenance(p, name), "from": st.source, "chosen": rows[best]["policy"],
-            "validation_seed": st.validation_seed, "episodes": st.episodes, "candidates": rows}
+            "validation_seed": st.validation_seed, "episodes": st.episodes, "plants": list(st.plants),
+            "candidates": rows}
     folder = p.folder(name)
     folder.mkdir(parents=True, exist_ok=True)
     _write_text(folder / "selection.json", json.dumps(prov, indent=2) + "\n")
