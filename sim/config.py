@@ -432,6 +432,8 @@ class PlantConfig:
         for name, changes in sections.items():
             if name not in _SECTIONS:
                 raise ConfigError(f"plant config: unknown section {name!r}")
+            if not isinstance(changes, dict):
+                raise ConfigError(f"{name}: must be a table of that section's fields, got {changes!r}")
             bad = sorted(set(changes) - {f.name for f in dataclasses.fields(_SECTIONS[name])})
             if bad:
                 raise ConfigError(f"{name}: unknown field(s) {bad}")

@@ -244,6 +244,8 @@ BAD = [
      ("pick", "plants[1]", "gimbal_gan")),
     ("a select plant's invalid value", ("validation_seed = 1", "validation_seed = 1\nplants = [{actuator = {gimbal_gain = -1.0}}]"),
      ("pick", "plants[0]", "gimbal_gain")),
+    ("a select plant's section not a table", ("validation_seed = 1", "validation_seed = 1\nplants = [{actuator = 0.7}]"),
+     ("pick", "plants[0]", "actuator", "must be a table")),
     ("no select plants", ("validation_seed = 1", "validation_seed = 1\nplants = []"), ("pick", "plants", "non-empty")),
     ("absolute file", ('guide = "pick"', 'guide = { file = "/etc/passwd", sha256 = "' + "0" * 64 + '" }'),
      ("cascade", "guide", "absolute")),

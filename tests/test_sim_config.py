@@ -30,6 +30,8 @@ def test_round_trip_and_unknown_fields():
         PlantConfig.from_dict({"wind": {"gusts": 3}})
     with pytest.raises(ConfigError, match="unknown section"):
         PlantConfig.from_dict({"weather": {}})
+    with pytest.raises(ConfigError, match="actuator: must be a table of that section's fields"):
+        PlantConfig().replace(actuator=0.7)
     assert cfg.timing.substeps == 5
 
 

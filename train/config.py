@@ -485,12 +485,7 @@ class TrainConfig:
     def training_plant(self) -> PlantConfig:
         """The plant the training environments fly: nominal, with curriculum.plant's changes and the
         reward section's early termination."""
-        changes = {}
-        for sec, fields in self.curriculum.plant.items():
-            if not isinstance(fields, dict):
-                raise TypeError(f"{sec}: must be a table of that section's fields, got {fields!r}")
-            changes[sec] = fields
-        plant = PlantConfig().replace(**changes) if changes else PlantConfig()
+        plant = PlantConfig().replace(**self.curriculum.plant)
         return plant.replace(termination={"early_termination": self.reward.early_termination})
 
     @property

@@ -194,8 +194,8 @@ def _plants(where: str, v: Any) -> tuple[dict, ...]:
     if not isinstance(v, list) or not v:
         raise RecipeError(f"{where}: must be a non-empty list of plant tables ({{}}: the nominal plant), got {v!r}")
     for i, t in enumerate(v):
-        if not isinstance(t, dict) or not all(isinstance(x, dict) for x in t.values()):
-            raise RecipeError(f"{where}[{i}]: must be a table of plant sections, each a table of fields, got {t!r}")
+        if not isinstance(t, dict):
+            raise RecipeError(f"{where}[{i}]: must be a table of plant sections, got {t!r}")
         try:
             PlantConfig().replace(**t)
         except (ConfigError, TypeError, ValueError) as e:

@@ -14,7 +14,6 @@ close; if not, landing needs more than 70 % of the gimbal. Same episodes for eve
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 from sim.config import PlantConfig
 from sim.evaluate import run_episodes
@@ -22,9 +21,7 @@ from sim.guide import BrakingGuide
 
 
 def plant(max_deflection_deg: float = 8.0, gimbal_gain: float = 1.0) -> PlantConfig:
-    cfg = PlantConfig()
-    act = dataclasses.replace(cfg.actuator, max_deflection_deg=max_deflection_deg, gimbal_gain=gimbal_gain)
-    return dataclasses.replace(cfg, actuator=act)
+    return PlantConfig().replace(actuator={"max_deflection_deg": max_deflection_deg, "gimbal_gain": gimbal_gain})
 
 
 ROWS = (
@@ -44,7 +41,7 @@ def main() -> None:
     a = ap.parse_args()
     for label, cfg in ROWS:
         r = run_episodes(cfg, lambda c, n: BrakingGuide(c, n), a.episodes, a.seed)
-        print(f"{label:<46} success {r['success'].mean():.3f}  landing {r['landed'].mean() if 'landed' in r else float('nan'):.3f}"
+        print(f"{label:<46} success {r['success'].mean():.3f}  landing {r['landed'].mean():.3f}"
               f"  F2 {r['f2'].mean():.4f}", flush=True)
 
 
