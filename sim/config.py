@@ -263,6 +263,9 @@ class DispersionConfig:
     angle_bias_deg: float = 0.0
     rate_bias_dps: float = 0.0
     gimbal_gain_rel: float = 0.0          # deflection per unit command (a command-gain dispersion)
+    gimbal_gain_spread_rel: float = 0.0   # each episode's deflection per unit command drawn U(1 − x, 1 + x)
+                                          # (uniform, not Gaussian: every gain of a margin interval equally
+                                          # often; fixed_draw ignores it; not with gimbal_gain_rel)
     latency_max_s: float = 0.0            # each episode's latency drawn U(0, max), in whole substeps, added
                                           # to timing.latency_s (uniform, not Gaussian: fixed_draw ignores it)
     sensor_noise: bool = False
@@ -285,10 +288,15 @@ class DispersionConfig:
         # Draws are clipped at 3 sigma: a relative sigma of 1/3 or more could zero or flip the value.
         for name in RELATIVE_DISPERSIONS:
             _require(getattr(self, name) < 1 / 3, f"dispersion.{name}", "must be < 1/3 (3-sigma draws stay positive)")
+        _require(self.gimbal_gain_spread_rel < 1, "dispersion.gimbal_gain_spread_rel",
+                 f"must be < 1 (the drawn gain stays positive), got {self.gimbal_gain_spread_rel}")
+        _require(not (self.gimbal_gain_spread_rel and self.gimbal_gain_rel), "dispersion.gimbal_gain_spread_rel",
+                 "draws the same gain as dispersion.gimbal_gain_rel: set one of them")
 
     def any_parameter(self) -> bool:
         """Whether any parameter dispersion (not noise or delay) is switched on."""
-        return any(getattr(self, k) for k in PARAMETER_DISPERSIONS) or self.latency_max_s > 0
+        return (any(getattr(self, k) for k in PARAMETER_DISPERSIONS) or self.latency_max_s > 0
+                or self.gimbal_gain_spread_rel > 0)
 
 
 RELATIVE_DISPERSIONS = ("thrust_rel", "isp_rel", "drag_rel", "inertia_rel", "normal_rel", "engine_lag_rel",

@@ -32,7 +32,7 @@ _STREAMS = {"x": 1, "y": 2, "z": 3, "vx": 4, "vy": 5, "vz": 6, "pitch": 7, "yaw"
             "pitch_rate": 10, "yaw_rate": 11, "roll_rate": 12, "mass": 13, "wind_speed": 14,
             "wind_heading": 15, "thrust": 16, "isp": 17, "drag": 18, "cp": 19, "mass_dispersion": 21,
             "inertia": 22, "cg": 23, "normal": 24, "engine_lag": 25, "servo_lag": 26, "misalignment": 27,
-            "gimbal_gain": 29, "latency": 80, "shear": 81,
+            "gimbal_gain": 29, "latency": 80, "shear": 81, "gimbal_gain_spread": 82,
             "turb": 30, "noise": 40, "bias": 60}
 N_STATE = 14
 _DEG = math.pi / 180.0
@@ -156,6 +156,7 @@ class RocketCore:
         self._bias = any(self._disp[k] for k in ("position_bias_m", "velocity_bias_mps", "angle_bias_deg",
                                                  "rate_bias_dps"))
         self._latency_dispersed = d.latency_max_s > 0
+        self._gain_dispersed = d.gimbal_gain_rel > 0 or d.gimbal_gain_spread_rel > 0
         self.baseline = BaselineController(self.config, n) if builtin_baseline else None
 
     # ----------------------------------------------------------------------------------------- reset
@@ -274,6 +275,8 @@ class RocketCore:
                 [gauss(s["misalignment"]), gauss(s["misalignment"] + 1)], axis=1)
         if on["gimbal_gain_rel"]:
             p.gimbal_gain[idx] = 1.0 + d.gimbal_gain_rel * gauss(s["gimbal_gain"])
+        if d.gimbal_gain_spread_rel > 0:
+            p.gimbal_gain[idx] = 1.0 + d.gimbal_gain_spread_rel * (2.0 * uniform(s["gimbal_gain_spread"]) - 1.0)
         if self.config.wind.shear_share > 0:
             p.shear_on[idx] = (uniform(s["shear"]) < self.config.wind.shear_share).astype(np.float64)
         if self._latency_dispersed:
@@ -326,7 +329,7 @@ class RocketCore:
         floor = c.engine.throttle_floor
         gain = c.actuator.gimbal_gain
 
-        if self._disp["gimbal_gain_rel"]:
+        if self._gain_dispersed:
             gain = gain * self.p.gimbal_gain
 
         def actuator_commands(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -224,3 +224,27 @@ def test_a_drawn_gimbal_gain_flies_exactly_like_that_fixed_gain():
     y = _episode_bits(cfg, [0, 1])
     fixed = PlantConfig().replace(actuator={"gimbal_gain": 1.0 - 0.3})
     assert np.allclose(_episode_bits(fixed, [0, 1]), y, rtol=0, atol=1e-9)
+
+
+def test_a_spread_gimbal_gain_is_uniform_on_its_interval_and_flies_like_that_fixed_gain():
+    cfg = PlantConfig().replace(dispersion={"gimbal_gain_spread_rel": 0.3})
+    assert cfg.dispersion.any_parameter()
+    core = RocketCore(cfg, 4000)
+    core.reset(11)
+    g = core.p.gimbal_gain
+    assert g.min() >= 0.7 and g.max() <= 1.3 and g.min() < 0.71 and g.max() > 1.29
+    counts = np.histogram(g, bins=6, range=(0.7, 1.3))[0]  # uniform: each sixth of the interval ~ 667 of 4000
+    assert counts.min() > 560 and counts.max() < 780, counts
+    other = RocketCore(cfg, 4000)
+    other.reset(12)
+    assert not np.array_equal(other.p.gimbal_gain, g)       # each seed its own draw
+    y = _episode_bits(cfg, [0, 1, 2])
+    core = RocketCore(cfg, 3)
+    core.reset(7, np.arange(3))                               # _episode_bits' seed and ids
+    for i, gain in enumerate(core.p.gimbal_gain):
+        fixed = PlantConfig().replace(actuator={"gimbal_gain": float(gain)})
+        assert np.allclose(_episode_bits(fixed, [i])[:, 0], y[:, i], rtol=0, atol=1e-9)
+    for bad, msg in (({"gimbal_gain_spread_rel": 1.0}, "must be < 1"),
+                     ({"gimbal_gain_spread_rel": 0.2, "gimbal_gain_rel": 0.1}, "set one of them")):
+        with pytest.raises(ConfigError, match=f"dispersion.gimbal_gain_spread_rel.*{msg}"):
+            PlantConfig().replace(dispersion=bad)

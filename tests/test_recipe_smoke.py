@@ -24,7 +24,8 @@ RECIPES = ("ppo-rajs-braking-copy.toml", "ppo-rajs-braking-copy-robust.toml", "p
            "ppo-rajs-braking-copy-ppo-60m-margins.toml", "ppo-rajs-braking-copy-ppo-60m-far.toml",
            "ppo-rajs-braking-copy-ppo-60m-smooth.toml", "ppo-rajs-braking-copy-ppo-60m-gain07.toml",
            "ppo-rajs-braking-copy-ppo-60m-fuel.toml", "ppo-rajs-braking-copy-ppo-60m-more.toml",
-           "ppo-rajs-braking-copy-ppo-60m-gains.toml", "ppo-rajs-braking-copy-ppo-60m-gain07-long.toml")
+           "ppo-rajs-braking-copy-ppo-60m-gains.toml", "ppo-rajs-braking-copy-ppo-60m-gain07-long.toml",
+           "ppo-rajs-braking-copy-ppo-60m-gain-spread.toml", "ppo-rajs-braking-copy-ppo-60m-disp.toml")
 
 # (section, key) -> the value a smoke run uses; a key the recipe leaves out keeps the preset's value unless
 # the section is listed in ADD (sizes that must shrink even where the recipe does not set them).
@@ -51,6 +52,8 @@ def _toml_value(v) -> str:
         return json.dumps(v)
     if isinstance(v, list):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):                     # an inline table (a select stage's plants)
+        return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
     raise TypeError(f"no TOML form for {v!r}")
 
 
