@@ -263,7 +263,7 @@ class DispersionConfig:
     angle_bias_deg: float = 0.0
     rate_bias_dps: float = 0.0
     gimbal_gain_rel: float = 0.0          # deflection per unit command (a command-gain dispersion)
-    gimbal_gain_spread_rel: float = 0.0   # each episode's deflection per unit command drawn U(1 − x, 1 + x)
+    gimbal_gain_spread_rel: float = 0.0   # a factor on actuator.gimbal_gain drawn U(1 − x, 1 + x) per episode
                                           # (uniform, not Gaussian: every gain of a margin interval equally
                                           # often; fixed_draw ignores it; not with gimbal_gain_rel)
     latency_max_s: float = 0.0            # each episode's latency drawn U(0, max), in whole substeps, added
