@@ -88,6 +88,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "conflicts with --delay (default: 0)")
     p.add_argument("--gimbal-gain", type=float, metavar="G",
                    help="gimbal deflection per unit command relative to nominal, for gain margins (default: 1)")
+    p.add_argument("--gimbal-travel", type=float, metavar="F",
+                   help="the gimbal's position limit relative to the command's full scale (8 deg), 0 < F <= 1: "
+                        "an authority test at nominal gain; --gimbal-gain G scales both (default: 1)")
     p.add_argument("--actuator-lag-scale", type=float, metavar="F",
                    help="the gimbal servo's time constant times F (default: 1)")
     p.add_argument("--no-progress", action="store_true",
@@ -128,6 +131,8 @@ def plant_options(cfg: PlantConfig) -> str:
     nominal = PlantConfig().actuator
     if cfg.actuator.gimbal_gain != nominal.gimbal_gain:
         parts.append(f"gimbal gain {cfg.actuator.gimbal_gain:g}")
+    if cfg.actuator.travel_rel != nominal.travel_rel:
+        parts.append(f"gimbal travel {cfg.actuator.travel_rel:g}")
     if cfg.actuator.lag_s != nominal.lag_s:
         parts.append(f"servo lag {cfg.actuator.lag_s * 1000:g} ms")
     return ", ".join(parts)
@@ -168,6 +173,8 @@ def config_from_args(args: argparse.Namespace) -> PlantConfig:
     actuator: dict = {}
     if args.gimbal_gain is not None:
         actuator["gimbal_gain"] = args.gimbal_gain
+    if args.gimbal_travel is not None:
+        actuator["travel_rel"] = args.gimbal_travel
     if args.actuator_lag_scale is not None:
         if not args.actuator_lag_scale > 0:
             raise ValueError(f"--actuator-lag-scale: must be > 0, got {args.actuator_lag_scale}")

@@ -177,6 +177,8 @@ class ActuatorConfig:
     max_rate_dps: float = 40.0
     lag_s: float = 0.05
     gimbal_gain: float = 1.0              # deflection per unit command, relative (a gain-margin test); 1: nominal
+    travel_rel: float = 1.0               # the servo's position limit, relative to max_deflection_deg (the
+                                          # command's full scale): below 1 an authority test at nominal gain
 
     def __post_init__(self) -> None:
         _finite(self, "actuator.")
@@ -184,6 +186,7 @@ class ActuatorConfig:
         _require(0 < self.max_deflection_deg < 30, "actuator.max_deflection_deg", "must lie in (0, 30)")
         _require(self.max_rate_dps > 0, "actuator.max_rate_dps", "must be > 0")
         _require(self.lag_s > 0, "actuator.lag_s", "must be > 0")
+        _require(0 < self.travel_rel <= 1, "actuator.travel_rel", f"must lie in (0, 1], got {self.travel_rel}")
 
 
 @dataclass(frozen=True)

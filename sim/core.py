@@ -118,6 +118,7 @@ class RocketCore:
         self._ca = np.asarray(c.aero.axial_coeff_table)
         self._cna = np.asarray(c.aero.normal_slope_table)
         self._delta_max = c.actuator.max_deflection_deg * _DEG
+        self._delta_limit = self._delta_max * c.actuator.travel_rel
         self._servo_alpha = -math.expm1(-self.dt / c.actuator.lag_s)
         self._servo_step = c.actuator.max_rate_dps * _DEG * self.dt
         self._engine_alpha = -math.expm1(-self.dt / c.engine.thrust_lag_s)
@@ -358,7 +359,7 @@ class RocketCore:
             # Lags advance exactly over the substep; the forces use their substep averages, so the
             # thrust impulse and mass flow are integrated to second order like the rigid body.
             step = np.clip((delta_cmd - self.delta) * servo_alpha, -self._servo_step, self._servo_step)
-            delta_new = np.clip(self.delta + step, -self._delta_max, self._delta_max)
+            delta_new = np.clip(self.delta + step, -self._delta_limit, self._delta_limit)
             delta_avg = 0.5 * (self.delta + delta_new)
             self.delta = delta_new
             thr_c_avg = throttle_cmd + (self.thrust_centre - throttle_cmd) * engine_mean

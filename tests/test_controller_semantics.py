@@ -28,9 +28,10 @@ OPTIONS = {
     "turbulence": ["--turbulence"], "sensor-noise": ["--sensor-noise"], "delay": ["--delay"],
     "dispersions": ["--dispersions"], "early-termination": ["--early-termination"],
     "control-period": ["--control-period", "0.05"], "latency": ["--latency-ms", "50"],
-    "gimbal-gain": ["--gimbal-gain", "1.3"], "actuator-lag": ["--actuator-lag-scale", "1.5"],
+    "gimbal-gain": ["--gimbal-gain", "1.3"], "gimbal-travel": ["--gimbal-travel", "0.7"],
+    "actuator-lag": ["--actuator-lag-scale", "1.5"],
     "combined": ["--shear", "--turbulence", "--sensor-noise", "--delay", "--dispersions", "--early-termination",
-                 "--gimbal-gain", "0.8", "--actuator-lag-scale", "1.2"],
+                 "--gimbal-gain", "0.8", "--gimbal-travel", "0.9", "--actuator-lag-scale", "1.2"],
 }
 EPISODES, SEED = 12, 90417
 

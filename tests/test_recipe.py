@@ -397,3 +397,50 @@ def test_a_learning_rate_schedule_across_stages_and_a_checkpoint_from_before_it(
         R._check_made_by(recipe, "rajs", 0, run / "checkpoint.pt")
     with pytest.raises(Exception, match="anneal_lr_steps"):
         cfg.replace(anneal_lr_steps=-5)
+
+
+def test_a_recipe_that_extends_another_runs_its_stages_then_its_own_and_resumes_without_the_base(
+        smoke_run, tmp_path, capsys) -> None:
+    rdir = tmp_path / "recipes"
+    rdir.mkdir()
+    base = rdir / "base.toml"
+    base.write_text(SMOKE.read_text().split("[[stage]]\nname = \"pick\"")[0])   # rajs, rajs-fork
+    h = hashlib.sha256(base.read_bytes()).hexdigest()
+    pick = "[[stage]]\nname = \"pick\"" + SMOKE.read_text().split("[[stage]]\nname = \"pick\"")[1].split("[[stage]]")[0]
+    ext = rdir / "ext.toml"
+    ext.write_text(f'name = "ext"\nextends = {{ file = "recipes/base.toml", sha256 = "{h}" }}\n\n{pick}')
+    r, b = R.load(ext), R.load(base)
+    assert [s.name for s in r.stages] == ["rajs", "rajs-fork", "pick"] and r.stages[:2] == b.stages
+    assert r.evaluation_seeds == b.evaluation_seeds and r.stage("pick") == R.load(SMOKE).stage("pick")
+    out = tmp_path / "out"
+    assert train_main(["--recipe", str(ext), "--seed", "0", "--out", str(out), "--no-progress",
+                       "--until", "rajs-fork"]) == 0
+    assert (out / "inputs" / f"{h}.toml").read_bytes() == base.read_bytes()
+    # the run folder resumes from its own copy of the base, even once the source tree's is gone
+    base.unlink()
+    assert train_main(["--resume", str(out), "--until", "pick", "--no-progress"]) == 0
+    for stage in ("rajs", "rajs-fork"):
+        assert _rows(out / stage) == _rows(smoke_run / stage)
+    assert pf.load(out / "pick" / "policy.pt").spec.provenance["recipe_sha256"] == \
+        hashlib.sha256(ext.read_bytes()).hexdigest()
+    picked, alone = (json.loads((o / "pick" / "selection.json").read_text()) for o in (out, smoke_run))
+    assert picked["chosen"] == alone["chosen"] and picked["recipe"] == "ext"
+    assert [c["success_rate"] for c in picked["candidates"]] == [c["success_rate"] for c in alone["candidates"]]
+    # mistakes, each one line naming the key: a missing or edited base, a stage name the base has, a seed
+    capsys.readouterr()
+    with pytest.raises(R.RecipeError, match=r"extends: file: recipes/base.toml does not exist"):
+        R.load(ext)
+    base.write_text(SMOKE.read_text().split("[[stage]]\nname = \"pick\"")[0] + "# edited\n")
+    with pytest.raises(R.RecipeError, match=r"extends: sha256: recipes/base.toml has sha256"):
+        R.load(ext)
+    base.write_text(SMOKE.read_text().split("[[stage]]\nname = \"pick\"")[0] + pick)
+    h2 = hashlib.sha256(base.read_bytes()).hexdigest()
+    ext.write_text(f'name = "ext"\nextends = {{ file = "recipes/base.toml", sha256 = "{h2}" }}\n\n{pick}')
+    with pytest.raises(R.RecipeError, match=r"stage pick: name: used twice"):
+        R.load(ext)
+    ext.write_text(f'name = "ext"\nevaluation_seeds = [1]\nextends = {{ file = "recipes/base.toml", sha256 = "{h2}" }}\n')
+    with pytest.raises(R.RecipeError, match=r"evaluation_seeds: 1 is the validation seed of stage pick"):
+        R.load(ext)
+    ext.write_text('name = "ext"\nextends = "base"\n')
+    with pytest.raises(R.RecipeError, match=r"extends: must be a file reference"):
+        R.load(ext)

@@ -7,6 +7,7 @@ recipe a user runs cannot break without the suite seeing it."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import tomllib
 from pathlib import Path
@@ -57,12 +58,21 @@ def _toml_value(v) -> str:
     raise TypeError(f"no TOML form for {v!r}")
 
 
-def shrunk(recipe: Path) -> str:
-    """The recipe's TOML with every size shrunk to a smoke run's (SHRINK, ADD); all else unchanged."""
+def flat(recipe: Path) -> dict:
+    """The recipe's TOML as a table, with the stages of a recipe it extends written out in front of its own."""
     raw = tomllib.loads(recipe.read_text())
-    lines = [f"{k} = {_toml_value(v)}" for k, v in raw.items() if k != "stage"]
-    steps: dict[str, int] = {}                  # each train stage's shrunk total plant steps
-    for stage in raw["stage"]:
+    ext = raw.pop("extends", None)
+    if ext is not None:
+        base = flat(recipe.resolve().parent.parent / ext["file"])
+        raw["stage"] = base["stage"] + raw.get("stage", [])
+        raw.setdefault("evaluation_seeds", base.get("evaluation_seeds", [0]))
+    return raw
+
+
+def _shrunk_stages(stages: list[dict], steps: dict[str, int]) -> list[str]:
+    """The stages' TOML lines with every size shrunk; `steps` collects each train stage's shrunk plant steps."""
+    lines: list[str] = []
+    for stage in stages:
         lines += ["", "[[stage]]"]
         tables = {k: dict(v) for k, v in stage.items() if isinstance(v, dict)}
         for k, v in stage.items():
@@ -81,7 +91,24 @@ def shrunk(recipe: Path) -> str:
                 tables.setdefault(section, {}).update(values)
         for section, values in tables.items():
             lines += _table(f"stage.{section}", section, values)
-    return "\n".join(lines) + "\n"
+    return lines
+
+
+def shrunk(recipe: Path, base: tuple[str, str] | None = None) -> str:
+    """The recipe's TOML with every size shrunk to a smoke run's (SHRINK, ADD); all else unchanged. A recipe
+    that extends another: its own stages, extending `base` (file, sha256: the shrunk base), if given; else
+    the base's stages written out in front of its own."""
+    raw = tomllib.loads(recipe.read_text())
+    steps: dict[str, int] = {}                  # each train stage's shrunk total plant steps
+    if base is not None and "extends" in raw:
+        _shrunk_stages(flat(recipe.resolve().parent.parent / raw["extends"]["file"])["stage"], steps)
+        raw["extends"] = {"file": base[0], "sha256": base[1]}
+        stages = raw.pop("stage", [])
+    else:
+        raw = flat(recipe)
+        stages = raw.pop("stage")
+    lines = [f"{k} = {_toml_value(v)}" for k, v in raw.items()]
+    return "\n".join(lines + _shrunk_stages(stages, steps)) + "\n"
 
 
 def _table(name: str, section: str, values: dict) -> list[str]:
@@ -94,22 +121,52 @@ def _table(name: str, section: str, values: dict) -> list[str]:
     return out
 
 
+@pytest.fixture(scope="module")
+def base_runs(tmp_path_factory):
+    """Smoke runs of the recipes others extend, each made once: name -> (shrunk file, its sha256, run folder)."""
+    made: dict[str, tuple[Path, str, Path]] = {}
+
+    def run(name: str) -> tuple[Path, str, Path]:
+        if name not in made:
+            where = tmp_path_factory.mktemp("base")
+            (where / "recipes").mkdir()
+            small = where / "recipes" / name
+            small.write_text(shrunk(ROOT / "recipes" / name))
+            assert train_main(["--recipe", str(small), "--seed", "0", "--out", str(where / "run"),
+                               "--no-progress"]) == 0
+            made[name] = (small, hashlib.sha256(small.read_bytes()).hexdigest(), where / "run")
+        return made[name]
+    return run
+
+
 @pytest.mark.parametrize("name", RECIPES)
-def test_the_recipe_itself_runs_end_to_end_at_smoke_size_and_its_policy_flies_in_c(name, tmp_path) -> None:
-    committed = tomllib.loads((ROOT / "recipes" / name).read_text())
+def test_the_recipe_itself_runs_end_to_end_at_smoke_size_and_its_policy_flies_in_c(name, tmp_path, base_runs) -> None:
+    committed = flat(ROOT / "recipes" / name)
     (tmp_path / "recipes").mkdir()
     small = tmp_path / "recipes" / name
-    small.write_text(shrunk(ROOT / "recipes" / name))
+    own = tomllib.loads((ROOT / "recipes" / name).read_text())
+    resume: list[str] = []
+    if "extends" in own:
+        # the base's stages are smoke-run once for every recipe that extends it; this one runs its own
+        # stages from there (--from its first stage, --init the base stage that one continues)
+        bfile, bsha, brun = base_runs(Path(own["extends"]["file"]).name)
+        (tmp_path / "recipes" / bfile.name).write_bytes(bfile.read_bytes())
+        small.write_text(shrunk(ROOT / "recipes" / name, (f"recipes/{bfile.name}", bsha)))
+        first = own["stage"][0]
+        src = first.get("fork") or first.get("init")
+        resume = ["--from", first["name"], "--init", str(brun / src)]
+    else:
+        small.write_text(shrunk(ROOT / "recipes" / name))
     # the shrunk recipe is the committed one but for sizes: the same stages, kinds, features and guide
-    again = tomllib.loads(small.read_text())
+    again = flat(small)
     assert [(s["name"], s["kind"]) for s in again["stage"]] == [(s["name"], s["kind"]) for s in committed["stage"]]
     for a, b in zip(again["stage"], committed["stage"]):
         for section in ("network", "curriculum", "reward"):
             for k, v in b.get(section, {}).items():
                 assert a[section][k] == SHRINK.get((section, k), v), (a["name"], section, k)
     out = tmp_path / "run"
-    assert train_main(["--recipe", str(small), "--seed", "0", "--out", str(out), "--no-progress"]) == 0
-    for stage in committed["stage"]:
+    assert train_main(["--recipe", str(small), "--seed", "0", "--out", str(out), "--no-progress", *resume]) == 0
+    for stage in own["stage"]:
         assert (out / stage["name"] / "policy.pt").is_file(), stage["name"]
     final = pf.load(out / committed["stage"][-1]["name"] / "policy.pt")
     features = committed["stage"][-1].get("network", {}).get("features") or next(

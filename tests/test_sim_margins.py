@@ -60,10 +60,32 @@ def test_a_gimbal_gain_scales_the_deflection_a_command_asks_for():
     assert np.array_equal(_fly(_plant().replace(actuator={"gimbal_gain": 2.0}), half), _fly(_plant(), cmds))
 
 
+def test_a_gimbal_travel_limit_caps_the_deflection_and_leaves_smaller_commands_alone():
+    cmds = _commands(3)                                   # |a| <= 0.3 of the full scale: inside a 0.7 travel
+    assert np.array_equal(_fly(_plant().replace(actuator={"travel_rel": 0.7}), cmds), _fly(_plant(), cmds))
+    cfg = _plant().replace(actuator={"travel_rel": 0.7})
+    core = RocketCore(cfg, N)
+    core.reset(5, np.arange(N))
+    peak = 0.0
+    for t in range(30):                                    # full-scale commands, alternating every 1.5 s
+        a = np.tile([1.0, -1.0, 1.0, 0.5], (N, 1)) * (1 if (t // 15) % 2 == 0 else -1)
+        a[:, 3] = 0.5
+        core.step(a)
+        peak = max(peak, float(np.abs(core.delta).max()))
+    limit = np.deg2rad(cfg.actuator.max_deflection_deg * 0.7)
+    assert peak == pytest.approx(limit, rel=1e-12)        # reached, never passed
+    nominal = RocketCore(_plant(), N)
+    nominal.reset(5, np.arange(N))
+    for _ in range(15):
+        nominal.step(np.tile([1.0, -1.0, 1.0, 0.5], (N, 1)))
+    assert np.abs(nominal.delta).max() > 1.2 * limit      # without the limit the same command goes further
+
+
 @pytest.mark.parametrize("argv,needle", [
     (["--latency-ms", "15"], "latency_s"), (["--latency-ms", "120"], "latency_s"),
     (["--delay", "--latency-ms", "50"], "--delay"), (["--gimbal-gain", "0"], "gimbal_gain"),
-    (["--actuator-lag-scale", "-1"], "--actuator-lag-scale")])
+    (["--actuator-lag-scale", "-1"], "--actuator-lag-scale"), (["--gimbal-travel", "1.2"], "travel_rel"),
+    (["--gimbal-travel", "0"], "travel_rel")])
 def test_margin_flag_mistakes_are_one_line_exit_2(argv, needle, capsys):
     assert eval_main([*argv, "--episodes", "2", "--no-progress"]) == 2
     err = capsys.readouterr().err
@@ -72,9 +94,10 @@ def test_margin_flag_mistakes_are_one_line_exit_2(argv, needle, capsys):
 
 def test_the_flags_set_the_plant():
     cfg = config_from_args(build_parser().parse_args(["--latency-ms", "30", "--gimbal-gain", "1.3",
-                                                      "--actuator-lag-scale", "1.5"]))
+                                                      "--actuator-lag-scale", "1.5", "--gimbal-travel", "0.7"]))
     assert cfg.timing.latency_s == pytest.approx(0.03) and cfg.timing.latency_substeps == 3
     assert cfg.actuator.gimbal_gain == 1.3 and cfg.actuator.lag_s == pytest.approx(0.075)
+    assert cfg.actuator.travel_rel == 0.7
     with pytest.raises(ConfigError):
         PlantConfig().replace(timing={"latency_s": 0.2})
 

@@ -9,6 +9,9 @@ A recipe is a TOML file (stdlib `tomllib`, no code): an ordered list of stages, 
 
     name = "ppo-rajs-s"
     evaluation_seeds = [0, 2]        # held-out seeds: no select stage may validate on them
+    # extends = { file = "recipes/base.toml", sha256 = "..." }   optional: that recipe's stages run first,
+                                     # unchanged, then this file's (which may fork or select from them);
+                                     # its evaluation_seeds hold unless this file sets them
 
     [[stage]]
     name = "rajs"                    # the stage's run folder, DIR/rajs/
@@ -62,7 +65,7 @@ Every stage's output is DIR/<stage>/policy.pt (a train stage's final policy, an 
 selected or the averaged one), whose provenance records the recipe and its sha256, the stage, the seed, the plant steps and the
 sha256 of its guide and init. Files a recipe names are relative to the folder above the recipe's folder
 (the repository root for recipes/*.toml) and are checked against their sha256, then copied into
-DIR/inputs/, so that a recipe folder resumes on any machine and from any checkout. Everything is checked
+DIR/inputs/ (an extended recipe too), so that a recipe folder resumes on any machine and from any checkout. Everything is checked
 before any work starts; a mistake is one line naming the file, the stage and the key.
 """
 
@@ -87,7 +90,7 @@ from .imitate import STATE as IMITATE_STATE, ImitateConfig, ImitateConfigError
 RECIPE, STATE, INPUTS = "recipe.toml", "recipe.json", "inputs"
 KINDS = ("train", "imitate", "select", "average")
 RUNS = ("train", "imitate")            # the kinds that make a trainer checkpoint (init, fork, select, average)
-TOP_KEYS = {"name", "description", "evaluation_seeds", "stage"}
+TOP_KEYS = {"name", "description", "evaluation_seeds", "extends", "stage"}
 OVERRIDE_SECTIONS = tuple(s for s in SECTIONS if s != "run")
 STAGE_KEYS = {
     "train": {"name", "kind", "preset", "fork", "init", "guide", "steps", "checkpoint_steps", "published",
@@ -140,6 +143,7 @@ class Recipe:
     evaluation_seeds: tuple[int, ...]
     stages: tuple[Stage, ...]
     sha256: str
+    bases: tuple[tuple[FileRef, bytes], ...] = ()   # the recipes it extends, outermost first, and their text
 
     @property
     def root(self) -> Path:
@@ -303,11 +307,7 @@ def _stage(path: Path, k: int, raw: Any, before: list[str], kinds: dict[str, str
                  overrides=overrides, published=published)
 
 
-def load(path: str | Path) -> Recipe:
-    """Parse and validate a recipe file (RecipeError naming file, stage and key)."""
-    path = Path(path)
-    if not path.is_file():
-        raise RecipeError(f"{path}: no such recipe file")
+def _read(path: Path) -> tuple[dict, bytes]:
     data = path.read_bytes()
     try:
         raw = tomllib.loads(data.decode())
@@ -316,22 +316,66 @@ def load(path: str | Path) -> Recipe:
     unknown = sorted(set(raw) - TOP_KEYS)
     if unknown:
         raise RecipeError(f"{path}: {unknown[0]}: unknown top-level key (known: {', '.join(sorted(TOP_KEYS))})")
+    return raw, data
+
+
+def _base(path: Path, v: Any) -> tuple[FileRef, Path]:
+    """The recipe an `extends` names: a file reference, found in the run folder's inputs/ (a recipe run's
+    copy) or under the recipe's root, and checked against its sha256."""
+    if not isinstance(v, dict):
+        raise RecipeError(f"{path}: extends: must be a file reference {{file, sha256}}, got {v!r}")
+    ref = _ref(f"{path}: extends", v, [])
+    copy = path.parent / INPUTS / f"{ref.sha256}.toml"
+    if copy.is_file() and ckpt.sha256(copy) == ref.sha256:
+        return ref, copy
+    src = path.resolve().parent.parent / ref.file
+    if not src.is_file():
+        raise RecipeError(f"{path}: extends: file: {ref.file} does not exist (under {src.parent})")
+    got = ckpt.sha256(src)
+    if got != ref.sha256:
+        raise RecipeError(f"{path}: extends: sha256: {ref.file} has sha256 {got}, the recipe says {ref.sha256}")
+    return ref, src
+
+
+def load(path: str | Path) -> Recipe:
+    """Parse and validate a recipe file (RecipeError naming file, stage and key).
+
+    A recipe may extend another (`extends = {file, sha256}`): the other's stages come first, as it has them,
+    then this file's; its evaluation_seeds hold unless this file sets them."""
+    path = Path(path)
+    if not path.is_file():
+        raise RecipeError(f"{path}: no such recipe file")
+    raw, data = _read(path)
     name = raw.get("name")
     if not isinstance(name, str) or not name:
         raise RecipeError(f"{path}: name: required")
-    seeds = raw.get("evaluation_seeds", [0])
+    base: Recipe | None = None
+    bases: tuple[tuple[FileRef, bytes], ...] = ()
+    if "extends" in raw:
+        ref, src = _base(path, raw["extends"])
+        base = load(src)
+        bases = ((ref, src.read_bytes()), *base.bases)
+    seeds = raw.get("evaluation_seeds", list(base.evaluation_seeds) if base else [0])
     if not isinstance(seeds, list) or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds):
         raise RecipeError(f"{path}: evaluation_seeds: a list of integers, got {seeds!r}")
-    items = raw.get("stage")
-    if not isinstance(items, list) or not items:
+    items = raw.get("stage", [] if base else None)
+    if not isinstance(items, list) or not (items or base):
         raise RecipeError(f"{path}: stage: at least one [[stage]] is required")
     stages: list[Stage] = []
     kinds: dict[str, str] = {}
+    if base is not None:
+        for st in base.stages:            # re-checked against this recipe's evaluation seeds
+            if st.kind == "select" and st.validation_seed in seeds:
+                raise RecipeError(f"{path}: evaluation_seeds: {st.validation_seed} is the validation seed of "
+                                  f"stage {st.name} of {base.path}")
+            stages.append(st)
+            kinds[st.name] = st.kind
     for k, item in enumerate(items):
         st = _stage(path, k, item, [s.name for s in stages], kinds, tuple(seeds))
         stages.append(st)
         kinds[st.name] = st.kind
-    recipe = Recipe(path, name, str(raw.get("description", "")), tuple(seeds), tuple(stages), sha256_bytes(data))
+    recipe = Recipe(path, name, str(raw.get("description", "")), tuple(seeds), tuple(stages), sha256_bytes(data),
+                    bases)
     for st in stages:        # every train and imitate stage's configuration must be valid
         if st.kind in RUNS:
             config(recipe, st.name, 0)
@@ -764,6 +808,10 @@ def main_from_args(args, argv) -> int:
     if not args.resume:
         out.mkdir(parents=True, exist_ok=True)
         _write_text(out / RECIPE, Path(args.recipe).read_text())
+        from .cli import _write_bytes
+        for ref, text in recipe.bases:        # what `extends` names, where a resumed run finds it
+            (out / INPUTS).mkdir(exist_ok=True)
+            _write_bytes(out / INPUTS / f"{ref.sha256}.toml", text)
         record = _save_inputs(p)
         init_name = next((v for k, v in record.items() if k.endswith(".checkpoint")), None)
         _write_text(out / STATE, json.dumps({"recipe": recipe.name, "recipe_sha256": recipe.sha256, "seed": seed,
