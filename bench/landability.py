@@ -244,8 +244,18 @@ def main(argv: list[str] | None = None) -> int:
     except ImportError:
         print("landability: error: casadi is not installed (pip install -e '.[study]')", file=sys.stderr)
         return 2
-    if a.json and os.path.isdir(a.json):
-        print(f"landability: error: --json: {a.json} is a folder", file=sys.stderr)
+    problems = [f"--episodes: must be >= 1, got {a.episodes}" if a.episodes < 1 else "",
+                f"--workers: must be >= 1, got {a.workers}" if a.workers < 1 else "",
+                f"--gimbal-deg: each must lie in (0, 30), got {a.gimbal_deg}" if not all(0 < d < 30 for d in a.gimbal_deg) else ""]
+    if a.json:
+        parent = os.path.dirname(os.path.abspath(a.json))
+        if os.path.isdir(a.json):
+            problems.append(f"--json: {a.json} is a folder")
+        elif not os.path.isdir(parent) or not os.access(parent, os.W_OK):
+            problems.append(f"--json: {parent} is not a writable folder")
+    problems = [x for x in problems if x]
+    if problems:                                   # before any work: the study takes minutes
+        print(f"landability: error: {problems[0]}", file=sys.stderr)
         return 2
     cfg = PlantConfig()
     starts = initial_states(cfg, a.episodes, a.seed)

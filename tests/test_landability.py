@@ -1,6 +1,6 @@
 """bench/landability.py, the trajectory-optimization study of which starts any controller could land: its
 aerodynamic tables are the plant's, its starts are the plant's draw, a start lands at the nominal gimbal and a far one
-not with half a degree, and its output is refused before the work."""
+not with half a degree, and its mistakes (a bad output path, sizes) are refused before the work."""
 
 from __future__ import annotations
 
@@ -46,6 +46,10 @@ def test_a_start_lands_with_the_gimbal_and_a_far_one_not_with_half_a_degree():
     assert weak["status"] == "solved" and weak["slack"] > 1.0
 
 
-def test_a_json_path_that_is_a_folder_is_refused_first(tmp_path, capsys):
-    assert L.main(["--episodes", "2", "--json", str(tmp_path)]) == 2
-    assert "--json" in capsys.readouterr().err
+@pytest.mark.parametrize("argv,needle", [(["--json", "{tmp}"], "is a folder"),
+                                         (["--json", "{tmp}/no/such/x.json"], "not a writable folder"),
+                                         (["--episodes", "0"], "--episodes"), (["--gimbal-deg", "0"], "--gimbal-deg")])
+def test_mistakes_are_refused_before_the_work(argv, needle, tmp_path, capsys):
+    assert L.main(["--episodes", "2", *[x.format(tmp=tmp_path) for x in argv]]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err
