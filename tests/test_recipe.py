@@ -444,3 +444,25 @@ def test_a_recipe_that_extends_another_runs_its_stages_then_its_own_and_resumes_
     ext.write_text('name = "ext"\nextends = "base"\n')
     with pytest.raises(R.RecipeError, match=r"extends: must be a file reference"):
         R.load(ext)
+
+
+def test_an_extended_recipe_may_extend_another_and_its_run_folder_loads_from_its_copies_alone(tmp_path) -> None:
+    rdir = tmp_path / "recipes"
+    rdir.mkdir()
+    text = SMOKE.read_text()
+    a = text.split("[[stage]]\nname = \"pick\"")[0]
+    pick = "[[stage]]\nname = \"pick\"" + text.split("[[stage]]\nname = \"pick\"")[1].split("[[stage]]")[0]
+    (rdir / "a.toml").write_text(a)
+    b = f'name = "b"\nextends = {{ file = "recipes/a.toml", sha256 = "{hashlib.sha256(a.encode()).hexdigest()}" }}\n\n{pick}'
+    (rdir / "b.toml").write_text(b)
+    c = f'name = "c"\nextends = {{ file = "recipes/b.toml", sha256 = "{hashlib.sha256(b.encode()).hexdigest()}" }}\n'
+    (rdir / "c.toml").write_text(c)
+    r = R.load(rdir / "c.toml")
+    assert [s.name for s in r.stages] == ["rajs", "rajs-fork", "pick"] and len(r.bases) == 2
+    out = tmp_path / "run"                     # what a recipe run writes: its recipe and the bases' copies
+    (out / R.INPUTS).mkdir(parents=True)
+    (out / R.RECIPE).write_text(c)
+    for ref, data in r.bases:
+        (out / R.INPUTS / f"{ref.sha256}.toml").write_bytes(data)
+    shutil.rmtree(rdir)
+    assert R.load(out / R.RECIPE).stages == r.stages

@@ -325,9 +325,10 @@ def _base(path: Path, v: Any) -> tuple[FileRef, Path]:
     if not isinstance(v, dict):
         raise RecipeError(f"{path}: extends: must be a file reference {{file, sha256}}, got {v!r}")
     ref = _ref(f"{path}: extends", v, [])
-    copy = path.parent / INPUTS / f"{ref.sha256}.toml"
-    if copy.is_file() and ckpt.sha256(copy) == ref.sha256:
-        return ref, copy
+    # a run folder's copy: beside its recipe.toml in inputs/, or beside a base that is itself such a copy
+    for copy in (path.parent / INPUTS / f"{ref.sha256}.toml", path.parent / f"{ref.sha256}.toml"):
+        if copy.is_file() and ckpt.sha256(copy) == ref.sha256:
+            return ref, copy
     src = path.resolve().parent.parent / ref.file
     if not src.is_file():
         raise RecipeError(f"{path}: extends: file: {ref.file} does not exist (under {src.parent})")
