@@ -326,16 +326,8 @@ def _base(path: Path, v: Any) -> tuple[FileRef, Path]:
         raise RecipeError(f"{path}: extends: must be a file reference {{file, sha256}}, got {v!r}")
     ref = _ref(f"{path}: extends", v, [])
     # a run folder's copy: beside its recipe.toml in inputs/, or beside a base that is itself such a copy
-    for copy in (path.parent / INPUTS / f"{ref.sha256}.toml", path.parent / f"{ref.sha256}.toml"):
-        if copy.is_file() and ckpt.sha256(copy) == ref.sha256:
-            return ref, copy
-    src = path.resolve().parent.parent / ref.file
-    if not src.is_file():
-        raise RecipeError(f"{path}: extends: file: {ref.file} does not exist (under {src.parent})")
-    got = ckpt.sha256(src)
-    if got != ref.sha256:
-        raise RecipeError(f"{path}: extends: sha256: {ref.file} has sha256 {got}, the recipe says {ref.sha256}")
-    return ref, src
+    copies = (path.parent / INPUTS / f"{ref.sha256}.toml", path.parent / f"{ref.sha256}.toml")
+    return ref, _located(ref, copies, path.resolve().parent.parent, f"{path}: extends")
 
 
 def load(path: str | Path) -> Recipe:
@@ -448,18 +440,23 @@ class Plan:
         return self.out / name
 
 
-def _input(out: Path, recipe: Recipe, ref: FileRef, at: str) -> Path:
-    """A file reference, hash-checked, as its copy in OUT/inputs/ (made if missing)."""
-    dst = out / INPUTS / f"{ref.sha256}{Path(ref.file).suffix}"
-    if dst.is_file() and ckpt.sha256(dst) == ref.sha256:
-        return dst
-    src = recipe.root / ref.file
+def _located(ref: FileRef, copies, root: Path, at: str) -> Path:
+    """A file reference: the first of `copies` with its sha256, else the file under `root`, hash-checked."""
+    for copy in copies:
+        if copy.is_file() and ckpt.sha256(copy) == ref.sha256:
+            return copy
+    src = root / ref.file
     if not src.is_file():
-        raise RecipeError(f"{at}: file: {ref.file} does not exist (under {recipe.root})")
+        raise RecipeError(f"{at}: file: {ref.file} does not exist (under {root})")
     got = ckpt.sha256(src)
     if got != ref.sha256:
         raise RecipeError(f"{at}: sha256: {ref.file} has sha256 {got}, the recipe says {ref.sha256}")
     return src
+
+
+def _input(out: Path, recipe: Recipe, ref: FileRef, at: str) -> Path:
+    """A file reference, hash-checked, as its copy in OUT/inputs/ (made if missing)."""
+    return _located(ref, (out / INPUTS / f"{ref.sha256}{Path(ref.file).suffix}",), recipe.root, at)
 
 
 def plan(recipe: Recipe, seed: int, out: Path, from_stage: str | None, until: str | None,
