@@ -1,7 +1,8 @@
 """Which of the plant's initial states can be landed at all, with a given gimbal authority?
 
     python bench/landability.py [--episodes 200] [--seed 0] [--gimbal-deg 8 5.6] [--workers 2]
-                                [--policy P --policy-travel F ...] [--json FILE]
+                                [--policy P ...] [--json FILE]
+    python bench/landability.py --failures-of POLICY [--min-offset-m 400] [--episodes 2000] [--gimbal-deg 8]
 
 A trajectory-optimization study, not a controller: for each episode's initial state and its mean wind (drawn by
 the plant exactly as `rajs-eval --seed S` draws them) it asks an optimizer (CasADi + IPOPT, direct multiple
@@ -209,14 +210,51 @@ class Problem:
             slack, m_f = float(sol.value(self.s)), float(sol.value(self.m_f))
             t1, t2 = float(sol.value(self.T1)), float(sol.value(self.T2))
             g = max(float(np.abs(sol.value(self.U1)[1:3]).max()), float(np.abs(sol.value(self.U2)[1:3]).max()))
+            xs = sol.value(self.X1)[:, -1]                 # the state at the engine switch
+            y_sw = float(xs[1] - self.cfg.vehicle.cg_height_m(xs[6]) * xs[8])     # of the base, as observed
         except RuntimeError:
             status = opti.debug.return_status()
-            slack, m_f, t1, t2, g = math.inf, math.nan, math.nan, math.nan, math.nan
+            slack, m_f, t1, t2, g, y_sw = math.inf, math.nan, math.nan, math.nan, math.nan, math.nan
         ok = math.isfinite(m_f)
         return {"slack": slack, "status": status,
                 "propellant_left_kg": m_f - self.cfg.vehicle.dry_mass_kg if ok else None,
-                "t1_s": t1 if ok else None, "t2_s": t2 if ok else None,
+                "t1_s": t1 if ok else None, "t2_s": t2 if ok else None, "switch_altitude_m": y_sw if ok else None,
                 "gimbal_used_rel": g / self.gmax if ok else None, "solve_s": time.perf_counter() - t0}
+
+
+def _solve_all(jobs: list, workers: int):
+    """(episode, authority, result) of each job, in order: in this process with one worker, else in a pool."""
+    if workers == 1:
+        yield from map(_job, jobs)
+        return
+    with ProcessPoolExecutor(workers) as ex:
+        yield from ex.map(_job, jobs, chunksize=1)
+
+
+def controller_flights(cfg: PlantConfig, name: str, episodes: int, seed: int) -> dict[str, np.ndarray]:
+    """A named controller's flights of the same episodes (the plant's draw, `rajs-eval --seed S`): success,
+    flight time, propellant left at the end and the base's altitude at the 3 -> 1 engine switch (NaN when the
+    flight ended before it)."""
+    from evaluation.resolve import factory_for
+    from sim.evaluate import fly_closing
+    controller = factory_for(name, cfg)(cfg, episodes)
+    core = RocketCore(cfg, episodes, builtin_baseline=controller is None)     # None: the plant's own baseline
+    core.reset(seed)
+    y_switch = np.full(episodes, np.nan)
+
+    def on_step(_applied: np.ndarray) -> None:
+        new = core.stage2 & np.isnan(y_switch)
+        y_switch[new] = core.true_observation()[new, 1]
+
+    fly_closing(core, controller, on_step)
+    res = core.episode_results(np.arange(episodes))
+    return {"success": res["success"].astype(bool), "time_s": res["time_s"],
+            "propellant_left_kg": res["terminal_mass_kg"] - cfg.vehicle.dry_mass_kg, "switch_altitude_m": y_switch}
+
+
+def _median(values) -> float:
+    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=float)
+    return float(np.median(v)) if v.size else math.nan
 
 
 _PROBLEMS: dict = {}
@@ -234,11 +272,18 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--gimbal-deg", type=float, nargs="+", default=[8.0, 5.6])
+    p.add_argument("--gimbal-deg", type=float, nargs="+", default=None, help="authorities to study (default 8 5.6; "
+                   "8 with --failures-of)")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--policy", action="append", default=[], help="a controller whose landings check the study")
+    p.add_argument("--failures-of", metavar="POLICY", help="solve only the starts this controller fails (with the "
+                   "one --gimbal-deg given) and compare its flights with the solved ones")
+    p.add_argument("--min-offset-m", type=float, default=0.0, help="with --failures-of: only the failures that start "
+                   "at least this far from the pad")
     p.add_argument("--json", help="write every episode's result here")
     a = p.parse_args(argv)
+    if a.gimbal_deg is None:
+        a.gimbal_deg = [8.0] if a.failures_of else [8.0, 5.6]
     try:
         import casadi  # noqa: F401
     except ImportError:
@@ -253,21 +298,31 @@ def main(argv: list[str] | None = None) -> int:
             problems.append(f"--json: {a.json} is a folder")
         elif not os.path.isdir(parent) or not os.access(parent, os.W_OK):
             problems.append(f"--json: {parent} is not a writable folder")
+    if a.failures_of:
+        problems += [f"--gimbal-deg: with --failures-of give one, got {a.gimbal_deg}" if len(a.gimbal_deg) != 1 else "",
+                     "--policy: not with --failures-of (the failures are that controller's)" if a.policy else "",
+                     f"--min-offset-m: must be >= 0, got {a.min_offset_m}" if not a.min_offset_m >= 0 else ""]
+        try:
+            from evaluation.resolve import resolve_once
+            resolve_once(a.failures_of, PlantConfig(), "--failures-of")
+        except ValueError as exc:
+            problems.append(str(exc))
     problems = [x for x in problems if x]
     if problems:                                   # before any work: the study takes minutes
         print(f"landability: error: {problems[0]}", file=sys.stderr)
         return 2
     cfg = PlantConfig()
+    if a.failures_of:
+        return _failures(cfg, a)
     starts = initial_states(cfg, a.episodes, a.seed)
     radius = np.array([math.hypot(s["r"][0], s["r"][2]) for s in starts])
     jobs = [(k, st, d) for d in a.gimbal_deg for k, st in enumerate(starts)]
     res: dict[float, list] = {d: [None] * len(starts) for d in a.gimbal_deg}
     t0 = time.time()
-    with ProcessPoolExecutor(a.workers) as ex:
-        for n, (k, d, r) in enumerate(ex.map(_job, jobs, chunksize=1)):
-            res[d][k] = r
-            if (n + 1) % 20 == 0:
-                print(f"  {n + 1}/{len(jobs)} solved, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
+    for n, (k, d, r) in enumerate(_solve_all(jobs, a.workers)):
+        res[d][k] = r
+        if (n + 1) % 20 == 0:
+            print(f"  {n + 1}/{len(jobs)} solved, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
     flown: dict[str, dict[float, np.ndarray]] = {}
     if a.policy:
         from evaluation.resolve import factory_for
@@ -306,6 +361,55 @@ def main(argv: list[str] | None = None) -> int:
             json.dump({"episodes": a.episodes, "seed": a.seed, "summary": {str(k): v for k, v in summary.items()},
                        "radius_m": radius.tolist(),
                        "episodes_detail": {str(d): res[d] for d in a.gimbal_deg}}, fh, indent=1)
+        os.replace(tmp, a.json)
+    return 0
+
+
+def _failures(cfg: PlantConfig, a) -> int:
+    """--failures-of: the controller's failed starts, each solved, its flight beside the solved one."""
+    d = a.gimbal_deg[0]
+    plant = cfg.replace(actuator={"travel_rel": d / cfg.actuator.max_deflection_deg})
+    flown = controller_flights(plant, a.failures_of, a.episodes, a.seed)
+    starts = initial_states(cfg, a.episodes, a.seed)
+    radius = np.array([math.hypot(s["r"][0], s["r"][2]) for s in starts])
+    picked = np.flatnonzero(~flown["success"] & (radius >= a.min_offset_m))
+    t0 = time.time()
+    solved: dict[int, dict] = {}
+    for n, (k, _, r) in enumerate(_solve_all([(int(k), starts[k], d) for k in picked], a.workers)):
+        solved[k] = r
+        if (n + 1) % 20 == 0:
+            print(f"  {n + 1}/{picked.size} solved, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
+    print(f"{a.failures_of}: {int((~flown['success']).sum())} failures of {a.episodes} episodes of seed {a.seed} at "
+          f"{d:g}° of gimbal; {picked.size} start >= {a.min_offset_m:g} m from the pad, each solved (landable: slack <= 1e-3)")
+    print(f"{'episode':>8} {'|r0| m':>7} {'landable':>8} | {'switch alt m':>12} {'flight s':>9} {'propellant kg':>13} "
+          f"| {'optimum: switch alt m':>21} {'flight s':>9} {'propellant kg':>13}")
+    rows = []
+    for k in picked:
+        r = solved[int(k)]
+        ok = r["slack"] <= 1e-3
+        t_opt = r["t1_s"] + r["t2_s"] if r["t1_s"] is not None else None
+        rows.append({"episode": int(k), "radius_m": float(radius[k]), "landable": bool(ok), "slack": r["slack"],
+                     "flown": {f: float(flown[f][k]) for f in ("switch_altitude_m", "time_s", "propellant_left_kg")},
+                     "optimum": {"switch_altitude_m": r["switch_altitude_m"], "time_s": t_opt,
+                                 "propellant_left_kg": r["propellant_left_kg"]}})
+        fmt = lambda v, w: f"{v:>{w}.0f}" if v is not None and np.isfinite(v) else f"{'-':>{w}}"
+        print(f"{k:>8} {radius[k]:>7.0f} {str(ok):>8} | {fmt(flown['switch_altitude_m'][k], 12)} "
+              f"{flown['time_s'][k]:>9.1f} {fmt(flown['propellant_left_kg'][k], 13)} | "
+              f"{fmt(r['switch_altitude_m'] if ok else None, 21)} {fmt(t_opt if ok else None, 9)} "
+              f"{fmt(r['propellant_left_kg'] if ok else None, 13)}")
+    land = [row for row in rows if row["landable"]]
+    med = {side: {f: _median([row[side][f] for row in land]) for f in ("switch_altitude_m", "time_s", "propellant_left_kg")}
+           for side in ("flown", "optimum")}
+    print(f"landable: {len(land)} of {len(rows)}; medians over them, flown / optimum: switch altitude "
+          f"{med['flown']['switch_altitude_m']:.0f} / {med['optimum']['switch_altitude_m']:.0f} m, flight "
+          f"{med['flown']['time_s']:.1f} / {med['optimum']['time_s']:.1f} s, propellant left "
+          f"{med['flown']['propellant_left_kg']:.0f} / {med['optimum']['propellant_left_kg']:.0f} kg")
+    if a.json:
+        tmp = a.json + ".tmp"
+        with open(tmp, "w") as fh:
+            json.dump({"policy": a.failures_of, "episodes": a.episodes, "seed": a.seed, "gimbal_deg": d,
+                       "min_offset_m": a.min_offset_m, "failures": int((~flown["success"]).sum()),
+                       "success": float(flown["success"].mean()), "medians_of_landable": med, "rows": rows}, fh, indent=1)
         os.replace(tmp, a.json)
     return 0
 

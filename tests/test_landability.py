@@ -48,8 +48,36 @@ def test_a_start_lands_with_the_gimbal_and_a_far_one_not_with_half_a_degree():
 
 @pytest.mark.parametrize("argv,needle", [(["--json", "{tmp}"], "is a folder"),
                                          (["--json", "{tmp}/no/such/x.json"], "not a writable folder"),
-                                         (["--episodes", "0"], "--episodes"), (["--gimbal-deg", "0"], "--gimbal-deg")])
+                                         (["--episodes", "0"], "--episodes"), (["--gimbal-deg", "0"], "--gimbal-deg"),
+                                         (["--failures-of", "guide", "--gimbal-deg", "8", "5.6"], "give one"),
+                                         (["--failures-of", "no-such-controller"], "--failures-of"),
+                                         (["--failures-of", "guide", "--min-offset-m", "-1"], "--min-offset-m"),
+                                         (["--failures-of", "guide", "--policy", "baseline"], "--policy")])
 def test_mistakes_are_refused_before_the_work(argv, needle, tmp_path, capsys):
     assert L.main(["--episodes", "2", *[x.format(tmp=tmp_path) for x in argv]]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and needle in err
+
+
+def test_a_controllers_failures_are_solved_beside_its_flights(tmp_path):
+    """--failures-of: the flights are the controller's own (as rajs-eval flies them), and only its failures at
+    least --min-offset-m out are solved, each reported beside the flight."""
+    from sim.evaluate import run_episodes, BUILTIN_POLICIES
+    cfg = PlantConfig()
+    flown = L.controller_flights(cfg, "baseline", 6, 0)
+    ref = run_episodes(cfg, BUILTIN_POLICIES["baseline"][0], 6, 0)
+    assert np.array_equal(flown["success"], ref["success"]) and np.allclose(flown["time_s"], ref["time_s"])
+    reached = np.isfinite(flown["switch_altitude_m"])
+    assert reached.any() and np.all((flown["switch_altitude_m"][reached] > 50) & (flown["switch_altitude_m"][reached] < 2000))
+    radius = np.array([np.hypot(s["r"][0], s["r"][2]) for s in L.initial_states(cfg, 6, 0)])
+    failed = np.flatnonzero(~flown["success"])
+    assert failed.size                                    # the baseline lands about one start in ten
+    far = failed[np.argmax(radius[failed])]
+    out = tmp_path / "f.json"
+    assert L.main(["--failures-of", "baseline", "--episodes", "6", "--min-offset-m", f"{radius[far] - 1e-6}",
+                   "--workers", "1", "--json", str(out)]) == 0
+    got = __import__("json").loads(out.read_text())
+    assert [r["episode"] for r in got["rows"]] == [int(far)] and got["failures"] == failed.size
+    row = got["rows"][0]
+    assert row["flown"]["time_s"] == pytest.approx(float(flown["time_s"][far]))
+    assert np.isfinite(row["slack"]) and (row["optimum"]["time_s"] is None or row["optimum"]["time_s"] > 5)

@@ -144,6 +144,7 @@ class Recipe:
     stages: tuple[Stage, ...]
     sha256: str
     bases: tuple[tuple[FileRef, bytes], ...] = ()   # the recipes it extends, outermost first, and their text
+    text: bytes = b""                                # the file's own bytes (sha256 is theirs)
 
     @property
     def root(self) -> Path:
@@ -347,7 +348,9 @@ def load(path: str | Path) -> Recipe:
     if "extends" in raw:
         ref, src = _base(path, raw["extends"])
         base = load(src)
-        bases = ((ref, src.read_bytes()), *base.bases)
+        if base.sha256 != ref.sha256:          # the bytes parsed are the bytes checked
+            raise RecipeError(f"{path}: extends: sha256: {ref.file} changed while it was read")
+        bases = ((ref, base.text), *base.bases)
     seeds = raw.get("evaluation_seeds", list(base.evaluation_seeds) if base else [0])
     if not isinstance(seeds, list) or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds):
         raise RecipeError(f"{path}: evaluation_seeds: a list of integers, got {seeds!r}")
@@ -368,7 +371,7 @@ def load(path: str | Path) -> Recipe:
         stages.append(st)
         kinds[st.name] = st.kind
     recipe = Recipe(path, name, str(raw.get("description", "")), tuple(seeds), tuple(stages), sha256_bytes(data),
-                    bases)
+                    bases, data)
     for st in stages:        # every train and imitate stage's configuration must be valid
         if st.kind in RUNS:
             config(recipe, st.name, 0)
