@@ -298,6 +298,9 @@ def main(argv: list[str] | None = None) -> int:
             problems.append(f"--json: {a.json} is a folder")
         elif not os.path.isdir(parent) or not os.access(parent, os.W_OK):
             problems.append(f"--json: {parent} is not a writable folder")
+    limit = PlantConfig().actuator.max_deflection_deg
+    if (a.policy or a.failures_of) and any(d > limit for d in a.gimbal_deg):
+        problems.append(f"--gimbal-deg: a controller flies at most the plant's {limit:g}°, got {a.gimbal_deg}")
     if a.failures_of:
         problems += [f"--gimbal-deg: with --failures-of give one, got {a.gimbal_deg}" if len(a.gimbal_deg) != 1 else "",
                      "--policy: not with --failures-of (the failures are that controller's)" if a.policy else "",

@@ -52,7 +52,8 @@ def test_a_start_lands_with_the_gimbal_and_a_far_one_not_with_half_a_degree():
                                          (["--failures-of", "guide", "--gimbal-deg", "8", "5.6"], "give one"),
                                          (["--failures-of", "no-such-controller"], "--failures-of"),
                                          (["--failures-of", "guide", "--min-offset-m", "-1"], "--min-offset-m"),
-                                         (["--failures-of", "guide", "--policy", "baseline"], "--policy")])
+                                         (["--failures-of", "guide", "--policy", "baseline"], "--policy"),
+                                         (["--failures-of", "guide", "--gimbal-deg", "9"], "at most the plant's")])
 def test_mistakes_are_refused_before_the_work(argv, needle, tmp_path, capsys):
     assert L.main(["--episodes", "2", *[x.format(tmp=tmp_path) for x in argv]]) == 2
     err = capsys.readouterr().err
