@@ -2,7 +2,7 @@
 
     python bench/landability.py [--episodes 200] [--seed 0] [--gimbal-deg 8 5.6] [--workers 2]
                                 [--policy P ...] [--json FILE]
-    python bench/landability.py --failures-of POLICY [--min-offset-m 400] [--episodes 2000] [--gimbal-deg 8]
+    python bench/landability.py --failures-of POLICY [--min-offset-m 0] [--episodes 200] [--gimbal-deg 8] [--json FILE]
 
 A trajectory-optimization study, not a controller: for each episode's initial state and its mean wind (drawn by
 the plant exactly as `rajs-eval --seed S` draws them) it asks an optimizer (CasADi + IPOPT, direct multiple
@@ -20,10 +20,13 @@ exists. The model is the plant's translational physics with a rigid-body attitud
 
 The terminal constraints are Table I's (base within 5 m, lateral speeds ≤ 1 m/s, vertical −1..0 m/s, tilt
 ≤ 3°, rates ≤ 1.5 °/s). Each is relaxed by a common slack s (in units of its tolerance) that the optimizer
-minimizes with a small propellant term; an episode is landable when s ≤ 1e-3. A local optimizer can miss a
+minimizes (s alone: the flight found is a feasible one from its initial guess, not the cheapest); an episode is
+landable when s ≤ 1e-3. A local optimizer can miss a
 feasible flight: the check is `--policy`, every episode the named policy lands on the plant with that authority
 should be landable (the share that is not is printed: the study's false "not landable" rate, or its model's
-optimism gap). Optional dependency: casadi (`pip install -e '.[study]'`).
+optimism gap). `--failures-of POLICY` solves only the starts that controller fails (at least `--min-offset-m`
+from the pad) and prints its flight beside the solved one: the switch altitude, the flight time and the
+propellant left. Optional dependency: casadi (`pip install -e '.[study]'`).
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from sim.atmosphere import (GAMMA_AIR, GAS_CONSTANT_JPKGK, LAPSE_RATE_KPM, SEA_L
                             SEA_LEVEL_TEMPERATURE_K, _DENSITY_EXPONENT)
 from sim.config import G0_MPS2, PlantConfig
 from sim.core import RocketCore
+from sim.terminal import Reason
 
 N1, N2 = 24, 36                 # shooting intervals of the three-engine and the one-engine phase
 RADIUS_BINS_M = (0.0, 200.0, 400.0, 600.0, 800.0)
@@ -232,9 +236,11 @@ def _solve_all(jobs: list, workers: int):
 
 
 def controller_flights(cfg: PlantConfig, name: str, episodes: int, seed: int) -> dict[str, np.ndarray]:
-    """A named controller's flights of the same episodes (the plant's draw, `rajs-eval --seed S`): success,
-    flight time, propellant left at the end and the base's altitude at the 3 -> 1 engine switch (NaN when the
-    flight ended before it)."""
+    """A named controller's flights of the same episodes (the plant's draw, `rajs-eval --seed S`): success, how
+    each ended (sim.terminal.Reason), flight time, propellant left at the end and the base's altitude at the 3 -> 1
+    engine switch (NaN when the flight ended before it). The altitude is read at the end of the control period in
+    which the plant switched (on the base's vertical speed), up to one period's descent (~6 m) below the switch;
+    the optimizer switches on the centre of mass's."""
     from evaluation.resolve import factory_for
     from sim.evaluate import fly_closing
     controller = factory_for(name, cfg)(cfg, episodes)
@@ -248,8 +254,13 @@ def controller_flights(cfg: PlantConfig, name: str, episodes: int, seed: int) ->
 
     fly_closing(core, controller, on_step)
     res = core.episode_results(np.arange(episodes))
-    return {"success": res["success"].astype(bool), "time_s": res["time_s"],
+    return {"success": res["success"].astype(bool), "reason": res["reason"], "time_s": res["time_s"],
             "propellant_left_kg": res["terminal_mass_kg"] - cfg.vehicle.dry_mass_kg, "switch_altitude_m": y_switch}
+
+
+def _finite(v):
+    """A number for JSON: None where it is not finite (a failed solve's slack, a flight that never switched)."""
+    return float(v) if v is not None and math.isfinite(v) else None
 
 
 def _median(values) -> float:
@@ -298,6 +309,14 @@ def main(argv: list[str] | None = None) -> int:
             problems.append(f"--json: {a.json} is a folder")
         elif not os.path.isdir(parent) or not os.access(parent, os.W_OK):
             problems.append(f"--json: {parent} is not a writable folder")
+    if a.min_offset_m != 0.0 and not a.failures_of:
+        problems.append("--min-offset-m: only with --failures-of")
+    for name in a.policy:                          # resolved now: a bad name would end the study after its solves
+        try:
+            from evaluation.resolve import resolve_once
+            resolve_once(name, PlantConfig(), "--policy")
+        except ValueError as exc:
+            problems.append(str(exc))
     limit = PlantConfig().actuator.max_deflection_deg
     if (a.policy or a.failures_of) and any(d > limit for d in a.gimbal_deg):
         problems.append(f"--gimbal-deg: a controller flies at most the plant's {limit:g}°, got {a.gimbal_deg}")
@@ -384,26 +403,28 @@ def _failures(cfg: PlantConfig, a) -> int:
             print(f"  {n + 1}/{picked.size} solved, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
     print(f"{a.failures_of}: {int((~flown['success']).sum())} failures of {a.episodes} episodes of seed {a.seed} at "
           f"{d:g}° of gimbal; {picked.size} start >= {a.min_offset_m:g} m from the pad, each solved (landable: slack <= 1e-3)")
-    print(f"{'episode':>8} {'|r0| m':>7} {'landable':>8} | {'switch alt m':>12} {'flight s':>9} {'propellant kg':>13} "
+    print(f"{'episode':>8} {'|r0| m':>7} {'landable':>8} | {'ended':>16} {'switch alt m':>12} {'flight s':>9} {'propellant kg':>13} "
           f"| {'optimum: switch alt m':>21} {'flight s':>9} {'propellant kg':>13}")
     rows = []
     for k in picked:
         r = solved[int(k)]
         ok = r["slack"] <= 1e-3
         t_opt = r["t1_s"] + r["t2_s"] if r["t1_s"] is not None else None
-        rows.append({"episode": int(k), "radius_m": float(radius[k]), "landable": bool(ok), "slack": r["slack"],
-                     "flown": {f: float(flown[f][k]) for f in ("switch_altitude_m", "time_s", "propellant_left_kg")},
+        rows.append({"episode": int(k), "radius_m": float(radius[k]), "landable": bool(ok), "status": r["status"],
+                     "slack": _finite(r["slack"]), "flown_end": Reason(int(flown["reason"][k])).name.lower(),
+                     "flown": {f: _finite(float(flown[f][k])) for f in ("switch_altitude_m", "time_s", "propellant_left_kg")},
                      "optimum": {"switch_altitude_m": r["switch_altitude_m"], "time_s": t_opt,
                                  "propellant_left_kg": r["propellant_left_kg"]}})
         fmt = lambda v, w: f"{v:>{w}.0f}" if v is not None and np.isfinite(v) else f"{'-':>{w}}"
-        print(f"{k:>8} {radius[k]:>7.0f} {str(ok):>8} | {fmt(flown['switch_altitude_m'][k], 12)} "
+        print(f"{k:>8} {radius[k]:>7.0f} {str(ok):>8} | {rows[-1]['flown_end']:>16} {fmt(flown['switch_altitude_m'][k], 12)} "
               f"{flown['time_s'][k]:>9.1f} {fmt(flown['propellant_left_kg'][k], 13)} | "
               f"{fmt(r['switch_altitude_m'] if ok else None, 21)} {fmt(t_opt if ok else None, 9)} "
               f"{fmt(r['propellant_left_kg'] if ok else None, 13)}")
     land = [row for row in rows if row["landable"]]
+    unsolved = sum(row["status"] != "solved" for row in rows)
     med = {side: {f: _median([row[side][f] for row in land]) for f in ("switch_altitude_m", "time_s", "propellant_left_kg")}
            for side in ("flown", "optimum")}
-    print(f"landable: {len(land)} of {len(rows)}; medians over them, flown / optimum: switch altitude "
+    print(f"landable: {len(land)} of {len(rows)} (solver failures: {unsolved}); medians over them, flown / optimum: switch altitude "
           f"{med['flown']['switch_altitude_m']:.0f} / {med['optimum']['switch_altitude_m']:.0f} m, flight "
           f"{med['flown']['time_s']:.1f} / {med['optimum']['time_s']:.1f} s, propellant left "
           f"{med['flown']['propellant_left_kg']:.0f} / {med['optimum']['propellant_left_kg']:.0f} kg")
@@ -412,7 +433,9 @@ def _failures(cfg: PlantConfig, a) -> int:
         with open(tmp, "w") as fh:
             json.dump({"policy": a.failures_of, "episodes": a.episodes, "seed": a.seed, "gimbal_deg": d,
                        "min_offset_m": a.min_offset_m, "failures": int((~flown["success"]).sum()),
-                       "success": float(flown["success"].mean()), "medians_of_landable": med, "rows": rows}, fh, indent=1)
+                       "success": float(flown["success"].mean()), "solver_failures": unsolved,
+                       "medians_of_landable": {side: {f: _finite(v) for f, v in m.items()} for side, m in med.items()},
+                       "rows": rows}, fh, indent=1, allow_nan=False)
         os.replace(tmp, a.json)
     return 0
 

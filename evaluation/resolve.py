@@ -23,14 +23,14 @@ from sim.evaluate import BUILTIN_POLICIES, PolicyFactory
 PREFIXES = ("c:", "pil:", "golden:")
 
 
-def _policy_file(name: str, config: PlantConfig) -> tuple[PolicyFactory, str]:
+def _policy_file(name: str, config: PlantConfig, flag: str = "--policy") -> tuple[PolicyFactory, str]:
     from train import policy as pf
     from train.controller import policy_factory
 
     try:
         factory, policy = policy_factory(name)
     except pf.PolicyFileError as e:
-        raise ValueError(f"--policy: {e}") from None
+        raise ValueError(f"{flag}: {e}") from None
     spec = policy.spec
     feats = f", features {list(spec.features)}" if getattr(spec, "features", ()) else ""
     return factory, (f"policy file {name} ({spec.name}, {spec.action_mode.mode} actions, "
@@ -54,7 +54,7 @@ def resolve(name: str, config: PlantConfig, flag: str = "--policy") -> tuple[Pol
     if not os.path.exists(name):
         raise ValueError(f"{flag}: unknown policy {name!r}: not one of {sorted(BUILTIN_POLICIES)}, "
                          f"c:DIR, pil:DIR, golden:FILE, nor an existing policy file")
-    return _policy_file(name, config)
+    return _policy_file(name, config, flag)
 
 
 @functools.lru_cache(maxsize=16)

@@ -53,7 +53,10 @@ def test_a_start_lands_with_the_gimbal_and_a_far_one_not_with_half_a_degree():
                                          (["--failures-of", "no-such-controller"], "--failures-of"),
                                          (["--failures-of", "guide", "--min-offset-m", "-1"], "--min-offset-m"),
                                          (["--failures-of", "guide", "--policy", "baseline"], "--policy"),
-                                         (["--failures-of", "guide", "--gimbal-deg", "9"], "at most the plant's")])
+                                         (["--failures-of", "guide", "--gimbal-deg", "9"], "at most the plant's"),
+                                         (["--min-offset-m", "400"], "only with --failures-of"),
+                                         (["--policy", "no-such-controller"], "--policy"),
+                                         (["--failures-of", "{tmp}"], "--failures-of")])
 def test_mistakes_are_refused_before_the_work(argv, needle, tmp_path, capsys):
     assert L.main(["--episodes", "2", *[x.format(tmp=tmp_path) for x in argv]]) == 2
     err = capsys.readouterr().err
@@ -81,4 +84,5 @@ def test_a_controllers_failures_are_solved_beside_its_flights(tmp_path):
     assert [r["episode"] for r in got["rows"]] == [int(far)] and got["failures"] == failed.size
     row = got["rows"][0]
     assert row["flown"]["time_s"] == pytest.approx(float(flown["time_s"][far]))
-    assert np.isfinite(row["slack"]) and (row["optimum"]["time_s"] is None or row["optimum"]["time_s"] > 5)
+    assert row["status"] == "solved" and row["slack"] is not None and row["flown_end"] in ("landed", "fuel_exhaustion", "speed_reversal")
+    assert row["optimum"]["time_s"] is None or row["optimum"]["time_s"] > 5

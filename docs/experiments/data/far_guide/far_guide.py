@@ -5,6 +5,7 @@ a2 to the gate) and, in that mode, its own tau_fraction and braking_share. The o
 switch at 750-1000 m and fly 31-33 s (bench/landability.py --failures-of); this asks whether a guide can.
 
     python docs/experiments/data/far_guide/far_guide.py EPISODES GENERATIONS OUT.json     # CMA-ES, seed 1
+    python docs/experiments/data/far_guide/far_guide.py eval EPISODES SEED '{"margin": 0.8}' ...
 
 (`pip install cma`, experiment only.) margin = 0 is the shipped guide. evaluate(params) flies one variant."""
 import sys, json, numpy as np, time
@@ -96,10 +97,10 @@ def _job(args):
     theta, n, seed, first = args
     return evaluate(params_of(np.asarray(theta)), n, seed, first)[0]
 
-if __name__ == '__main__':
+def _cmaes(argv):
     import cma
     from multiprocessing import Pool
-    n, gens, out = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+    n, gens, out = int(argv[0]), int(argv[1]), argv[2]
     es = cma.CMAEvolutionStrategy([0.0] * len(NAMES), 0.25, {'popsize': 10, 'seed': 1, 'verbose': -9})
     best = (-1, None)
     with Pool(2) as pool:
@@ -114,3 +115,12 @@ if __name__ == '__main__':
             if s[i] > best[0]: best = (s[i], params_of(X[i]))
             print(f"gen {gen} max {max(s):.4f} mean {np.mean(s):.4f} best {best[0]:.4f} {json.dumps({k: round(v, 3) for k, v in best[1].items()})}", flush=True)
             json.dump({'best': best[0], 'params': best[1], 'gen': gen}, open(out, 'w'))
+
+
+if __name__ == '__main__':
+    if sys.argv[1] == 'eval':           # far_guide.py eval EPISODES SEED '{"margin": 0.8, "tau_f": 0.6}' ...
+        for spec in sys.argv[4:]:
+            s, b, f = evaluate(json.loads(spec), int(sys.argv[2]), int(sys.argv[3]))
+            print(f"{spec:60s} {s:.4f} bins " + " ".join(f"{x:.3f}" for x in b) + f" out of propellant {f:.4f}", flush=True)
+    else:
+        _cmaes(sys.argv[1:])

@@ -19,4 +19,4 @@ for k in list(range(0, len(rows), 25)) + [len(rows) - 1]:
     o, a, m = rows[k]
     r = math.hypot(o[0], o[2]); vr = (o[0]*o[3] + o[2]*o[5]) / max(r, 1e-6)
     tilt = math.degrees(math.acos(max(-1, min(1, math.sin(math.radians(o[6])) * math.cos(math.radians(o[7]))))))
-    print(f"  t={k*0.1:5.1f} h={o[1]:6.0f} vy={o[4]:6.1f} r={r:5.0f} vr={vr:6.1f} tilt={tilt:4.0f} thr={0.4+0.3*(a[3]+1):.2f} m={m:.0f}")
+    print(f"  t={(k + 1)*0.1:5.1f} h={o[1]:6.0f} vy={o[4]:6.1f} r={r:5.0f} vr={vr:6.1f} tilt={tilt:4.0f} thr={0.4+0.3*(a[3]+1):.2f} m={m:.0f}")

@@ -9,7 +9,7 @@ time to go from the guide's descent profile) and applies its first value:
 
     u = −(k1·r/T⁴ + k2·v/T³ + k3·a/T² + k4·j/T),      α = u / k_eff, clipped to the gimbal's authority,
 
-with k = (840, 840, 360, 64)... computed below from the controllability Gramian (n = 2 gives ZEM/ZEV's 6 and 4).
+with k = (840, 480, 120, 16) computed below from the controllability Gramian (n = 2 gives ZEM/ZEV's 6 and 4).
 The tilt is kept inside the guide's tilt limit by a guard on α. The vertical loop, the throttle and the roll loop
 are the guide's. Long times to go make small, smooth commands; the plan re-made every step absorbs the wind.
 
