@@ -43,6 +43,7 @@ import numpy as np
 
 from sim.atmosphere import (GAMMA_AIR, GAS_CONSTANT_JPKGK, LAPSE_RATE_KPM, SEA_LEVEL_DENSITY_KGPM3,
                             SEA_LEVEL_TEMPERATURE_K, _DENSITY_EXPONENT)
+from sim.atomic import atomic_write
 from sim.config import G0_MPS2, PlantConfig
 from sim.core import RocketCore
 from sim.terminal import Reason
@@ -227,12 +228,46 @@ class Problem:
 
 
 def _solve_all(jobs: list, workers: int):
-    """(episode, authority, result) of each job, in order: in this process with one worker, else in a pool."""
+    """(episode, authority, result) of each job, in order: in this process with one worker, else in a pool;
+    a progress line on stderr every 20 solves."""
+    t0 = time.time()
     if workers == 1:
-        yield from map(_job, jobs)
-        return
-    with ProcessPoolExecutor(workers) as ex:
-        yield from ex.map(_job, jobs, chunksize=1)
+        results = map(_job, jobs)
+    else:
+        ex = ProcessPoolExecutor(workers)
+        results = ex.map(_job, jobs, chunksize=1)
+    try:
+        for n, out in enumerate(results):
+            if (n + 1) % 20 == 0:
+                print(f"  {n + 1}/{len(jobs)} solved, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
+            yield out
+    finally:
+        if workers != 1:
+            ex.shutdown()
+
+
+def _flown_plant(cfg: PlantConfig, gimbal_deg: float) -> PlantConfig:
+    """The plant a controller flies at a gimbal authority: the servo's travel limited to gimbal_deg."""
+    return cfg.replace(actuator={"travel_rel": gimbal_deg / cfg.actuator.max_deflection_deg})
+
+
+def _radii(starts: list[dict]) -> np.ndarray:
+    """Each start's horizontal distance from the pad (m)."""
+    return np.array([math.hypot(s["r"][0], s["r"][2]) for s in starts])
+
+
+def _write_json(path: str, obj: dict, **kw) -> None:
+    atomic_write(path, lambda f: f.write(json.dumps(obj, indent=1, **kw).encode()))
+
+
+def _unresolvable(name: str, flag: str) -> str:
+    """'' if rajs-eval resolves the controller `name`, else its one-line error (naming `flag`)."""
+    from evaluation.resolve import resolve_once
+    try:
+        resolve_once(name, PlantConfig(), flag)
+    except ValueError as exc:
+        return str(exc)
+    return ""
 
 
 def controller_flights(cfg: PlantConfig, name: str, episodes: int, seed: int) -> dict[str, np.ndarray]:
@@ -311,24 +346,16 @@ def main(argv: list[str] | None = None) -> int:
             problems.append(f"--json: {parent} is not a writable folder")
     if a.min_offset_m != 0.0 and not a.failures_of:
         problems.append("--min-offset-m: only with --failures-of")
-    for name in a.policy:                          # resolved now: a bad name would end the study after its solves
-        try:
-            from evaluation.resolve import resolve_once
-            resolve_once(name, PlantConfig(), "--policy")
-        except ValueError as exc:
-            problems.append(str(exc))
+    # controllers resolved now: a bad name would end the study after its solves
+    problems += [_unresolvable(name, "--policy") for name in a.policy]
     limit = PlantConfig().actuator.max_deflection_deg
     if (a.policy or a.failures_of) and any(d > limit for d in a.gimbal_deg):
         problems.append(f"--gimbal-deg: a controller flies at most the plant's {limit:g}°, got {a.gimbal_deg}")
     if a.failures_of:
         problems += [f"--gimbal-deg: with --failures-of give one, got {a.gimbal_deg}" if len(a.gimbal_deg) != 1 else "",
                      "--policy: not with --failures-of (the failures are that controller's)" if a.policy else "",
-                     f"--min-offset-m: must be >= 0, got {a.min_offset_m}" if not a.min_offset_m >= 0 else ""]
-        try:
-            from evaluation.resolve import resolve_once
-            resolve_once(a.failures_of, PlantConfig(), "--failures-of")
-        except ValueError as exc:
-            problems.append(str(exc))
+                     f"--min-offset-m: must be >= 0, got {a.min_offset_m}" if not a.min_offset_m >= 0 else "",
+                     _unresolvable(a.failures_of, "--failures-of")]
     problems = [x for x in problems if x]
     if problems:                                   # before any work: the study takes minutes
         print(f"landability: error: {problems[0]}", file=sys.stderr)
@@ -337,14 +364,11 @@ def main(argv: list[str] | None = None) -> int:
     if a.failures_of:
         return _failures(cfg, a)
     starts = initial_states(cfg, a.episodes, a.seed)
-    radius = np.array([math.hypot(s["r"][0], s["r"][2]) for s in starts])
+    radius = _radii(starts)
     jobs = [(k, st, d) for d in a.gimbal_deg for k, st in enumerate(starts)]
     res: dict[float, list] = {d: [None] * len(starts) for d in a.gimbal_deg}
-    t0 = time.time()
-    for n, (k, d, r) in enumerate(_solve_all(jobs, a.workers)):
+    for k, d, r in _solve_all(jobs, a.workers):
         res[d][k] = r
-        if (n + 1) % 20 == 0:
-            print(f"  {n + 1}/{len(jobs)} solved, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
     flown: dict[str, dict[float, np.ndarray]] = {}
     if a.policy:
         from evaluation.resolve import factory_for
@@ -352,7 +376,7 @@ def main(argv: list[str] | None = None) -> int:
         for name in a.policy:
             flown[name] = {}
             for d in a.gimbal_deg:
-                plant = cfg.replace(actuator={"travel_rel": d / cfg.actuator.max_deflection_deg})
+                plant = _flown_plant(cfg, d)
                 flown[name][d] = run_episodes(plant, factory_for(name, plant), a.episodes, a.seed)["success"].astype(bool)
     bins = list(zip(RADIUS_BINS_M[:-1], RADIUS_BINS_M[1:]))
     print(f"{a.episodes} initial states of seed {a.seed} (the plant's draw, wind U(0, 15) m/s); landable: a flight "
@@ -378,29 +402,19 @@ def main(argv: list[str] | None = None) -> int:
                   f"({missed / max(s.sum(), 1):.3f}) not landable")
             summary[d].setdefault("policies", {})[name] = {"success": float(s.mean()), "landed_not_landable": int(missed)}
     if a.json:
-        tmp = a.json + ".tmp"
-        with open(tmp, "w") as fh:
-            json.dump({"episodes": a.episodes, "seed": a.seed, "summary": {str(k): v for k, v in summary.items()},
-                       "radius_m": radius.tolist(),
-                       "episodes_detail": {str(d): res[d] for d in a.gimbal_deg}}, fh, indent=1)
-        os.replace(tmp, a.json)
+        _write_json(a.json, {"episodes": a.episodes, "seed": a.seed, "summary": {str(k): v for k, v in summary.items()},
+                             "radius_m": radius.tolist(), "episodes_detail": {str(d): res[d] for d in a.gimbal_deg}})
     return 0
 
 
 def _failures(cfg: PlantConfig, a) -> int:
     """--failures-of: the controller's failed starts, each solved, its flight beside the solved one."""
     d = a.gimbal_deg[0]
-    plant = cfg.replace(actuator={"travel_rel": d / cfg.actuator.max_deflection_deg})
-    flown = controller_flights(plant, a.failures_of, a.episodes, a.seed)
+    flown = controller_flights(_flown_plant(cfg, d), a.failures_of, a.episodes, a.seed)
     starts = initial_states(cfg, a.episodes, a.seed)
-    radius = np.array([math.hypot(s["r"][0], s["r"][2]) for s in starts])
+    radius = _radii(starts)
     picked = np.flatnonzero(~flown["success"] & (radius >= a.min_offset_m))
-    t0 = time.time()
-    solved: dict[int, dict] = {}
-    for n, (k, _, r) in enumerate(_solve_all([(int(k), starts[k], d) for k in picked], a.workers)):
-        solved[k] = r
-        if (n + 1) % 20 == 0:
-            print(f"  {n + 1}/{picked.size} solved, {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
+    solved = {k: r for k, _, r in _solve_all([(int(k), starts[k], d) for k in picked], a.workers)}
     print(f"{a.failures_of}: {int((~flown['success']).sum())} failures of {a.episodes} episodes of seed {a.seed} at "
           f"{d:g}° of gimbal; {picked.size} start >= {a.min_offset_m:g} m from the pad, each solved (landable: slack <= 1e-3)")
     print(f"{'episode':>8} {'|r0| m':>7} {'landable':>8} | {'ended':>16} {'switch alt m':>12} {'flight s':>9} {'propellant kg':>13} "
@@ -429,14 +443,12 @@ def _failures(cfg: PlantConfig, a) -> int:
           f"{med['flown']['time_s']:.1f} / {med['optimum']['time_s']:.1f} s, propellant left "
           f"{med['flown']['propellant_left_kg']:.0f} / {med['optimum']['propellant_left_kg']:.0f} kg")
     if a.json:
-        tmp = a.json + ".tmp"
-        with open(tmp, "w") as fh:
-            json.dump({"policy": a.failures_of, "episodes": a.episodes, "seed": a.seed, "gimbal_deg": d,
-                       "min_offset_m": a.min_offset_m, "failures": int((~flown["success"]).sum()),
-                       "success": float(flown["success"].mean()), "solver_failures": unsolved,
-                       "medians_of_landable": {side: {f: _finite(v) for f, v in m.items()} for side, m in med.items()},
-                       "rows": rows}, fh, indent=1, allow_nan=False)
-        os.replace(tmp, a.json)
+        _write_json(a.json, {"policy": a.failures_of, "episodes": a.episodes, "seed": a.seed, "gimbal_deg": d,
+                             "min_offset_m": a.min_offset_m, "failures": int((~flown["success"]).sum()),
+                             "success": float(flown["success"].mean()), "solver_failures": unsolved,
+                             "medians_of_landable": {side: {f: _finite(v) for f, v in m.items()}
+                                                     for side, m in med.items()},
+                             "rows": rows}, allow_nan=False)
     return 0
 
 
