@@ -11,22 +11,22 @@ time to go from the guide's descent profile) and applies its first value:
 
 with k = (840, 480, 120, 16) computed below from the controllability Gramian (n = 2 gives ZEM/ZEV's 6 and 4).
 The tilt is kept inside the guide's tilt limit by a guard on α. The vertical loop, the throttle and the roll loop
-are the guide's. Long times to go make small, smooth commands; the plan re-made every step absorbs the wind.
+are the guide's (inner_loop.py). Long times to go make small, smooth commands; the plan re-made every step absorbs the wind.
 
     python docs/experiments/data/smooth_guide/snap_guide.py EPISODES SEED '{"t_end": 2.0}' ...
 """
 import json
 import math
+import os
 import sys
 
 import numpy as np
 
-from sim.atmosphere import isa
-from sim.config import G0_MPS2, PlantConfig
+from sim.config import PlantConfig
 from sim.evaluate import run_episodes
-from sim.guide import BrakingGuide
 
-_DEG = math.pi / 180.0
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from inner_loop import InnerLoopGuide  # noqa: E402
 
 
 def min_energy_gains(n: int) -> np.ndarray:
@@ -39,83 +39,25 @@ def min_energy_gains(n: int) -> np.ndarray:
     return g @ np.linalg.solve(W, Phi)
 
 
-class SnapGuide(BrakingGuide):
+class SnapGuide(InnerLoopGuide):
     def __init__(self, config, n, t_end=2.0, t_min=3.0, guard_kp=1.0, guard_kd=2.0, auth=1.0, frac=1.0):
         super().__init__(config, n)
         self.k = min_energy_gains(4)
-        self.t_end, self.t_min, self.kp, self.kd, self.auth, self.frac = t_end, t_min, guard_kp, guard_kd, auth, frac
+        self.t_end, self.t_min, self.kp, self.kd, self.authority, self.frac = t_end, t_min, guard_kp, guard_kd, auth, frac
 
-    def act(self, obs, wind=None):
-        g, c = self.gains, self.config
-        v, e, act_cfg = c.vehicle, c.engine, c.actuator
-        dt = self.dt
-        prev = self.last_action
-        y, vy = obs[:, 1], obs[:, 4]
-        vx_g, vz_g = obs[:, 3], obs[:, 5]
-        pitch, yaw, roll = obs[:, 6] * _DEG, obs[:, 7] * _DEG, obs[:, 8] * _DEG
-        pitch_rate, yaw_rate, roll_rate = obs[:, 9] * _DEG, obs[:, 10] * _DEG, obs[:, 11] * _DEG
-        n_axial = np.maximum(obs[:, 12], 1.0)
-        self.stage2 |= vy >= self._v_sw
-        stage2 = self.stage2
-        n_engines = np.where(stage2, 1.0, 3.0)
-        floor = e.throttle_floor
-        thr_prev = floor + (1 - floor) * 0.5 * (prev[:, 3] + 1.0)
-        thrust_prev = n_engines * thr_prev * e.max_thrust_per_engine_n
-        self.mass_kg = np.maximum(self.mass_kg - thrust_prev / (e.isp_s * G0_MPS2) * dt, v.dry_mass_kg)
-        m_hat = self.mass_kg
-        # vertical: the guide's
-        vy_ref, a_plan = self.vy_reference(y)
-        err_vy = vy_ref - vy
-        self.int_vy = np.clip(self.int_vy + err_vy * dt, -20.0, 20.0)
-        a_ff = a_plan * np.clip(vy / np.minimum(vy_ref, -0.1), 0.0, 2.0)
-        a_y = a_ff + g.kv_vertical * err_vy + g.ki_vertical * self.int_vy
-        cos_tilt = np.maximum(np.sin(pitch) * np.cos(yaw), 0.5)
-        n_cmd = (a_y + G0_MPS2) / cos_tilt
-        # lateral + attitude: the receding-horizon minimum-snap law per axis
-        lat = self.lateral_state(obs, m_hat)
-        rho, sound = isa(y)
-        speed = np.sqrt(vx_g * vx_g + vy * vy + vz_g * vz_g) + 1e-9
-        qs = 0.5 * rho * speed * speed * self._ref_area
-        cna = np.interp(speed / sound, c.aero.mach_table, c.aero.normal_slope_table)
-        qsm = qs / m_hat if c.aero.enabled else np.zeros_like(qs)
-        k_eff = np.maximum(n_axial - cna * qsm, 2.0)
-        tilt_aero = k_eff / (2.0 * self._crossflow * qsm + 1e-9)
-        tilt_max = (g.tilt_min_deg + (g.tilt_max_deg - g.tilt_min_deg) * np.clip(y / g.tilt_narrow_m, 0.0, 1.0)) * _DEG
-        tilt_max = np.minimum(tilt_max, np.maximum(tilt_aero, g.tilt_min_deg * _DEG))
+    def angular_accelerations(self, axes, k_eff, tilt_max, acc_max, stage2, y):
+        """The receding-horizon minimum-snap law per axis (the guide's tilt command unused)."""
         T = np.maximum(self.frac * self.time_to_go(y) - self.t_end, self.t_min)
-        i_perp, x_cg = v.inertia_perp_kgm2(m_hat), v.cg_height_m(m_hat)
-        thrust = np.maximum(m_hat * n_axial, 1.0)
-        dmax = act_cfg.max_deflection_deg * _DEG
-        acc_max = self.auth * x_cg * thrust * math.sin(dmax) / i_perp
         k1, k2, k3, k4 = self.k
         alphas = []
-        for r, vv, th, om in ((lat[:, 0], lat[:, 3], 0.5 * math.pi - pitch, -pitch_rate),
-                              (lat[:, 2], lat[:, 5], -yaw, -yaw_rate)):
+        for r, vv, th, om, _ in axes:
             a, j = k_eff * th, k_eff * om
             u = -(k1 * r / T**4 + k2 * vv / T**3 + k3 * a / T**2 + k4 * j / T)
             al = u / k_eff
             hi = self.kp * (tilt_max - th) - self.kd * om
             lo = self.kp * (-tilt_max - th) - self.kd * om
             alphas.append(np.clip(np.clip(al, lo, hi), -acc_max, acc_max))
-        self.tilt_x, self.tilt_z = 0.5 * math.pi - pitch, -yaw       # recorded only
-        acc_pitch, acc_yaw = -alphas[0], -alphas[1]
-        sg, cg_ = np.sin(roll), np.cos(roll)
-        cy = np.cos(yaw)
-        r_dot = acc_pitch * cy * cg_ - acc_yaw * sg
-        q_dot = acc_pitch * cy * sg + acc_yaw * cg_
-        k_gimbal = i_perp / (x_cg * thrust)
-        d_pitch, d_yaw = k_gimbal * r_dot, k_gimbal * q_dot
-        rwn, rz = g.roll_wn_radps, g.roll_zeta
-        acc_roll = -rwn * rwn * roll - 2 * rz * rwn * roll_rate
-        i_roll = v.inertia_roll_kgm2(m_hat)
-        t_outer = np.maximum(thrust / 3.0, 1.0)
-        d_roll = np.where(stage2, 0.0, i_roll * acc_roll / (2 * e.outer_offset_m * t_outer))
-        n_full = n_engines * e.max_thrust_per_engine_n / m_hat
-        thr = np.clip(thr_prev + g.k_axial * (n_cmd - obs[:, 12]) / n_full, floor, 1.0)
-        u_thr = 2.0 * (thr - floor) / max(1.0 - floor, 1e-9) - 1.0
-        out = np.clip(np.stack([d_pitch / dmax, d_yaw / dmax, d_roll / dmax, u_thr], axis=1), -1.0, 1.0)
-        self.last_action = out
-        return out
+        return alphas
 
 
 def evaluate(kw, n=2000, seed=1):
