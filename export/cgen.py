@@ -35,6 +35,7 @@ class StepInfo:
     features: tuple[str, ...] = ()    # input features (train/features.py), computed in the step function
     dt_s: float = 0.1                 # the control period the features integrate over
     plant_config: dict | None = None  # the policy's nominal plant (PlantConfig.to_dict), for guide_state's model
+    guide_gains: tuple[tuple[str, float], ...] = ()  # guide_state's braking-guide gains (name, value); (): defaults
 
     @property
     def in_dim(self) -> int:
@@ -48,7 +49,8 @@ class StepInfo:
         from train.policy import control_period_s
         am = spec.action_mode
         return cls(am.incremental, am.k, am.reset_action, am.handover, features=spec.features,
-                   dt_s=control_period_s(spec.plant_config), plant_config=spec.plant_config)
+                   dt_s=control_period_s(spec.plant_config), plant_config=spec.plant_config,
+                   guide_gains=spec.guide_state_gains)
 
 
 @dataclass(frozen=True)
@@ -194,8 +196,8 @@ def _feature_context(step: StepInfo) -> dict[str, Any]:
 def _guide_state_context(step: StepInfo) -> dict[str, Any]:
     """guide_state's float32 constants and tables as C literals (train/features.py guide_state_model)."""
     from train import features as F
-    from train.policy import nominal_plant
-    m = F.guide_state_model(nominal_plant(step.plant_config), step.dt_s)
+    from train.policy import guide_gains_of, nominal_plant
+    m = F.guide_state_model(nominal_plant(step.plant_config), step.dt_s, guide_gains_of(step.guide_gains, "guide_gains"))
     lit = lambda v: ta.c_literal(float(v))              # noqa: E731
     out: dict[str, Any] = {}
     for f in dataclasses.fields(m):

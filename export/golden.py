@@ -113,14 +113,15 @@ class Controller:
 
     def __init__(self, graph: Graph, incremental: bool, k: float, reset_action: np.ndarray,
                  n: int, obs_dim: int = 13, handover_mode: str = "guide_command",
-                 features: tuple[str, ...] = (), dt_s: float = 0.1, plant=None) -> None:
+                 features: tuple[str, ...] = (), dt_s: float = 0.1, plant=None, guide_gains=None) -> None:
         from train.features import FeatureState
         self.graph, self.incremental, self.obs_dim, self.handover_mode = graph, incremental, obs_dim, handover_mode
         self.k = np.float32(k)
         self.reset_action = np.asarray(reset_action, dtype=np.float32)
         self.applied = np.tile(self.reset_action, (n, 1))
-        # the one specification (train/features.py); plant: the policy's nominal PlantConfig (guide_state's model)
-        self.features = FeatureState(features, n, dt_s, plant)
+        # the one specification (train/features.py); plant and guide_gains: the policy's nominal PlantConfig and
+        # the braking guide's GuideGains (guide_state's model)
+        self.features = FeatureState(features, n, dt_s, plant, guide_gains)
 
     @classmethod
     def from_spec(cls, graph: Graph, spec, n: int) -> "Controller":
@@ -129,7 +130,7 @@ class Controller:
         am = spec.action_mode
         return cls(graph, am.incremental, am.k, np.array(am.reset_action), n, handover_mode=am.handover,
                    features=spec.features, dt_s=control_period_s(spec.plant_config),
-                   plant=nominal_plant(spec.plant_config))
+                   plant=nominal_plant(spec.plant_config), guide_gains=spec.guide_state_guide())
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         if mask is None:

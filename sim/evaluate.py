@@ -7,7 +7,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from .baseline import BaselineController
-from .guide import guide_factory, guide_wind_factory
+from .guide import guide_factory, guide_gate2_factory, guide_wind_factory
 from .config import PlantConfig
 from .core import RocketCore
 from .stats import EvalStats, bin_label
@@ -107,6 +107,7 @@ BUILTIN_POLICIES: dict[str, tuple[PolicyFactory, str]] = {
     "baseline": (baseline_factory, "PID baseline (reference trajectories + PID), wind unobserved"),
     "baseline-ff": (privileged_baseline_factory, "baseline with nominal-aerodynamics feed-forward, told the true wind"),
     "guide": (guide_factory, "braking-aware guide (sim.guide), wind unobserved"),
+    "guide-gate2": (guide_gate2_factory, "braking-aware guide with the terminal gate at 2 m and -1 m/s (sim.guide variant braking-gate2)"),
     "guide-wind": (guide_wind_factory, "braking-aware guide told the true wind (its part of the aerodynamics fed forward)"),
 }
 

@@ -126,6 +126,23 @@ class BrakingGuide(BaselineController):
         return wx - cx, wz - cz, (tx - ux, tz - uz)
 
 
+def guide_variants() -> dict[str, GuideGains]:
+    """The braking guide's named variants (`curriculum.guide`; the gains a `guide_state` input is built from):
+    "braking", GuideGains' defaults; "braking-gate2", the terminal gate at 2 m and −1 m/s instead of 4 m and
+    −2 m/s, so that the last, constant-deceleration segment of the descent profile starts lower and slower
+    (an altimeter reading high then costs less: the touchdown speed follows the profile's speed at the true
+    height)."""
+    return {"braking": GuideGains(), "braking-gate2": GuideGains(gate_altitude_m=2.0, gate_vy_mps=-1.0)}
+
+
+def variant_gains(name: str) -> GuideGains:
+    """A named variant's gains (guide_variants); ConfigError naming the variant when it is unknown."""
+    variants = guide_variants()
+    if name not in variants:
+        raise ConfigError(f"guide variant {name!r}: unknown (known: {sorted(variants)})")
+    return variants[name]
+
+
 def guide_factory(config: PlantConfig, n: int) -> BrakingGuide:
     """rajs-eval's `guide`: the braking-aware guide, wind unobserved."""
     return BrakingGuide(config, n)
@@ -134,3 +151,8 @@ def guide_factory(config: PlantConfig, n: int) -> BrakingGuide:
 def guide_wind_factory(config: PlantConfig, n: int) -> BrakingGuide:
     """rajs-eval's `guide-wind`: the braking-aware guide told the true wind (its part of the aerodynamics)."""
     return BrakingGuide(config, n, wind_feedforward=True)
+
+
+def guide_gate2_factory(config: PlantConfig, n: int) -> BrakingGuide:
+    """rajs-eval's `guide-gate2`: the braking-aware guide with the 2 m / −1 m/s terminal gate, wind unobserved."""
+    return BrakingGuide(config, n, variant_gains("braking-gate2"))

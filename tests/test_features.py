@@ -5,6 +5,7 @@ the golden reference bit for bit in the closed loop (features and commands), on 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -129,28 +130,34 @@ def test_the_trainer_starts_the_features_when_the_policy_takes_over():
     assert tr.policy().spec.features == BOTH and tr.obs_dim == 21
 
 
-def _v2_policy(path: Path, features: tuple[str, ...] = BOTH) -> P.Policy:
-    """An untrained (32, 32) incremental policy with the features, normalizer fitted to flight scales."""
+GATE2 = (("gate_altitude_m", 2.0), ("gate_vy_mps", -1.0))     # sim/guide.py's variant braking-gate2
+
+
+def _v2_policy(path: Path, features: tuple[str, ...] = BOTH, guide_gains=()) -> P.Policy:
+    """An untrained (32, 32) incremental policy with the features (guide_state modelling the guide with
+    guide_gains over the defaults), normalizer fitted to flight scales."""
     spec = P.PolicySpec(hidden=(32, 32), action_mode=P.ActionMode("incremental", 0.4, (0, 0, 0, -1.0)),
                         features=features, plant_config=PlantConfig().replace(
-                            termination={"early_termination": False}).to_dict(), name="v2 test")
+                            termination={"early_termination": False}).to_dict(), name="v2 test",
+                        guide_state_gains=guide_gains)
     pol = P.untrained(spec, 5)
     P.save(pol, path)
     return pol
 
 
-@pytest.mark.parametrize("feats", [ALL, ("near_field",), (*ALL, "guide_state")],
-                         ids=["all", "stateless-only", "with-guide-state"])
-def test_c_step_function_equals_the_golden_bit_for_bit_with_features(tmp_path, feats):
-    pol = _v2_policy(tmp_path / "v2.pt", feats)
+@pytest.mark.parametrize("feats,gains", [(ALL, ()), (("near_field",), ()), ((*ALL, "guide_state"), ()),
+                                         ((*ALL, "guide_state"), GATE2)],
+                         ids=["all", "stateless-only", "with-guide-state", "with-guide-state-gate2"])
+def test_c_step_function_equals_the_golden_bit_for_bit_with_features(tmp_path, feats, gains):
+    pol = _v2_policy(tmp_path / "v2.pt", feats, gains)
     g = G.read_model(onnx_export.to_onnx(pol, dynamo=False))
     am = pol.spec.action_mode
-    step = cgen.StepInfo(am.incremental, am.k, am.reset_action, am.handover, features=feats, dt_s=0.1)
+    step = cgen.StepInfo.from_spec(pol.spec)
     lib = host_lib(g, tmp_path, step=step)
     n = 24
     states = lib.new_states(n)
     lib.reset(states, np.ones(n, bool))
-    ref = golden.Controller(g, am.incremental, am.k, np.array(am.reset_action), n, features=feats, dt_s=0.1)
+    ref = golden.Controller.from_spec(g, pol.spec, n)
     core = RocketCore(PlantConfig(), n)
     obs = core.reset(4, np.arange(n))
     steps, guide_moved = 0, False
@@ -186,10 +193,11 @@ def test_c_step_function_equals_the_golden_bit_for_bit_with_features(tmp_path, f
 
 
 
-@pytest.mark.parametrize("feats", [ALL, (*ALL, "guide_state")], ids=["all", "with-guide-state"])
-def test_a_version_2_policy_exports_and_flies_with_c_pil_golden_and_torch_alike(tmp_path, feats):
+@pytest.mark.parametrize("feats,gains", [(ALL, ()), ((*ALL, "guide_state"), ()), ((*ALL, "guide_state"), GATE2)],
+                         ids=["all", "with-guide-state", "with-guide-state-gate2"])
+def test_a_version_2_policy_exports_and_flies_with_c_pil_golden_and_torch_alike(tmp_path, feats, gains):
     from export.cli import main as export_main
-    _v2_policy(tmp_path / "v2.pt", feats)
+    _v2_policy(tmp_path / "v2.pt", feats, gains)
     assert export_main(["c", "--policy", str(tmp_path / "v2.pt"), "-o", str(tmp_path / "c"), "--vectors", "10"]) == 0
     header = (tmp_path / "c" / "rajs_policy.h").read_text()
     dim = sum(len(F.FEATURES[f].state) for f in feats)
@@ -219,17 +227,19 @@ def test_a_version_2_policy_exports_and_flies_with_c_pil_golden_and_torch_alike(
         assert stats(f"pil:{tmp_path / 'c'}", 4) == stats(f"golden:{tmp_path / 'v2.pt'}", 4)
 
 
-def test_guide_state_is_the_guide_s_own_state_while_the_guide_flies():
+@pytest.mark.parametrize("variant", ["braking", "braking-gate2"])
+def test_guide_state_is_the_guide_s_own_state_while_the_guide_flies(variant):
     """Stepped on the observations and the guide's own applied commands, the feature's float32 state follows
     the guide's float64 state within float32 rounding and the density table, step for step (the guide flies
-    whole flights of 6 starts), and its values are that state scaled."""
-    from sim.guide import BrakingGuide
+    whole flights of 6 starts), and its values are that state scaled: for each named variant of the guide,
+    the feature built from that variant's gains."""
+    from sim.guide import BrakingGuide, variant_gains
     plant = PlantConfig()
     n = 6
     core = RocketCore(plant, n)
     core.reset(3, np.arange(n))
-    guide = BrakingGuide(plant, n)
-    fs = F.FeatureState(("guide_state",), n, plant.timing.control_period_s, plant)
+    guide = BrakingGuide(plant, n, variant_gains(variant))
+    fs = F.FeatureState(("guide_state",), n, plant.timing.control_period_s, plant, variant_gains(variant))
     applied = np.tile([0.0, 0.0, 0.0, -1.0], (n, 1))
     moved, steps = False, 0
     while not core.done.all():
@@ -345,3 +355,32 @@ def test_a_policy_with_a_feature_the_c_lacks_is_refused_by_the_exporter_naming_i
     ctl = PolicyController(P.load(tmp_path / "g.pt"), 3)        # the torch controller flies it
     o = np.vstack([_obs(x=5.0, y=500.0, vy=-50.0, pitch=90.0, n=9.0)] * 3)
     assert ctl.act(o).shape == (3, 4) and ctl.features.state["guide_state"][0, 5] < PlantConfig().initial.mass_kg[0]
+
+
+def test_a_file_records_the_guide_gains_its_guide_state_models_and_the_c_uses_them(tmp_path):
+    """guide_state's model is built from the gains the file records (every GuideGains field, sorted); a
+    file that records none (written before the gains were) models the defaults; the generated C's gate
+    constants follow the file; an unknown gain is refused naming it."""
+    from sim.guide import GuideGains, variant_gains
+    pol = _v2_policy(tmp_path / "gate2.pt", ("guide_state",), GATE2)
+    loaded = P.load(tmp_path / "gate2.pt")
+    assert loaded.spec.guide_state_guide() == variant_gains("braking-gate2")
+    assert dict(loaded.spec.guide_state_gains) == dataclasses.asdict(variant_gains("braking-gate2"))
+    g = G.read_model(onnx_export.to_onnx(pol, dynamo=False))
+    m = golden.Controller.from_spec(g, loaded.spec, 1).features.guide_model
+    assert m.h_gate == f32(2.0) and m.v_gate == f32(1.0)
+    assert PolicyController(loaded, 1).features.guide_model.h_gate == f32(2.0)
+    # an older file: no guide_state_gains key -> the defaults
+    meta = loaded.spec.to_json()
+    old = {k: v for k, v in meta.items() if k != "guide_state_gains"}
+    assert P.PolicySpec.from_json(old).guide_state_guide() == GuideGains()
+    assert F.guide_state_model(gains=GuideGains()).h_gate == f32(4.0)
+    # the C's constants: the file's gate, not the defaults'
+    def gate_line(spec):
+        src = cgen.render(g, "rajs_policy", step=cgen.StepInfo.from_spec(spec))["rajs_policy.c"]
+        return [ln for ln in src.splitlines() if "const float vy_ref" in ln]
+    assert gate_line(loaded.spec) != gate_line(P.PolicySpec.from_json(old)) and gate_line(loaded.spec)
+    with pytest.raises(ValueError, match="guide_state_gains: unknown gain 'gate_m'"):
+        P.PolicySpec.from_json({**meta, "guide_state_gains": {"gate_m": 2.0}})
+    with pytest.raises(ValueError, match="guide_state_gains: only a policy with the guide_state feature"):
+        P.PolicySpec(features=("near_field",), guide_state_gains=GATE2)

@@ -28,9 +28,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from sim.config import ConfigError, PlantConfig
+from sim.guide import GuideGains, guide_variants
 
 PRESETS = ("paper", "ppo", "ppo-track", "ppo-jsrl", "ppo-rajs", "ppo-rajs-s")
-GUIDES = ("none", "baseline", "braking", "policy")
+BRAKING_GUIDES = tuple(guide_variants())     # the braking-aware guide's named variants (sim/guide.py)
+GUIDES = ("none", "baseline", *BRAKING_GUIDES, "policy")
 ANNEALS = ("none", "success", "ramp")
 KL_MODES = ("early_stop", "early_stop_minibatch", "adaptive_penalty")
 REWARDS = ("terminal", "track")
@@ -168,7 +170,9 @@ class CurriculumConfig:
 
     guide: str = _f("baseline", "curriculum", "state")
     """Who flies the first H of an episode: "none", the PID "baseline", the braking-aware classical guide
-    "braking" (sim/guide.py, rajs-eval's `guide`), or a trained "policy" (--guide FILE)."""
+    "braking" (sim/guide.py, rajs-eval's `guide`) or one of its named variants ("braking-gate2": the terminal
+    gate at 2 m and −1 m/s, rajs-eval's `guide-gate2`), or a trained "policy" (--guide FILE). A braking
+    variant's gains are also those of the `guide_state` input and of a residual policy's inner guide."""
     guide_policy: str = _f("", "curriculum", "state")
     """Path of the guide policy file when guide = "policy"."""
     guide_horizon_max_s: float = _f(30.0, "curriculum", "fork")
@@ -433,12 +437,12 @@ class TrainConfig:
                               ("normalizer", NORMALIZERS)):
             if f[name] not in allowed:
                 bad(name, f"must be one of {allowed}, got {f[name]!r}")
-        if f.action_mode.startswith("residual") and (f.guide not in ("none", "braking")
-                                            or (f.guide == "braking" and not f.guide_fleet)):
+        if f.action_mode.startswith("residual") and (f.guide not in ("none", *BRAKING_GUIDES)
+                                            or (f.guide in BRAKING_GUIDES and not f.guide_fleet)):
             bad("action_mode", f"{f.action_mode!r} flies the braking guide inside the policy: needs curriculum.guide = "
-                f"'none', or 'braking' with guide_fleet (the inner guide takes over the fleet guide's state), "
+                f"'none', or a braking variant {BRAKING_GUIDES} with guide_fleet (the inner guide takes over the fleet guide's state), "
                 f"got {f.guide!r}{'' if f.guide_fleet else ' without guide_fleet'}")
-        if f.imitation_coef > 0 and (f.guide not in ("braking", "policy") or not f.guide_fleet
+        if f.imitation_coef > 0 and (f.guide not in (*BRAKING_GUIDES, "policy") or not f.guide_fleet
                                      or f.action_mode not in ("absolute", "incremental")):
             bad("imitation_coef", "the imitation loss copies a guide flown in the fleet: needs curriculum.guide "
                 f"'braking' or 'policy' with guide_fleet and action_mode 'absolute' or 'incremental' (guide is "
@@ -487,6 +491,13 @@ class TrainConfig:
         reward section's early termination."""
         plant = PlantConfig().replace(**self.curriculum.plant)
         return plant.replace(termination={"early_termination": self.reward.early_termination})
+
+    @property
+    def guide_gains(self) -> GuideGains:
+        """The braking guide's gains this run flies and builds its `guide_state` input from: curriculum.guide's
+        variant, GuideGains' defaults when the guide is not a braking variant."""
+        g = self.curriculum.guide
+        return guide_variants()[g] if g in BRAKING_GUIDES else GuideGains()
 
     @property
     def batch_steps(self) -> int:

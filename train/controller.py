@@ -84,7 +84,8 @@ class PolicyController:
         self.reset_action = np.asarray(am.reset_action, dtype=np.float64)
         self.applied = np.tile(self.reset_action, (num_envs, 1))
         self.features = FeatureState(policy.spec.features, num_envs, pf.control_period_s(policy.spec.plant_config),
-                                     plant=pf.nominal_plant(policy.spec.plant_config) if 'guide_state' in policy.spec.features else None)
+                                     plant=pf.nominal_plant(policy.spec.plant_config) if 'guide_state' in policy.spec.features else None,
+                                     guide_gains=policy.spec.guide_state_guide())
         self.guide = residual_guide(policy.spec, num_envs) if am.residual else None
         self.correction = np.zeros((num_envs, 4)) if am.correction_state else None   # residual_incremental
 

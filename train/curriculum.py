@@ -25,7 +25,7 @@ from sim.core import RocketCore
 from sim.terminal import ACTION_DIM
 
 from . import policy as pf
-from .config import TrainConfig
+from .config import BRAKING_GUIDES, TrainConfig
 from .controller import PolicyController
 from .features import FeatureState, policy_input
 
@@ -81,9 +81,9 @@ def make_guide(cfg: TrainConfig, plant: PlantConfig, guide_file: Path | None, n:
     plant's built-in PID baseline flies, or no guide)."""
     if cfg.curriculum.guide == "policy":
         return PolicyController(pf.load(guide_file), n)
-    if cfg.curriculum.guide == "braking":
+    if cfg.curriculum.guide in BRAKING_GUIDES:
         from sim.guide import BrakingGuide
-        return BrakingGuide(plant, n)
+        return BrakingGuide(plant, n, cfg.guide_gains)
     return None
 
 
@@ -151,7 +151,7 @@ class ImitationBuffer:
         self.x = np.zeros((cap, obs_dim), dtype=np.float32)
         self.y = np.zeros((cap, ACTION_DIM), dtype=np.float32)
         self.cursor = np.zeros(2, dtype=np.int64)          # [next row to write, rows filled]
-        self.features = FeatureState(cfg.network.features, n, plant.timing.control_period_s, plant)
+        self.features = FeatureState(cfg.network.features, n, plant.timing.control_period_s, plant, cfg.guide_gains)
 
     def __len__(self) -> int:
         return int(self.cursor[1])

@@ -18,8 +18,9 @@ bit against it. State is reset at the start of an episode and at a guide-to-poli
   flight, clip(o·(1/s), −1, 1) for x, y, z (s = 25, 100, 25 m) and vx, vy, vz (s = 5, 20, 5 m/s). An input
   normalizer fitted on whole flights (altitude std about 500 m) squeezes the last metres into a few
   hundredths of a unit; these channels resolve them while the observation keeps the whole flight in range.
-- `guide_state` (7 values, 7 floats of state): the braking-aware guide's own state (sim/guide.py with its
-  default gains and the policy's nominal plant), stepped on the observation and the applied command as if
+- `guide_state` (7 values, 7 floats of state): the braking-aware guide's own state (sim/guide.py with the
+  gains the policy file records, GuideGains' defaults in a file that records none, and the policy's nominal
+  plant), stepped on the observation and the applied command as if
   the guide flew: its vertical and lateral velocity-error integrals /20 (m), its slew-limited tilt commands
   /0.5 (rad), its mass estimate as the share of the propellant left, and its latched engine-switch flag.
   What the guide remembers and the observation does not show; a DAgger copy of the guide needs it
@@ -103,8 +104,9 @@ def n_outputs(features: tuple[str, ...]) -> int:
 class FeatureState:
     """Batched float32 state of a tuple of features over n environments."""
 
-    def __init__(self, features: tuple[str, ...], n: int, dt_s: float, plant=None) -> None:
-        """plant: the nominal PlantConfig a model-based feature (guide_state) uses; None: the default plant."""
+    def __init__(self, features: tuple[str, ...], n: int, dt_s: float, plant=None, guide_gains=None) -> None:
+        """plant: the nominal PlantConfig a model-based feature (guide_state) uses; None: the default plant.
+        guide_gains: the braking guide's `sim.guide.GuideGains` guide_state models; None: the defaults."""
         self.features = check(features)
         self.dt = F32(dt_s)
         self.inv_dt = F32(1.0) / self.dt
@@ -112,7 +114,7 @@ class FeatureState:
         self._reset_rows = {f: np.zeros(len(FEATURES[f].state), dtype=F32) for f in self.features}
         self.guide_model = None
         if "guide_state" in self.features:
-            self.guide_model = guide_state_model(plant, dt_s)
+            self.guide_model = guide_state_model(plant, dt_s, guide_gains)
             self._reset_rows["guide_state"][GUIDE_STATE_NAMES.index("mass_kg")] = self.guide_model.m0_kg
             self.reset()
 
@@ -176,7 +178,7 @@ GUIDE_STATE_NAMES = ("int_vy", "int_vx", "int_vz", "tilt_x", "tilt_z", "mass_kg"
 @dataclass(frozen=True)
 class GuideStateModel:
     """The float32 constants of guide_state's update, from a plant (the policy's nominal plant) and the
-    braking guide's default gains (sim/guide.py GuideGains), folded in float64 and rounded once. The C
+    braking guide's gains (sim/guide.py GuideGains: those the policy file records), folded in float64 and rounded once. The C
     (export/templates/policy.c.j2) is generated from these values."""
 
     dt: np.float32
@@ -230,14 +232,15 @@ class GuideStateModel:
     int_max: np.float32          # the guide's integrator bound (m)
 
 
-def guide_state_model(plant=None, dt_s: float | None = None) -> GuideStateModel:
-    """guide_state's constants for a PlantConfig (None: the default plant) and control period."""
+def guide_state_model(plant=None, dt_s: float | None = None, gains=None) -> GuideStateModel:
+    """guide_state's constants for a PlantConfig (None: the default plant), control period and the braking
+    guide's GuideGains (None: the defaults)."""
     import math as _m
     from sim import atmosphere as A
     from sim.config import G0_MPS2, PlantConfig
     from sim.guide import GuideGains
     p = plant if plant is not None else PlantConfig()
-    g, e, v, aero = GuideGains(), p.engine, p.vehicle, p.aero
+    g, e, v, aero = gains if gains is not None else GuideGains(), p.engine, p.vehicle, p.aero
     dt = float(dt_s if dt_s is not None else p.timing.control_period_s)
     v_gate, v_td = abs(g.gate_vy_mps), abs(g.touchdown_vy_mps)
     k_gate = (v_gate - v_td) / g.gate_altitude_m

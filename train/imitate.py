@@ -42,6 +42,7 @@ from sim.core import RocketCore
 
 from . import checkpoint as ckpt
 from . import policy as pf
+from .config import BRAKING_GUIDES
 from .curriculum import curriculum_draws, guide_targets, make_guide
 from .features import FeatureState, policy_input
 from .ppo import Trainer, imitation_loss
@@ -115,8 +116,8 @@ def check_trainer(tr: Trainer) -> None:
     if cfg.network.action_mode not in ("incremental", "absolute"):
         raise ValueError(f"network.action_mode: an imitate stage copies a guide into an incremental or absolute "
                          f"policy, not {cfg.network.action_mode!r}")
-    if cfg.curriculum.guide not in ("braking", "policy"):
-        raise ValueError(f"curriculum.guide: an imitate stage needs a guide controller to copy ('braking' or a "
+    if cfg.curriculum.guide not in (*BRAKING_GUIDES, "policy"):
+        raise ValueError(f"curriculum.guide: an imitate stage needs a guide controller to copy (a braking variant or a "
                          f"guide policy), got {cfg.curriculum.guide!r}")
 
 
@@ -136,7 +137,7 @@ def collect(tr: Trainer, n: int, first_id: int, guide_share: float, rng: np.rand
     curriculum_draws(core, np.arange(n), cfg, plant, rng)
     guide = make_guide(cfg, plant, tr.guide_file, n)
     guide.reset(None)
-    feats = FeatureState(cfg.network.features, n, plant.timing.control_period_s, plant)
+    feats = FeatureState(cfg.network.features, n, plant.timing.control_period_s, plant, cfg.guide_gains)
     by_guide = rng.uniform(size=n) < guide_share
     command = core.applied.copy()                       # the controller's own command state
     xs, ys, steps = [], [], 0

@@ -43,6 +43,24 @@ class PolicyFileError(ValueError):
     """A policy file is missing, corrupt, truncated or inconsistent; the message names file and problem."""
 
 
+def guide_gains_of(pairs: tuple[tuple[str, float], ...], where: str, whose: str = ""):
+    """`sim.guide.GuideGains` from recorded (name, value) pairs over the defaults; ValueError naming `where`
+    and the gain when a name is unknown or a value invalid."""
+    from dataclasses import fields
+    from sim.config import ConfigError
+    from sim.guide import GuideGains
+    known = {f.name for f in fields(GuideGains)}
+    for name, value in pairs:
+        if name not in known:
+            raise ValueError(f"{where}: unknown gain {name!r}{whose}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ValueError(f"{where}.{name}: must be a finite number, got {value!r}")
+    try:
+        return GuideGains(**{n: float(v) for n, v in pairs})
+    except ConfigError as e:
+        raise ValueError(f"{where}: {e}") from None
+
+
 @dataclass(frozen=True)
 class ActionMode:
     """absolute: the network outputs the command. incremental: it outputs Δa, a' = clip(a + k·Δa, −1, 1).
@@ -83,19 +101,7 @@ class ActionMode:
 
     def gains(self):
         """The residual guide's `sim.guide.GuideGains`: the recorded values over the defaults."""
-        from dataclasses import fields
-        from sim.config import ConfigError
-        from sim.guide import GuideGains
-        known = {f.name for f in fields(GuideGains)}
-        for name, value in self.guide_gains:
-            if name not in known:
-                raise ValueError(f"action_mode.guide_gains: unknown gain {name!r} for guide {self.guide!r}")
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"action_mode.guide_gains.{name}: must be a finite number, got {value!r}")
-        try:
-            return GuideGains(**{n: float(v) for n, v in self.guide_gains})
-        except ConfigError as e:
-            raise ValueError(f"action_mode.guide_gains: {e}") from None
+        return guide_gains_of(self.guide_gains, "action_mode.guide_gains", f" for guide {self.guide!r}")
 
     @property
     def incremental(self) -> bool:
@@ -131,6 +137,11 @@ class PolicySpec:
     features: tuple[str, ...] = ()
     """Input features the step function computes and appends after the observation and the applied
     command (train/features.py); none in a version-1 file."""
+    guide_state_gains: tuple[tuple[str, float], ...] = ()
+    """With the `guide_state` feature: the braking guide's gains (`sim.guide.GuideGains` fields, name and value)
+    the feature models; a field left out keeps GuideGains' default, and a file that records none (written
+    before the gains were recorded) models the defaults. Stored complete and sorted by name. Empty without
+    guide_state."""
     provenance: dict[str, Any] = field(default_factory=dict)
     """Where the network came from (recipe, stage, seed, plant steps, the sha256 of its guide and init);
     recorded, never used in computing an action."""
@@ -154,10 +165,20 @@ class PolicySpec:
             object.__setattr__(self, "features", check(self.features))
         except FeatureError as e:
             raise ValueError(f"features: {e}") from None
+        if "guide_state" in self.features:
+            from dataclasses import asdict
+            object.__setattr__(self, "guide_state_gains",
+                               tuple(sorted(asdict(guide_gains_of(self.guide_state_gains, "guide_state_gains")).items())))
+        elif self.guide_state_gains:
+            raise ValueError("guide_state_gains: only a policy with the guide_state feature models a guide")
         if not isinstance(self.provenance, dict):
             raise ValueError("provenance: must be a mapping")
         if not isinstance(self.plant_config, dict):
             raise ValueError("plant_config: must be a mapping (PlantConfig.to_dict())")
+
+    def guide_state_guide(self):
+        """The `sim.guide.GuideGains` the guide_state feature models (None without the feature)."""
+        return guide_gains_of(self.guide_state_gains, "guide_state_gains") if "guide_state" in self.features else None
 
     @property
     def obs_dim(self) -> int:
@@ -188,6 +209,7 @@ class PolicySpec:
             + ([f"correction_{n}" for n in ACT_NAMES] if am.correction_state else [])
             + list(output_names(self.features)),
             **({"features": list(self.features)} if self.features else {}),
+            **({"guide_state_gains": dict(self.guide_state_gains)} if self.guide_state_gains else {}),
             "act_names": list(ACT_NAMES),
             "plant_config": self.plant_config,
             **({"provenance": self.provenance} if self.provenance else {}),
@@ -204,6 +226,7 @@ class PolicySpec:
                                           guide_gains=_gain_pairs(am.get("guide_gains", {}))),
                    plant_config=d["plant_config"], name=d.get("name", ""), seed=d.get("seed"),
                    features=tuple(d.get("features", ())) if d.get("version") in (2, 3) else (),
+                   guide_state_gains=_gain_pairs(d.get("guide_state_gains", {}), "guide_state_gains"),
                    provenance=d.get("provenance", {}))
         if d["obs_dim"] != spec.obs_dim or d["act_dim"] != ACT_DIM:
             raise ValueError(f"obs_dim/act_dim {d['obs_dim']}/{d['act_dim']} disagree with the action mode "
@@ -211,9 +234,9 @@ class PolicySpec:
         return spec
 
 
-def _gain_pairs(d: Any) -> tuple[tuple[str, float], ...]:
+def _gain_pairs(d: Any, where: str = "action_mode.guide_gains") -> tuple[tuple[str, float], ...]:
     if not isinstance(d, dict):
-        raise ValueError(f"action_mode.guide_gains: must be a mapping of gain names to numbers, got {d!r}")
+        raise ValueError(f"{where}: must be a mapping of gain names to numbers, got {d!r}")
     return tuple(d.items())
 
 

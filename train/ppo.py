@@ -39,7 +39,7 @@ import torch
 from torch import nn
 
 from sim.baseline import BaselineController
-from sim.guide import BrakingGuide, GuideGains
+from sim.guide import BrakingGuide
 from sim.config import PlantConfig
 from sim.core import RocketCore
 from sim.terminal import ACTION_DIM, OBS_DIM, Reason
@@ -255,7 +255,7 @@ def guide_flight_inputs(cfg: TrainConfig, plant: PlantConfig, guide_file: Path |
     core = RocketCore(plant, n)
     core.reset(plant_seed, np.arange(2**41, 2**41 + n))
     guide = make_guide(cfg, plant, guide_file, n)
-    features = FeatureState(cfg.network.features, n, plant.timing.control_period_s, plant)
+    features = FeatureState(cfg.network.features, n, plant.timing.control_period_s, plant, cfg.guide_gains)
     incremental = cfg.network.action_mode == "incremental"
     alive = np.ones(n, dtype=bool)
     while alive.any():
@@ -357,7 +357,8 @@ class Trainer:
         # Episode ids of the training core's own fresh episodes live above the guide fleet's.
         self.next_episode = 2**40 + n
         # The policy's input features (train/features.py), reset when the policy takes over an episode.
-        self.features = FeatureState(cfg.network.features, n, self.plant.timing.control_period_s, self.plant)
+        self.features = FeatureState(cfg.network.features, n, self.plant.timing.control_period_s, self.plant,
+                                     cfg.guide_gains)
         self.features_started = np.zeros(n, dtype=bool)
         self.takeover_ttg = np.zeros(n)                  # planned time to go at the policy's first step (s)
         # residual: the guide inside the policy, one per environment, with its own state (train/controller.py)
@@ -370,7 +371,7 @@ class Trainer:
                                  imitation_dim=self.obs_dim) if self.use_fleet else None)
         self._start_episodes(np.arange(n))
         self.track_ref = BaselineController(self.plant, 1) if cfg.reward.kind == "track" else None
-        self.shaping_ref = BrakingGuide(self.plant, n) if cfg.reward.guide_shaping_coef > 0 else None
+        self.shaping_ref = BrakingGuide(self.plant, n, cfg.guide_gains) if cfg.reward.guide_shaping_coef > 0 else None
         if cfg.network.normalizer == "guide_flights" and fit_normalizer:
             self.obs_rms = guide_flight_normalizer(cfg, self.plant, self.guide_file, self.plant_seed)
 
@@ -847,11 +848,13 @@ class Trainer:
         residual = cfg.network.action_mode.startswith("residual")
         am = pf.ActionMode(mode=cfg.network.action_mode, k=cfg.network.action_k, reset_action=(0.0, 0.0, 0.0, -1.0),
                            handover="guide_command", guide="braking" if residual else "",
-                           guide_gains=tuple(asdict(GuideGains()).items()) if residual else ())
+                           guide_gains=tuple(asdict(cfg.guide_gains).items()) if residual else ())
         return pf.PolicySpec(hidden=tuple(cfg.network.hidden), activation="tanh", obs_clip=cfg.network.obs_clip,
                              action_clip=1.0, action_mode=am, plant_config=self.plant.replace(
                                  termination={"early_termination": False}).to_dict(),
                              name=name or cfg.preset, seed=None, features=cfg.network.features,
+                             guide_state_gains=tuple(asdict(cfg.guide_gains).items())
+                             if "guide_state" in cfg.network.features else (),
                              provenance={**self.provenance, "plant_steps": self.global_step})
 
     def policy(self, name: str | None = None) -> pf.Policy:

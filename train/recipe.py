@@ -84,7 +84,7 @@ from typing import Any
 
 from . import checkpoint as ckpt
 from . import policy as pf
-from .config import FORK_FIELDS, SECTIONS, TrainConfig, TrainConfigError, fields_where, preset, PRESETS
+from .config import FORK_FIELDS, GUIDES, SECTIONS, TrainConfig, TrainConfigError, fields_where, preset, PRESETS
 from .imitate import STATE as IMITATE_STATE, ImitateConfig, ImitateConfigError
 
 RECIPE, STATE, INPUTS = "recipe.toml", "recipe.json", "inputs"
@@ -294,7 +294,7 @@ def _stage(path: Path, k: int, raw: Any, before: list[str], kinds: dict[str, str
                 raise RecipeError(f"{at}: {section}.{key}: set by the stage's own keys, not an override")
             if key == "guide" and (value == "policy" or "guide" in raw):
                 raise RecipeError(f"{at}: {section}.guide: a guide policy is named by the stage's guide key; "
-                                  f"curriculum.guide chooses a built-in guide ('none', 'baseline', 'braking')")
+                                  f"curriculum.guide chooses a built-in guide {tuple(g for g in GUIDES if g != 'policy')}")
             if allowed is not None and key not in allowed:
                 raise RecipeError(f"{at}: {section}.{key}: a fork keeps what shapes the run's state; "
                                   f"only fields of change class 'fork' or 'runtime' may change")
