@@ -33,7 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
                "turbulence, no sensor noise, no delay, no dispersions, no early termination, 0.1 s control period.")
     p.add_argument("--policy", default="baseline", metavar="NAME|FILE",
                    help="controller to fly: 'baseline' (PID baseline, wind unobserved), 'guide' (the braking-aware "
-                        "guide, wind unobserved), 'guide-wind' (the same told the true wind), 'baseline-ff' (baseline "
+                        "guide, wind unobserved), 'guide-gate2' (its variant with the 2 m / -1 m/s terminal gate), 'guide-wind' (the "
+                        "braking guide told the true wind), 'baseline-ff' (baseline "
                         "with nominal-aerodynamics feed-forward, told the true wind), a policy file, 'c:DIR' "
                         "(the C that rajs-export c wrote to DIR, on this host), 'pil:DIR' (its aarch64 build "
                         "under qemu, over a pipe each control period) or 'golden:FILE' (the torch golden "

@@ -1,6 +1,7 @@
 """One resolver from a `--policy` string to a controller factory, for every controller this project makes.
 
-    baseline, baseline-ff, guide, guide-wind   the classical controllers of sim/ (sim.evaluate.BUILTIN_POLICIES)
+    baseline, baseline-ff, guide,              the classical controllers of sim/ (sim.evaluate.BUILTIN_POLICIES)
+    guide-gate2, guide-wind
     PATH                                        a policy file (train.policy), flown by train.controller
     golden:PATH                                 the torch golden reference of a policy file's C (export.golden)
     c:DIR                                       the C that `rajs-export c` wrote to DIR, built for this host (cffi)

@@ -223,6 +223,8 @@ def cmd_c(a: argparse.Namespace) -> int:
                   "ops": [getattr(o, "op", type(o).__name__) for o in g.ops]},
         "plant": _plant_section(policy),
         **({"features": list(policy.spec.features)} if policy is not None and policy.spec.features else {}),
+        **({"guide_state_gains": dict(policy.spec.guide_state_gains)}
+           if policy is not None and policy.spec.guide_state_gains else {}),
         "tile": cgen.TILE, "weights_sha256": cgen.weights_digest(g),
         "estimate_a53": {**est.to_dict(), "clock_hz": budget.CLOCK_HZ, "cpi_range": list(budget.CPI_RANGE),
                          "budget_ms": a.budget_ms, "step_insns": step_insns},

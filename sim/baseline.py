@@ -69,6 +69,9 @@ class BaselineGains:
             raise ConfigError("gains.touchdown_vy_mps: need gate_vy_mps < touchdown_vy_mps < 0")
         if not self.gate_altitude_m > 0:
             raise ConfigError("gains.gate_altitude_m: must be > 0")
+        for name in ("a1_ref_mps2", "a2_ref_mps2"):     # the descent profile divides by them
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"gains.{name}: must be > 0, got {getattr(self, name)}")
 
 
 class BaselineController:

@@ -384,3 +384,9 @@ def test_a_file_records_the_guide_gains_its_guide_state_models_and_the_c_uses_th
         P.PolicySpec.from_json({**meta, "guide_state_gains": {"gate_m": 2.0}})
     with pytest.raises(ValueError, match="guide_state_gains: only a policy with the guide_state feature"):
         P.PolicySpec(features=("near_field",), guide_state_gains=GATE2)
+    # values the guide or the feature's model cannot be built from are refused when the file is read
+    for gains, why in (({"gate_vy_mps": 1.0}, "gate_vy_mps < touchdown_vy_mps"),
+                       ({"a2_ref_mps2": 0.0}, "a2_ref_mps2: must be > 0"), ({"tau_fraction": float("nan")}, "finite"),
+                       ({"kv_lateral": True}, "finite"), ({"tau_fraction": 1.5}, "time to go")):
+        with pytest.raises(ValueError, match=why):
+            P.PolicySpec.from_json({**meta, "guide_state_gains": gains})

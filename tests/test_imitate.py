@@ -110,3 +110,22 @@ def test_a_copy_with_the_guide_state_input_sees_the_labelling_guide_s_state() ->
     np.testing.assert_allclose(x[:, 20], tilt, atol=1e-4)
     np.testing.assert_allclose(x[:, 22], share, atol=1e-4)
     assert np.ptp(x[:, 20]) > 0.05 and share[-1] < 0.5
+
+
+def test_a_guide_variant_is_flown_modelled_and_recorded_by_the_run(tmp_path) -> None:
+    """curriculum.guide = "braking-gate2": the fleet flies that variant, the guide_state input models it, the
+    policy file records its gains, and a warm start into a run of the default guide is refused naming it."""
+    from sim.guide import variant_gains
+    from train import checkpoint as ckpt
+    gate2 = variant_gains("braking-gate2")
+    tr = Trainer(preset("ppo-rajs", **{**TINY, "guide": "braking-gate2", "features": ("guide_state",)}))
+    assert tr.cfg.guide_gains == gate2 and tr.fleet.guide.gains == gate2
+    assert tr.features.guide_model.h_gate == np.float32(2.0) and tr.features.guide_model.v_gate == np.float32(1.0)
+    assert tr.policy().spec.guide_state_guide() == gate2
+    ckpt.save(tr, tmp_path / "gate2.pt")
+    default = preset("ppo-rajs", **{**TINY, "features": ("guide_state",)})
+    assert default.guide_gains != gate2
+    with pytest.raises(ckpt.CheckpointError, match="gate2.pt: its guide_state input models the guide of "
+                                                   "curriculum.guide = 'braking-gate2'"):
+        ckpt.check_warm_start(default, tmp_path / "gate2.pt")
+    ckpt.check_warm_start(tr.cfg, tmp_path / "gate2.pt")          # the same variant: accepted

@@ -174,6 +174,11 @@ def test_the_recipe_itself_runs_end_to_end_at_smoke_size_and_its_policy_flies_in
     features = committed["stage"][-1].get("network", {}).get("features") or next(
         s["network"]["features"] for s in reversed(committed["stage"]) if "network" in s)
     assert list(final.spec.features) == list(features)
+    if "guide_state" in features:       # the guide_state input models the recipe's guide variant
+        from sim.guide import variant_gains
+        guide = next(s["curriculum"]["guide"] for s in reversed(committed["stage"])
+                     if "guide" in s.get("curriculum", {}))
+        assert final.spec.guide_state_guide() == variant_gains(guide)
     assert final.spec.provenance["recipe_sha256"] and final.spec.provenance["stage"] == committed["stage"][-1]["name"]
 
     # the recipe's policy exports to C, and the C flies the golden's flights (statistics equal field for field)

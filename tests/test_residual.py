@@ -200,7 +200,7 @@ def test_a_residual_run_resumes_bit_for_bit(tmp_path, mode):
 
 
 def test_residual_takes_only_the_braking_guide_and_export_c_refuses_it(tmp_path, capsys):
-    with pytest.raises(TrainConfigError, match="action_mode.*'none', or 'braking'"):
+    with pytest.raises(TrainConfigError, match="action_mode.*'none', or a braking variant"):
         preset("ppo-rajs", **{**TINY, "action_mode": "residual"})
     pf.save(Trainer(tiny_residual()).policy("res"), tmp_path / "r.pt")
     from export.cli import main as export_main

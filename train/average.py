@@ -47,7 +47,8 @@ def checkpoint_policies(run: Path) -> list[Path]:
     return files
 
 
-KIND_FIELDS = ("hidden", "activation", "obs_clip", "action_clip", "action_mode", "plant_config")
+KIND_FIELDS = ("hidden", "activation", "obs_clip", "action_clip", "action_mode", "plant_config", "features",
+               "guide_state_gains")
 
 
 def average(policies: Sequence[pf.Policy], name: str | None = None, sources: Sequence[str] | None = None) -> pf.Policy:

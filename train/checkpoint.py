@@ -278,8 +278,12 @@ def _checked_source(cfg: TrainConfig, path: Path) -> tuple[dict, dict]:
         have, want = src_flat.get(name), cfg.flat().get(name)
         if json.dumps(have) != json.dumps(want):
             raise CheckpointError(f"{path}: networks of {name} = {have!r}; this run needs {want!r}")
-    if not _same_plant(TrainConfig.from_dict(meta["train_config"]).training_plant(), meta):
+    src_cfg = TrainConfig.from_dict(meta["train_config"])
+    if not _same_plant(src_cfg.training_plant(), meta):
         raise CheckpointError(f"{path}: made with a different plant configuration than this run's")
+    if "guide_state" in cfg.network.features and src_cfg.guide_gains != cfg.guide_gains:
+        raise CheckpointError(f"{path}: its guide_state input models the guide of curriculum.guide = "
+                              f"{src_cfg.curriculum.guide!r}; this run's ({cfg.curriculum.guide!r}) has other gains")
     return meta, blob
 
 

@@ -445,7 +445,7 @@ class TrainConfig:
         if f.imitation_coef > 0 and (f.guide not in (*BRAKING_GUIDES, "policy") or not f.guide_fleet
                                      or f.action_mode not in ("absolute", "incremental")):
             bad("imitation_coef", "the imitation loss copies a guide flown in the fleet: needs curriculum.guide "
-                f"'braking' or 'policy' with guide_fleet and action_mode 'absolute' or 'incremental' (guide is "
+                f"{BRAKING_GUIDES} or 'policy' with guide_fleet and action_mode 'absolute' or 'incremental' (guide is "
                 f"{f.guide!r}, guide_fleet {f.guide_fleet}, action_mode {f.action_mode!r})")
         if f.imitation_coef > 0 and f.imitation_buffer_steps < f.fleet_envs:
             bad("imitation_buffer_steps", f"must hold at least one control period of the guide fleet "

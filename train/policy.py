@@ -167,8 +167,18 @@ class PolicySpec:
             raise ValueError(f"features: {e}") from None
         if "guide_state" in self.features:
             from dataclasses import asdict
-            object.__setattr__(self, "guide_state_gains",
-                               tuple(sorted(asdict(guide_gains_of(self.guide_state_gains, "guide_state_gains")).items())))
+            from .features import guide_state_model
+            gains = guide_gains_of(self.guide_state_gains, "guide_state_gains")
+            try:                       # an invalid plant is named where the plant is used, as before
+                plant, dt = nominal_plant(self.plant_config), float(control_period_s(self.plant_config))
+            except (ValueError, TypeError):
+                plant = None
+            if plant is not None and dt > 0:    # gains the feature's model cannot be built from are refused here
+                try:
+                    guide_state_model(plant, dt, gains)
+                except (FeatureError, ArithmeticError) as e:
+                    raise ValueError(f"guide_state_gains: {e}") from None
+            object.__setattr__(self, "guide_state_gains", tuple(sorted(asdict(gains).items())))
         elif self.guide_state_gains:
             raise ValueError("guide_state_gains: only a policy with the guide_state feature models a guide")
         if not isinstance(self.provenance, dict):

@@ -10752,7 +10752,7 @@ static int rajs_policy_finite(float v)
 }
 
 /* guide_state's constants and tables (train/features.py guide_state_model: the policy's nominal plant and
- * the braking guide's default gains, rounded to float32 once). */
+ * the braking guide's gains the policy file records, rounded to float32 once). */
 static const float rajs_policy_gs_mach[8] = { 0.0f, 0.400000006f, 0.600000024f, 0.800000012f, 0.899999976f, 1.0f, 1.10000002f, 1.29999995f };
 static const float rajs_policy_gs_mach_step[7] = { 0.400000006f, 0.200000018f, 0.199999988f, 0.0999999642f, 0.100000024f, 0.100000024f, 0.199999928f };
 static const float rajs_policy_gs_cna[8] = { 2.0f, 2.0f, 2.04999995f, 2.1500001f, 2.29999995f, 2.5f, 2.45000005f, 2.29999995f };
