@@ -198,13 +198,20 @@ def _included(path: str, args: argparse.Namespace, table: list[Row]) -> dict:
         got = by_name.get(row.name)
         if got is None:
             raise ValueError(f"--include: {path} has no row {row.name!r}")
-        if got["dispersion"] != row.config.to_dict()["dispersion"]:
+        if not isinstance(got["dispersion"], dict) or _filled(got["dispersion"]) != row.config.to_dict()["dispersion"]:
             raise ValueError(f"--include: {path}: row {row.name!r} was flown with other dispersion settings")
         for p in inc["policies"]:                 # every cell the table will print, before any flight
             cell = got["controllers"].get(p) if isinstance(got["controllers"], dict) else None
             if not isinstance(cell, dict) or not {"success_rate", "success_rate_ci95", "fails_most"} <= cell.keys():
                 raise ValueError(f"--include: {path}: row {row.name!r} has no statistics for {p!r}")
     return inc
+
+
+def _filled(recorded: dict) -> dict:
+    """A row's recorded dispersion settings with the fields added to DispersionConfig since it was flown at their
+    defaults (a default is the dispersion off, so such a row is the same experiment); a key the config no
+    longer has stays, so the row compares unequal."""
+    return {**PlantConfig().to_dict()["dispersion"], **recorded}
 
 
 def merged(results: dict, included: tuple[dict, ...]) -> dict:

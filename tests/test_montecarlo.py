@@ -176,6 +176,18 @@ def test_include_puts_an_earlier_runs_columns_beside_and_refuses_another_experim
     (tmp_path / "changed.json").write_text(json.dumps(changed))
     assert mc.main(["--episodes", "3", *only, "--include", str(tmp_path / "changed.json")]) == 2
     assert "other dispersion settings" in capsys.readouterr().err
+    # a file written before a dispersion field existed (the key absent, i.e. at its default) is the same experiment;
+    # a key the config does not know is not
+    older = dict(inc, rows=[dict(r, dispersion={k: v for k, v in r["dispersion"].items() if k != "latency_max_s"})
+                            for r in inc["rows"]])
+    (tmp_path / "older.json").write_text(json.dumps(older))
+    assert mc.main(["--policy", "baseline", "--episodes", "3", *only, "--no-progress",
+                    "--include", str(tmp_path / "older.json")]) == 0
+    capsys.readouterr()
+    alien = dict(inc, rows=[dict(r, dispersion={**r["dispersion"], "no_such_field": 0.0}) for r in inc["rows"]])
+    (tmp_path / "alien.json").write_text(json.dumps(alien))
+    assert mc.main(["--episodes", "3", *only, "--include", str(tmp_path / "alien.json")]) == 2
+    assert "other dispersion settings" in capsys.readouterr().err
     assert mc.main(["--episodes", "3"]) == 2
     assert "--policy" in capsys.readouterr().err
     # a row missing an included controller's statistics is refused before any flight, naming row and controller
