@@ -89,7 +89,8 @@ The exported network is the shipped policy (policies/shipped.pt, an alias of
 shipped policy: a DAgger copy of the braking-aware guide with the guide's state as input, then 60 M plant
   steps of PPO on whole flights from it; one command from scratch, about an hour of a 2-core machine:
   rajs-train --recipe recipes/ppo-rajs-braking-copy-ppo-60m.toml --seed 0 --out RUN. 97.8 % of 10,000
-  held-out starts (paper 97.4 %; one training seed so far); mean F2 ten times PPO-RAJS-S's. With 30 M steps
+  held-out starts (paper 97.4 %; training seeds 1 and 2: 98.1 / 97.7 %, docs/experiments/31); mean F2 ten
+  times PPO-RAJS-S's. With 30 M steps
   of PPO (recipes/ppo-rajs-braking-copy-ppo.toml, 25 minutes) training seeds 0 / 1 / 2 land 96.9 / 97.1 /
   96.9 % (docs/experiments/29-guide-state-in-c.md, 30-longer-and-robust-ppo.md).
 braking-aware guide: the classical peer (sim/guide.py), 94.9 % alone on the same starts.
