@@ -783,6 +783,32 @@ def test_propellant_bonus_pays_per_tonne_left_on_successful_landings_only():
         tiny("ppo-rajs", propellant_bonus_per_t=-1.0)
 
 
+def test_success_margin_pays_the_bonus_only_inside_the_narrowed_tolerances():
+    from sim.terminal import Reason
+    tr = Trainer(tiny("ppo-rajs", success_bonus=2.0, constraint_reward=0.0, success_margin=0.5))
+    core = tr.core
+    idx = np.array([0, 1, 2, 3])
+    target = np.zeros(13)
+    target[4], target[6] = -0.5, 90.0                     # every constrained state on target
+    edge = target.copy()
+    edge[0] = 0.8 * tr.plant.terminal.x_m                 # x at 0.8 tolerances: a success, but outside the margin
+    inside = target.copy()
+    inside[0] = 0.4 * tr.plant.terminal.x_m               # x at 0.4 tolerances: inside the margin
+    core.terminal_obs[idx] = np.stack([target, edge, inside, target])
+    core.reason[idx] = [Reason.LANDED, Reason.LANDED, Reason.LANDED, Reason.FUEL_EXHAUSTION]
+    core.done[idx] = True
+    assert core.episode_results(idx)["success"][:3].all()
+    extra = tr._landing_shaping(idx)
+    assert extra[0] == pytest.approx(2.0) and extra[2] == pytest.approx(2.0)
+    assert extra[1] == 0.0 and extra[3] == 0.0
+    full = Trainer(tiny("ppo-rajs", success_bonus=2.0, constraint_reward=0.0))   # margin 1: every success paid
+    full.core.terminal_obs[idx], full.core.reason[idx], full.core.done[idx] = core.terminal_obs[idx], core.reason[idx], True
+    assert full._landing_shaping(idx)[:3] == pytest.approx([2.0, 2.0, 2.0])
+    for bad in (0.0, 1.5):
+        with pytest.raises(TrainConfigError, match="success_margin"):
+            tiny("ppo-rajs", success_margin=bad)
+
+
 def test_fork_starts_a_new_run_from_a_checkpoint_with_changed_update_fields(tmp_path, capsys):
     src, dst = tmp_path / "src", tmp_path / "dst"
     args = ["--preset", "ppo", "--steps", "64", "--out", str(src), "--no-progress",

@@ -265,6 +265,12 @@ class RewardConfig:
     """Added to the terminal reward of a successful landing (0: the paper's reward). A deviation: the
     paper's log(1 + p·max e) changes by < 0.1 between 1 and 2 tolerances, so crossing into success
     carries almost no signal."""
+    success_margin: float = _f(1.0, "reward", "fork")
+    """The landings success_bonus and propellant_bonus_per_t pay: those with every normalized error
+    |s − s_target|/s_range at most this (1: every landing within the Table I tolerances, the evaluation's
+    success). Below 1 only a landing with that margin to every tolerance is paid, so the policy is taught to
+    land inside the box rather than on its edge, where a sensor bias or a dispersion tips it over; the
+    evaluation's success is unchanged."""
     propellant_bonus_per_t: float = _f(0.0, "reward", "fork")
     """Added to the terminal reward of a successful landing per tonne of propellant left at touchdown (the
     terminal mass less the vehicle's dry mass): a successful landing that spent less propellant scores more,
@@ -405,6 +411,8 @@ class TrainConfig:
                      "anneal_step", "checkpoint_minutes", "handover_min_s", "imitation_coef"):
             if f[name] < 0:
                 bad(name, f"must be >= 0, got {f[name]}")
+        if not 0 < f.success_margin <= 1:
+            bad("success_margin", f"must lie in (0, 1], got {f.success_margin}")
         if f.guide_shaping_kind not in ("potential", "penalty", "descent"):
             bad("guide_shaping_kind", f"must be 'potential', 'penalty' or 'descent', got {f.guide_shaping_kind!r}")
         if not 0 <= f.full_flight_beta <= 1:

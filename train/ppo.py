@@ -543,17 +543,19 @@ class Trainer:
 
     def _landing_shaping(self, idx: np.ndarray) -> np.ndarray:
         """The optional terms added on landings (zero by default, see RewardConfig.success_bonus,
-        propellant_bonus_per_t and constraint_reward): (bonus + c·propellant left in t)·I(success)
-        + w·max(b − Σ_i log(1 + p·e_i), 0), as an (N,) array."""
+        propellant_bonus_per_t and constraint_reward): (bonus + c·propellant left in t)·I(max_i e_i <= m)
+        + w·max(b − Σ_i log(1 + p·e_i), 0) on landings, as an (N,) array; m is success_margin (1: I(success))."""
         cfg, rew = self.cfg, self.plant.reward
         res = self.core.episode_results(idx)
+        paid = res["success"] if cfg.reward.success_margin == 1.0 else \
+            res["landed"] & (res["normalized_error"].max(axis=1) <= cfg.reward.success_margin)
         near = np.maximum(rew.b - np.log1p(rew.p * res["normalized_error"]).sum(axis=1), 0.0)
         per_success = np.full(idx.size, cfg.reward.success_bonus)
         if cfg.reward.propellant_bonus_per_t:
             left_t = np.maximum(res["terminal_mass_kg"] - self.plant.vehicle.dry_mass_kg, 0.0) / 1000.0
             per_success = per_success + cfg.reward.propellant_bonus_per_t * left_t
         extra = np.zeros(self.core.num_envs)
-        extra[idx] = np.where(res["landed"], per_success * res["success"] + cfg.reward.constraint_reward * near, 0.0)
+        extra[idx] = np.where(res["landed"], per_success * paid + cfg.reward.constraint_reward * near, 0.0)
         return extra
 
     def _finish(self, idx: np.ndarray, log: EpisodeLog, reward: np.ndarray) -> None:
