@@ -840,6 +840,30 @@ def test_fork_starts_a_new_run_from_a_checkpoint_with_changed_update_fields(tmp_
     assert forked["checkpoint_sha256"] and len(forked["checkpoint_sha256"]) == 64
 
 
+def test_start_std_sets_the_exploration_std_once_when_a_fork_begins(tmp_path):
+    src, dst = tmp_path / "src", tmp_path / "dst"
+    assert train_main(["--preset", "ppo", "--steps", "64", "--out", str(src), "--no-progress", "--set", "num_envs=8",
+                       "--set", "rollout_steps=4", "--set", "hidden=[8,8]", "--set", "init_std=0.3"]) == 0
+    # every update from the first: the fork's first iteration is flown with the new std
+    assert train_main(["--fork", str(src), "--out", str(dst), "--steps", "96", "--no-progress",
+                       "--set", "start_std=0.05", "--set", "learning_rate=1e-9"]) == 0
+    rows = list(csv.DictReader(open(dst / "metrics.csv")))
+    src_rows = list(csv.DictReader(open(src / "metrics.csv")))
+    assert float(src_rows[-1]["charts/action_std"]) == pytest.approx(0.3, rel=1e-3)
+    assert float(rows[len(src_rows)]["charts/action_std"]) == pytest.approx(0.05, rel=1e-3)
+    # a resume keeps the std the run has reached, never start_std again: put 0.2 into the fork's checkpoint
+    blob = torch.load(dst / "checkpoint.pt", weights_only=False)
+    blob["agent"]["actor_logstd"] = torch.full_like(blob["agent"]["actor_logstd"], math.log(0.2))
+    torch.save(blob, dst / "checkpoint.pt")
+    n = len(list(csv.DictReader(open(dst / "metrics.csv"))))
+    assert train_main(["--resume", str(dst), "--steps", "160", "--no-progress"]) == 0
+    rows = list(csv.DictReader(open(dst / "metrics.csv")))
+    assert len(rows) > n and float(rows[n]["charts/action_std"]) == pytest.approx(0.2, rel=1e-3)
+    assert ckpt.load(dst / "checkpoint.pt").cfg.ppo.start_std == 0.05
+    with pytest.raises(TrainConfigError, match="start_std"):
+        tiny("ppo-rajs", start_std=-0.1)
+
+
 def test_full_flight_share_grows_as_beta_falls_below_full_flight_beta():
     from train.ppo import sample_handover_tau
     cfg = preset("ppo-rajs", full_flight_beta=0.2)

@@ -11,6 +11,7 @@ reproduces the uninterrupted run's metrics for the same seed (tests/test_train.p
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -97,6 +98,16 @@ def use_configured_lr(tr: Trainer) -> None:
     """Set Adam's learning rate to the run's configuration (a loaded optimizer state carries its source's)."""
     for group in tr.optimizer.param_groups:
         group["lr"] = tr.cfg.ppo.learning_rate
+
+
+def begin_from_source(tr: Trainer) -> None:
+    """What a run started from another run's checkpoint (a fork or a warm start) takes from its own
+    configuration rather than the source's: Adam's learning rate, and the exploration std where ppo.start_std
+    is set (every channel's log-std becomes log(start_std); the std stays a learnt parameter from there)."""
+    use_configured_lr(tr)
+    if tr.cfg.ppo.start_std > 0:
+        with torch.no_grad():
+            tr.agent.actor_logstd.fill_(math.log(tr.cfg.ppo.start_std))
 
 
 def _same_plant(plant, meta: dict) -> bool:
@@ -304,7 +315,7 @@ def warm_start(tr: Trainer, path: str | Path) -> dict:
     try:
         tr.agent.load_state_dict(blob["agent"])
         tr.optimizer.load_state_dict(blob["optimizer"])
-        use_configured_lr(tr)
+        begin_from_source(tr)
         rms = _normalizer(blob["arrays"], meta)
         if rms.mean.shape != tr.obs_rms.mean.shape or rms.var.shape != tr.obs_rms.var.shape:
             raise ValueError(f"observation normalizer of shape {rms.mean.shape}, expected {tr.obs_rms.mean.shape}")

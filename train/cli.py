@@ -325,7 +325,7 @@ def _fork_start(args) -> _Start:
         extra["initialized_from"] = src_saved["initialized_from"]
     trainer = ckpt.load(src / CHECKPOINT, device=args.device, runtime=changes,
                         guide=Path(args.guide).resolve() if args.guide else None)
-    ckpt.use_configured_lr(trainer)                   # Adam's stored lr is the source run's
+    ckpt.begin_from_source(trainer)                   # the lr (and start_std) are this run's, not the source's
     extra["forked_from"] = {"run": os.path.relpath(src.resolve(), run.resolve()), "iteration": trainer.iteration,
                             "global_step": trainer.global_step, "changes": changes,
                             "checkpoint_sha256": ckpt.sha256(src / CHECKPOINT)}

@@ -108,6 +108,11 @@ class PPOConfig:
     """The KL target of either mode."""
     kl_coef_init: float = _f(0.2, "ppo", "state")
     """Initial KL penalty coefficient (adaptive_penalty; RLlib's default)."""
+    start_std: float = _f(0.0, "ppo", "fork")
+    """The exploration std, on every action channel, that a fork or a warm start (--init) begins with in place
+    of its source checkpoint's (0: the source's). Applied once, when the run begins; a resumed run keeps the
+    std it has reached. A smaller std brings the flights PPO learns from closer to the deterministic policy
+    that is evaluated and shipped."""
     ent_coef: float = _f(0.0, "ppo", "fork")
     """Entropy bonus coefficient (the paper's 0.007; 0 by default, docs/experiments/ gives the evidence)."""
     vf_coef: float = _f(0.5, "ppo", "fork")
@@ -405,7 +410,7 @@ class TrainConfig:
         for name in ("clip_coef", "target_kl", "init_std", "obs_clip", "max_grad_norm", "action_k"):
             if not f[name] > 0:
                 bad(name, f"must be > 0, got {f[name]}")
-        for name in ("ent_coef", "vf_coef", "kl_coef_init", "smooth_coef", "f2_coef", "f2_min_altitude_m",
+        for name in ("ent_coef", "start_std", "vf_coef", "kl_coef_init", "smooth_coef", "f2_coef", "f2_min_altitude_m",
                      "f2_max_offset_m", "track_coef", "guide_horizon_max_s",
                      "success_bonus", "propellant_bonus_per_t", "constraint_reward", "guide_shaping_coef",
                      "anneal_step", "checkpoint_minutes", "handover_min_s", "imitation_coef"):

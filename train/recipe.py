@@ -611,7 +611,7 @@ def _run_train(p: Plan, name: str, progress: bool, device: str) -> int:
             runtime = {k: v for k, v in cfg.flat().items() if k in FORK_FIELDS}
             trainer = ckpt.load(src, device=device, runtime=runtime,
                                 guide=(folder / cli.GUIDE).resolve() if guide is not None else None)
-            ckpt.use_configured_lr(trainer)
+            ckpt.begin_from_source(trainer)
             if guide is not None:
                 trainer.cfg = trainer.cfg.replace(guide_policy=cli.GUIDE)
             prov["init_sha256"] = ckpt.sha256(src)
