@@ -111,8 +111,7 @@ class PPOConfig:
     start_std: float = _f(0.0, "ppo", "fork")
     """The exploration std, on every action channel, that a fork or a warm start (--init) begins with in place
     of its source checkpoint's (0: the source's). Applied once, when the run begins; a resumed run keeps the
-    std it has reached. A smaller std brings the flights PPO learns from closer to the deterministic policy
-    that is evaluated and shipped."""
+    std it has reached; a later fork of that run sets it again unless it changes this field."""
     ent_coef: float = _f(0.0, "ppo", "fork")
     """Entropy bonus coefficient (the paper's 0.007; 0 by default, docs/experiments/ gives the evidence)."""
     vf_coef: float = _f(0.5, "ppo", "fork")
@@ -273,9 +272,8 @@ class RewardConfig:
     success_margin: float = _f(1.0, "reward", "fork")
     """The landings success_bonus and propellant_bonus_per_t pay: those with every normalized error
     |s − s_target|/s_range at most this (1: every landing within the Table I tolerances, the evaluation's
-    success). Below 1 only a landing with that margin to every tolerance is paid, so the policy is taught to
-    land inside the box rather than on its edge, where a sensor bias or a dispersion tips it over; the
-    evaluation's success is unchanged."""
+    success). Below 1 only a landing with that margin to every tolerance is paid, so a landing on the edge of
+    the box earns no bonus; the evaluation's success is unchanged."""
     propellant_bonus_per_t: float = _f(0.0, "reward", "fork")
     """Added to the terminal reward of a successful landing per tonne of propellant left at touchdown (the
     terminal mass less the vehicle's dry mass): a successful landing that spent less propellant scores more,
