@@ -762,6 +762,13 @@ def test_landing_shaping_adds_the_bonus_and_the_constraint_sum_on_landings_only(
     assert (Trainer(tiny("ppo-rajs"))._landing_shaping(idx) == 0.0).all()      # the paper's reward: no terms
 
 
+def _end_episodes(tr, idx, terminal_obs, reasons):
+    """Mark the episodes idx of tr's plant as ended in these terminal states and reasons."""
+    tr.core.terminal_obs[idx] = np.stack(terminal_obs)
+    tr.core.reason[idx] = reasons
+    tr.core.done[idx] = True
+
+
 def test_propellant_bonus_pays_per_tonne_left_on_successful_landings_only():
     from sim.terminal import Reason
     tr = Trainer(tiny("ppo-rajs", propellant_bonus_per_t=0.8, success_bonus=0.0, constraint_reward=0.0))
@@ -771,11 +778,10 @@ def test_propellant_bonus_pays_per_tonne_left_on_successful_landings_only():
     target[4], target[6] = -0.5, 90.0                     # every constrained state on target
     tilted = target.copy()
     tilted[6] = 90.0 + 2 * 3.0                            # landed, pitch off by two tolerances: no success
-    core.terminal_obs[idx] = np.stack([target, tilted, target, target])
-    core.reason[idx] = [Reason.LANDED, Reason.LANDED, Reason.FUEL_EXHAUSTION, Reason.LANDED]
+    _end_episodes(tr, idx, [target, tilted, target, target],
+                  [Reason.LANDED, Reason.LANDED, Reason.FUEL_EXHAUSTION, Reason.LANDED])
     dry = tr.plant.vehicle.dry_mass_kg
     core.terminal_mass_kg[idx] = [dry + 1500.0, dry + 1500.0, dry, dry + 250.0]
-    core.done[idx] = True
     extra = tr._landing_shaping(idx)
     assert extra[0] == pytest.approx(0.8 * 1.5) and extra[3] == pytest.approx(0.8 * 0.25)
     assert extra[1] == 0.0 and extra[2] == 0.0 and (extra[4:] == 0.0).all()
@@ -794,15 +800,14 @@ def test_success_margin_pays_the_bonus_only_inside_the_narrowed_tolerances():
     edge[0] = 0.8 * tr.plant.terminal.x_m                 # x at 0.8 tolerances: a success, but outside the margin
     inside = target.copy()
     inside[0] = 0.4 * tr.plant.terminal.x_m               # x at 0.4 tolerances: inside the margin
-    core.terminal_obs[idx] = np.stack([target, edge, inside, target])
-    core.reason[idx] = [Reason.LANDED, Reason.LANDED, Reason.LANDED, Reason.FUEL_EXHAUSTION]
-    core.done[idx] = True
+    ends = ([target, edge, inside, target], [Reason.LANDED, Reason.LANDED, Reason.LANDED, Reason.FUEL_EXHAUSTION])
+    _end_episodes(tr, idx, *ends)
     assert core.episode_results(idx)["success"][:3].all()
     extra = tr._landing_shaping(idx)
     assert extra[0] == pytest.approx(2.0) and extra[2] == pytest.approx(2.0)
     assert extra[1] == 0.0 and extra[3] == 0.0
     full = Trainer(tiny("ppo-rajs", success_bonus=2.0, constraint_reward=0.0))   # margin 1: every success paid
-    full.core.terminal_obs[idx], full.core.reason[idx], full.core.done[idx] = core.terminal_obs[idx], core.reason[idx], True
+    _end_episodes(full, idx, *ends)
     assert full._landing_shaping(idx)[:3] == pytest.approx([2.0, 2.0, 2.0])
     for bad in (0.0, 1.5):
         with pytest.raises(TrainConfigError, match="success_margin"):
