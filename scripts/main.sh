@@ -30,7 +30,7 @@ banner "evaluate the PPO-RAJS-S policy (policies/ppo-rajs-s.pt, the paper's meth
 rajs-eval --policy policies/ppo-rajs-s.pt --episodes "$EPISODES" --seed 0 --json runs/ppo_rajs_s.json --no-progress --workers 2
 banner "evaluate the braking-aware guide alone (the classical peer) -> runs/guide.json"
 rajs-eval --policy guide --episodes "$EPISODES" --seed 0 --json runs/guide.json --no-progress --workers 2
-banner "evaluate the shipped policy (policies/shipped.pt: the guide copy + PPO, recipes/ppo-rajs-braking-copy-ppo-60m.toml; the exporter's default) -> runs/shipped.json"
+banner "evaluate the shipped policy (policies/shipped.pt: the guide copy + PPO, recipes/ppo-rajs-braking-copy-ppo-60m-std-up-gains-long.toml; the exporter's default) -> runs/shipped.json"
 rajs-eval --policy policies/shipped.pt --episodes "$EPISODES" --seed 0 --json runs/shipped.json --no-progress --workers 2
 
 banner "export the shipped policy (policies/shipped.pt) to ONNX -> runs/shipped.onnx"
@@ -83,16 +83,19 @@ satisfaction (per constraint, within landings): the fraction of landings within 
 p99 error (per constraint, within landings): the 99th percentile of |state - target| at touchdown, in
   the constraint's unit (vy: the touchdown speed |vy|).
 The exported network is the shipped policy (policies/shipped.pt, an alias of
-  policies/ppo-rajs-braking-copy-ppo-60m-s0.pt): runs/c is the C that flies it, its input features (position
-  integral, disturbance estimate, near-field terms, the braking guide's own state) computed in the step
-  function, checked bit for bit against its torch golden reference in the loop above.
+  policies/ppo-rajs-braking-copy-ppo-60m-std-up-gains-long-s0.pt): runs/c is the C that flies it, its input
+  features (position integral, disturbance estimate, near-field terms, the braking guide's own state) computed
+  in the step function, checked bit for bit against its torch golden reference in the loop above.
 shipped policy: a DAgger copy of the braking-aware guide with the guide's state as input, then 60 M plant
-  steps of PPO on whole flights from it; one command from scratch, about an hour of a 2-core machine:
-  rajs-train --recipe recipes/ppo-rajs-braking-copy-ppo-60m.toml --seed 0 --out RUN. 97.8 % of 10,000
-  held-out starts (paper 97.4 %; training seeds 1 and 2: 98.1 / 97.7 %, docs/experiments/31); mean F2 ten
-  times PPO-RAJS-S's. With 30 M steps
-  of PPO (recipes/ppo-rajs-braking-copy-ppo.toml, 25 minutes) training seeds 0 / 1 / 2 land 96.9 / 97.1 /
-  96.9 % (docs/experiments/29-guide-state-in-c.md, 30-longer-and-robust-ppo.md).
+  steps of PPO on whole flights from it, then 40 M more with the exploration std at 0.25 and each episode's
+  gimbal gain drawn U(0.65, 1.35); one command from scratch, about 1 h 40 min of a 2-core machine:
+  rajs-train --recipe recipes/ppo-rajs-braking-copy-ppo-60m-std-up-gains-long.toml --seed 0 --out RUN.
+  98.1 % of 10,000 held-out starts (seed 2 of the starts: 98.1 %; paper 97.4 %), 91.5 % with the gimbal
+  at 70 % of its deflection (docs/experiments/41). The 60 M stage alone
+  (recipes/ppo-rajs-braking-copy-ppo-60m.toml, policies/ppo-rajs-braking-copy-ppo-60m-s0.pt, shipped until
+  2026-12-25): 97.8 % (training seeds 1 and 2: 98.1 / 97.7 %, docs/experiments/31); mean F2 ten times
+  PPO-RAJS-S's. With 30 M steps of PPO (recipes/ppo-rajs-braking-copy-ppo.toml, 25 minutes) training seeds
+  0 / 1 / 2 land 96.9 / 97.1 / 96.9 % (docs/experiments/29-guide-state-in-c.md, 30-longer-and-robust-ppo.md).
 braking-aware guide: the classical peer (sim/guide.py), 94.9 % alone on the same starts.
 PPO-RAJS-S: a cascade (PPO-RAJS with the PID guide; PPO-RAJS-S generation 1 with that policy as guide;
   generation 2 with generation 1 as guide and half its training episodes in 10-15 m/s of wind;
