@@ -32,7 +32,8 @@ RECIPES = ("ppo-rajs-braking-copy.toml", "ppo-rajs-braking-copy-robust.toml", "p
            "ppo-rajs-braking-copy-ppo-60m-margin.toml", "ppo-rajs-braking-copy-ppo-60m-std.toml",
            "ppo-rajs-braking-copy-ppo-60m-std-up.toml", "ppo-rajs-braking-copy-ppo-60m-std-wide.toml",
            "ppo-rajs-braking-copy-ppo-60m-std-up-gains.toml", "ppo-rajs-braking-copy-ppo-60m-std-up-gains-long.toml",
-           "ppo-rajs-braking-copy-ppo-60m-std-up-gains-longer.toml")
+           "ppo-rajs-braking-copy-ppo-60m-std-up-gains-longer.toml",
+           "ppo-rajs-braking-copy-ppo-60m-std-up-gains-anneal.toml")
 
 # (section, key) -> the value a smoke run uses; a key the recipe leaves out keeps the preset's value unless
 # the section is listed in ADD (sizes that must shrink even where the recipe does not set them).
